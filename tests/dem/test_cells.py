@@ -1,6 +1,16 @@
-"""The neighbour list never misses a contact: compared with brute force along a sheared run."""
+"""The neighbour list never misses a contact: compared with brute force along sheared runs.
+
+The skin criterion is applied in the flow's frame (``granrheo.dem.step._list_expired``): only the
+displacements relative to the velocity profile of the last build use up the skin. The tests check it
+against brute force at every few steps with the default skin and with a skin of 0.02 d, in plane shear
+and on an inclined plane (free surface, no top wall), and that it rebuilds less often than the plain
+``max |d| > skin / 2`` rule would for the top wall alone.
+"""
+
+import math
 
 import numpy as np
+import pytest
 
 from granrheo.dem import step as K
 from granrheo.dem.cells import brute_force_contacts, list_pairs
@@ -9,17 +19,20 @@ from granrheo.dem.scene import load_scene
 from granrheo.dem.simulation import Simulation
 
 
-def test_list_equals_brute_force_over_a_sheared_run(repo_root):
+@pytest.mark.parametrize("skin", [0.15, 0.02])
+def test_list_equals_brute_force_over_a_sheared_run(repo_root, skin):
     scene = load_scene(repo_root / "dem/plane_shear.toml",
-                       ["geometry.L=12", "geometry.n=120", "drive.I=0.3", "measure.exclude=1"])
+                       ["geometry.L=12", "geometry.n=120", "drive.I=0.3", "measure.exclude=1",
+                        f"run.skin={skin}"])
     sim = Simulation(scene)
     while sim.phase == "prepare":
         sim._prepare_step()
     s = sim.sys
     L = s.prm[K.P_L]
     checked = 0
-    for _ in range(30):
-        s.advance(37)  # not a multiple of the rebuild interval
+    step0, reb0 = int(s.ic[K.I_STEP]), int(s.ic[K.I_NREB])
+    for it in range(30):
+        s.advance(37 if skin > 0.1 else 1 + it % 5)  # not a multiple of the rebuild interval
         contacts = set(map(tuple, contact_pairs(s.pos, s.rad, s.start, s.nbr, s.n, L)))
         brute = set(brute_force_contacts(s.pos, s.rad, s.n, s.N, L, 0.0))
         assert contacts == brute
@@ -28,6 +41,53 @@ def test_list_equals_brute_force_over_a_sheared_run(repo_root):
         checked += len(brute)
     assert checked > 1000
     assert s.ic[K.I_NREB] > 3
+    if skin > 0.1:
+        # the plain rule would rebuild whenever the top wall has moved skin / 2
+        plain = (s.ic[K.I_STEP] - step0) * s.sc[K.S_V] * s.prm[K.P_DT] / (0.5 * skin)
+        assert s.ic[K.I_NREB] - reb0 < 0.5 * plain
+
+
+def test_list_equals_brute_force_on_an_incline(repo_root):
+    """Free surface, gravity, a Bagnold-like profile, no top wall: the frame's profile is not linear."""
+    scene = load_scene(repo_root / "dem/inclined_plane.toml", ["geometry.n=120", "geometry.L=12",
+                                                               "run.skin=0.02"])
+    sim = Simulation(scene)
+    while sim.phase == "prepare":
+        sim._prepare_step()
+    s = sim.sys
+    L = s.prm[K.P_L]
+    s.advance(3000)
+    checked = 0
+    reb0 = int(s.ic[K.I_NREB])
+    for it in range(200):
+        s.advance(1 + it % 4)
+        brute = set(brute_force_contacts(s.pos, s.rad, s.n, s.N, L, 0.0))
+        assert brute <= list_pairs(s.start, s.nbr, s.n)
+        checked += len(brute)
+    assert checked > 5000 and s.ic[K.I_NREB] > reb0
+    assert s.sc[K.S_GROW] > 0.0 and math.isfinite(s.sc[K.S_GROW])  # the profile is in use
+
+
+def test_a_checkpoint_without_the_profile_resumes_exactly_listed(repo_root):
+    """Checkpoints of 0.1.0 have no ``ua`` and shorter state vectors: they resume with the plain rule."""
+    from granrheo.dem.system import System
+
+    scene = load_scene(repo_root / "dem/plane_shear.toml",
+                       ["geometry.L=12", "geometry.n=120", "drive.I=0.3", "measure.exclude=1"])
+    sim = Simulation(scene)
+    while sim.phase == "prepare":
+        sim._prepare_step()
+    d = sim.sys.state_arrays()
+    d.pop("ua")
+    d["sc"] = d["sc"][:12]
+    d["ic"] = d["ic"][:6]
+    s = System.from_state(d)
+    assert s.sc[K.S_GROW] == 0.0 and not s.ua.any()
+    L = s.prm[K.P_L]
+    for _ in range(20):
+        s.advance(23)
+        brute = set(brute_force_contacts(s.pos, s.rad, s.n, s.N, L, 0.0))
+        assert brute <= list_pairs(s.start, s.nbr, s.n)
 
 
 def test_periodic_wrap():

@@ -12,6 +12,11 @@ FASTMATH = {"contract", "arcp", "nsz"}
 
 #: hot loops: cached on disk, compiled once per signature
 hot = njit(cache=True, fastmath=FASTMATH, error_model="numpy", boundscheck=False, nogil=True)
+#: loops whose rounding must not depend on how they are fused or where a chunk ends: IEEE arithmetic,
+#: no contraction into fused multiply-adds. ``fastmath=False`` is given explicitly: a jitted callee
+#: without it inherits the fastmath flags of the first caller it is compiled for (numba's flag
+#: inheritance), and then rounds differently when called from elsewhere.
+exact = njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, nogil=True)
 #: small scalar helpers, inlined at the numba IR level into the loops that call them
 inline = njit(inline="always", fastmath=FASTMATH, error_model="numpy", cache=True)
 #: cold helpers (setup, observers): cached, default float semantics

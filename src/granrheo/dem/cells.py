@@ -3,9 +3,12 @@
 A *half* list: each pair appears once, owned by its lower index. Flowing
 grains come first in the particle arrays and wall grains last, so only
 flowing grains own pairs and wall-wall pairs never appear. The list holds
-every pair closer than ``R_i + R_j + skin``; it stays valid (no contact is
-missed) while no particle has moved more than ``skin / 2`` since the build,
-which ``granrheo.dem.step`` checks at every step while it moves the grains.
+every pair closer than ``R_i + R_j + skin``. It stays valid (no contact is
+missed) while no particle has moved more than ``skin / 2`` since the build; in a
+shear flow the criterion is applied to the displacements relative to the flow's
+velocity profile at the build (``affine_profile``), with a margin for the
+profile's shear (``granrheo.dem.step._list_expired`` gives the bound). The step
+checks it at every step while it moves the grains.
 
 The per-contact tangential history lives beside the list (``delta[k]`` for
 entry ``k``) and is carried over at every rebuild by matching partners.
@@ -95,6 +98,65 @@ def build_half_list(pos, rad, n_owner, N, L, skin, start, nbr, cell_of, order):
     if k > cap:
         return -k
     return k
+
+
+@hot
+def affine_profile(pos, vel, rad, n, nb, N, skin, ua):
+    """The x velocity profile ``U(y)`` at a list build, for the skin criterion in the flow's frame.
+
+    ``U`` is piecewise linear between the mean x velocities of all grains (walls included) in
+    slabs ``4 R_max`` thick, empty slabs interpolated, constant beyond the first and last slab
+    centres; ``ua[i] = U(y_i)``. Any profile keeps the criterion exact (a poor one only rebuilds
+    more often). Returns ``(G (2 R_max + skin), max |U|`` over the bottom-wall grains ``[n, n+nb))``
+    with ``G`` the largest slope of ``U``.
+    """
+    rmax = 0.0
+    ymin = pos[0, 1]
+    ymax = pos[0, 1]
+    for i in range(N):
+        rmax = max(rmax, rad[i])
+        ymin = min(ymin, pos[i, 1])
+        ymax = max(ymax, pos[i, 1])
+    w = 4.0 * rmax
+    nbin = int((ymax - ymin) / w) + 1
+    su = np.zeros(nbin)
+    cnt = np.zeros(nbin)
+    for i in range(N):
+        b = min(int((pos[i, 1] - ymin) / w), nbin - 1)
+        su[b] += vel[i, 0]
+        cnt[b] += 1.0
+    # slab means; empty slabs take the linear interpolation of their non-empty neighbours
+    prev = -1
+    for b in range(nbin):
+        if cnt[b] == 0.0:
+            continue
+        su[b] /= cnt[b]
+        if prev < 0:
+            for q in range(b):
+                su[q] = su[b]
+        else:
+            for q in range(prev + 1, b):
+                su[q] = su[prev] + (su[b] - su[prev]) * (q - prev) / (b - prev)
+        prev = b
+    for q in range(prev + 1, nbin):
+        su[q] = su[prev]
+    G = 0.0
+    for b in range(nbin - 1):
+        G = max(G, abs(su[b + 1] - su[b]) / w)
+    ub = 0.0
+    for i in range(N):
+        p = (pos[i, 1] - ymin) / w - 0.5
+        if p <= 0.0:
+            u = su[0]
+        elif p >= nbin - 1:
+            u = su[nbin - 1]
+        else:
+            b = int(p)
+            u = su[b] + (su[b + 1] - su[b]) * (p - b)
+        ua[i] = u
+        if n <= i < n + nb:
+            ub = max(ub, abs(u))
+    return G * (2.0 * rmax + skin), ub
 
 
 @hot

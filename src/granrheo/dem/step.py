@@ -42,8 +42,8 @@ import math
 
 from numba import literally
 
-from ._jit import hot, inline
-from .cells import build_half_list, carry_history
+from ._jit import exact, hot, inline
+from .cells import affine_profile, build_half_list, carry_history
 from .contact import contact_mask, min_image, normal_force, tangential_update
 
 # integrators and wall modes (compile-time flags)
@@ -57,11 +57,11 @@ WALL_PRESSURE = 2
 P_KN, P_KT, P_ZF, P_MU, P_DT, P_L, P_SKIN, P_GX, P_GY, P_P, P_GP, P_MAXH = range(12)
 N_PRM = 12
 # indices in the float state vector ``sc``
-S_T, S_XW, S_YW, S_HDOT, S_V, S_FXT, S_FYT, S_FXB, S_FYB, S_NSUM, S_HMAX, S_HSUM = range(12)
-N_SC = 12
+S_T, S_XW, S_YW, S_HDOT, S_V, S_FXT, S_FYT, S_FXB, S_FYB, S_NSUM, S_HMAX, S_HSUM, S_GROW, S_UB = range(14)
+N_SC = 14
 # indices in the int state vector ``ic``
-I_STEP, I_NREB, I_NPAIR, I_N, I_NB, I_NT = range(6)
-N_IC = 6
+I_STEP, I_NREB, I_NPAIR, I_N, I_NB, I_NT, I_SB = range(7)
+N_IC = 7
 
 # status codes returned by run_chunk
 OK = 0
@@ -75,6 +75,70 @@ G0, G1, G3 = 1.0 / 6.0, 5.0 / 6.0, 1.0 / 3.0
 
 
 @inline
+def _owner_forces(FRICTION, CLIP, i, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque,
+                  kn, kt, mu, dt, L, inv_L, top0):
+    """The pairs owned by grain ``i`` (half list): adds their forces and torques to the partners ``j > i``
+    and returns those on ``i``, ``(fx, fy, torque, y stiffness and y damping of the top-wall contacts,
+    max overlap)``."""
+    kyw = 0.0
+    cyw = 0.0
+    hmax = 0.0
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    vxi = vel[i, 0]
+    vyi = vel[i, 1]
+    ri = rad[i]
+    fxi = 0.0
+    fyi = 0.0
+    ti = 0.0
+    wri = 0.0
+    if FRICTION:
+        wri = ri * omega[i]
+    for k in range(start[i], start[i + 1]):
+        j = nbr[k]
+        dx = min_image(pos[j, 0] - xi, L, inv_L)
+        dy = pos[j, 1] - yi
+        d2 = dx * dx + dy * dy
+        rs = ri + rad[j]
+        if d2 >= rs * rs:  # listed but not touching (about half the list): no force
+            if FRICTION:
+                delta[k] = 0.0
+            continue
+        dist = math.sqrt(d2)
+        inv_d = 1.0 / dist
+        nx = dx * inv_d
+        ny = dy * inv_d
+        h = rs - dist
+        c = contact_mask(h)  # 0 in the rare case where rounding gives dist = rs
+        hmax = max(hmax, h)
+        dvx = vxi - vel[j, 0]
+        dvy = vyi - vel[j, 1]
+        hdot = nx * dvx + ny * dvy
+        zeta = zeta_k[k]
+        nf, ne = normal_force(h, hdot, kn, zeta, c, CLIP)
+        fx = nf * nx
+        fy = nf * ny
+        if FRICTION:
+            rj = rad[j]
+            # tangent t = (-ny, nx); V_T = t.(v_i - v_j) + R_i w_i + R_j w_j
+            vt = -ny * dvx + nx * dvy + wri + rj * omega[j]
+            d, tf = tangential_update(delta[k], vt, dt, kt, mu, ne, c)
+            delta[k] = d
+            fx -= tf * ny
+            fy += tf * nx
+            ti -= ri * tf
+            torque[j] -= rj * tf
+        fxi -= fx
+        fyi -= fy
+        force[j, 0] += fx
+        force[j, 1] += fy
+        wy = c * ny * ny * (j >= top0)
+        kyw += wy
+        cyw += zeta * wy
+    return fxi, fyi, ti, kn * kyw, cyw, hmax
+
+
+@inline
 def _pair_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
                  force, torque, kn, kt, mu, dt, L, inv_L, top0):
     """Half-list force loop over owners ``[i0, i1)``. Returns (y stiffness and y damping of the top-wall contacts, max overlap)."""
@@ -82,63 +146,16 @@ def _pair_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nb
     cyw = 0.0
     hmax = 0.0
     for i in range(i0, i1):
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        vxi = vel[i, 0]
-        vyi = vel[i, 1]
-        ri = rad[i]
-        fxi = 0.0
-        fyi = 0.0
-        ti = 0.0
-        wri = 0.0
-        if FRICTION:
-            wri = ri * omega[i]
-        for k in range(start[i], start[i + 1]):
-            j = nbr[k]
-            dx = min_image(pos[j, 0] - xi, L, inv_L)
-            dy = pos[j, 1] - yi
-            d2 = dx * dx + dy * dy
-            rs = ri + rad[j]
-            if d2 >= rs * rs:  # listed but not touching (about a third of the list): no force
-                if FRICTION:
-                    delta[k] = 0.0
-                continue
-            dist = math.sqrt(d2)
-            inv_d = 1.0 / dist
-            nx = dx * inv_d
-            ny = dy * inv_d
-            h = rs - dist
-            c = contact_mask(h)  # 0 in the rare case where rounding gives dist = rs
-            hmax = max(hmax, h)
-            dvx = vxi - vel[j, 0]
-            dvy = vyi - vel[j, 1]
-            hdot = nx * dvx + ny * dvy
-            zeta = zeta_k[k]
-            nf, ne = normal_force(h, hdot, kn, zeta, c, CLIP)
-            fx = nf * nx
-            fy = nf * ny
-            if FRICTION:
-                rj = rad[j]
-                # tangent t = (-ny, nx); V_T = t.(v_i - v_j) + R_i w_i + R_j w_j
-                vt = -ny * dvx + nx * dvy + wri + rj * omega[j]
-                d, tf = tangential_update(delta[k], vt, dt, kt, mu, ne, c)
-                delta[k] = d
-                fx -= tf * ny
-                fy += tf * nx
-                ti -= ri * tf
-                torque[j] -= rj * tf
-            fxi -= fx
-            fyi -= fy
-            force[j, 0] += fx
-            force[j, 1] += fy
-            wy = c * ny * ny * (j >= top0)
-            kyw += wy
-            cyw += zeta * wy
+        fxi, fyi, ti, ky, cy, h = _owner_forces(FRICTION, CLIP, i, pos, vel, omega, rad, zeta_k, start, nbr,
+                                                delta, force, torque, kn, kt, mu, dt, L, inv_L, top0)
+        kyw += ky
+        cyw += cy
+        hmax = max(hmax, h)
         force[i, 0] += fxi
         force[i, 1] += fyi
         if FRICTION:
             torque[i] += ti
-    return kn * kyw, cyw, hmax
+    return kyw, cyw, hmax
 
 
 @hot
@@ -177,24 +194,122 @@ def compute_forces(FRICTION, CLIP, pos, vel, omega, rad, zeta_k, start, nbr, del
                         1.0 / L, top0)
 
 
+@exact
+def verlet_pass(FRICTION, GRAVITY, KICK, DRIFT, n, pos, vel, acc, theta, omega, alpha, vp, wp, force,
+                torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L):
+    """One sweep of velocity Verlet over the flowing grains; returns the largest squared
+    displacement since the list build relative to the affine drift ``tsb * ua`` (``ua`` the velocity
+    profile at the build, ``tsb`` the time since it; see ``_list_expired``), 0 without ``DRIFT``.
+
+    ``KICK``: the closing half kick of the step that ends (accelerations from the new forces).
+    ``DRIFT``: the opening half kick and the drift of the next step, its predicted full-step
+    velocities ``vp, wp``, and its forces zeroed for the next force loop. In the middle of a chunk
+    both are done in one sweep through memory; at a chunk's ends apart, so that a chunk ends with
+    synchronised velocities and accelerations. Compiled ``exact``: the fused and the separate sweeps
+    round the same, so a run does not depend on where its chunks (checkpoints) end.
+    """
+    FRICTION = literally(FRICTION)
+    GRAVITY = literally(GRAVITY)
+    KICK = literally(KICK)
+    DRIFT = literally(DRIFT)
+    hdt = 0.5 * dt
+    inv_L = 1.0 / L
+    a2max = 0.0
+    for i in range(n):
+        vx = vel[i, 0]
+        vy = vel[i, 1]
+        if KICK:
+            ax = force[i, 0] * inv_m[i]
+            ay = force[i, 1] * inv_m[i]
+            if GRAVITY:
+                ax += gx
+                ay += gy
+            if not DRIFT:  # only read again at the start of the next chunk
+                acc[i, 0] = ax
+                acc[i, 1] = ay
+            vx += hdt * ax
+            vy += hdt * ay
+        else:
+            ax = acc[i, 0]
+            ay = acc[i, 1]
+        if DRIFT:
+            force[i, 0] = 0.0
+            force[i, 1] = 0.0
+            vx += hdt * ax
+            vy += hdt * ay
+            x = pos[i, 0] + vx * dt
+            x -= L * math.floor(x * inv_L)
+            y = pos[i, 1] + vy * dt
+            pos[i, 0] = x
+            pos[i, 1] = y
+            ddx = x - ref[i, 0]
+            ddx -= L * round(ddx * inv_L)
+            ddx -= tsb * ua[i]
+            ddy = y - ref[i, 1]
+            a2max = max(a2max, ddx * ddx + ddy * ddy)
+            vp[i, 0] = vx + hdt * ax
+            vp[i, 1] = vy + hdt * ay
+        vel[i, 0] = vx
+        vel[i, 1] = vy
+        if FRICTION:
+            w = omega[i]
+            if KICK:
+                al = torque[i] * inv_I[i]
+                if not DRIFT:
+                    alpha[i] = al
+                w += hdt * al
+            else:
+                al = alpha[i]
+            if DRIFT:
+                torque[i] = 0.0
+                w += hdt * al
+                theta[i] += w * dt
+                wp[i] = w + hdt * al
+            omega[i] = w
+    return a2max
+
+
+@inline
+def _list_expired(a2max, tsb, skin, sc):
+    """Whether the half list may miss a contact: the Verlet skin criterion in the flow's frame.
+
+    Displacements since the build are split as ``d_i = a_i + tsb * U(y_i) e_x`` with ``U`` the
+    piecewise-linear velocity profile of the build (``ua``, Lipschitz constant ``G``). For a pair
+    absent from the list, ``|r_ij| >= (1 - G tsb) |r_ij(build)| - |a_i| - |a_j|`` and
+    ``|r_ij(build)| >= R_i + R_j + skin``, so it cannot touch while
+    ``2 max|a| + G tsb (2 R_max + skin) < skin`` (``sc[S_GROW] = G (2 R_max + skin)``). With ``U = 0``
+    this is the usual ``max|d| < skin / 2``; in a shear flow only the fluctuations (and the slow
+    growth of the affine term) use up the skin, not the wall's speed.
+    """
+    amax = math.sqrt(max(a2max, (tsb * sc[S_UB]) ** 2))  # the bottom wall does not move: a = -tsb U
+    return 2.0 * amax + tsb * sc[S_GROW] >= skin
+
+
 @hot
 def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, nsteps,
               pos, vel, acc, jerk, theta, omega, alpha, alpha_dot, vp, wp,
               force, torque, rad, inv_m, inv_I, wall_x0,
-              ref, start, nbr, delta, zeta_k, tmp_start, tmp_nbr, tmp_delta, cell_of, order,
+              ref, ua, start, nbr, delta, zeta_k, tmp_start, tmp_nbr, tmp_delta, cell_of, order,
               prm, sc, ic):
     """Advance ``nsteps`` time steps; return a status code (``OK``, ``LIST_FULL``, ...).
 
     Arrays: ``pos, vel, acc, jerk, force, vp, ref`` are ``(N, 2)``; ``theta,
-    omega, alpha, alpha_dot, torque, wp, rad, inv_m, inv_I`` are ``(N,)``;
+    omega, alpha, alpha_dot, torque, wp, rad, inv_m, inv_I, ua`` are ``(N,)``;
     ``wall_x0`` ``(nt,)`` the x offsets of the top-wall grains; ``start``
     ``(N+1,)`` int, ``nbr`` int32, ``delta`` and ``zeta_k`` float the half list,
     its tangential history and the damping coefficient of each pair (``tmp_*`` the same sizes, scratch for rebuilds);
-    ``cell_of``, ``order`` int32 ``(N,)`` scratch. ``prm``, ``sc``, ``ic``
+    ``cell_of``, ``order`` int32 ``(N,)`` scratch; ``ref`` the positions and ``ua`` the x velocity
+    profile at the last list build. ``prm``, ``sc``, ``ic``
     are the parameter and state vectors indexed by the ``P_*``, ``S_*`` and
     ``I_*`` constants. Wall-force sums ``S_FXT...S_FYB`` accumulate over the
     steps (divide by ``S_NSUM``). ``vp``/``wp`` hold the velocities seen by the
     contact law (Verlet's predicted full-step velocities).
+
+    Velocity Verlet steps run as drift | forces, kick + drift | forces, kick + drift | ... | forces,
+    kick: the closing kick of a step and the drift of the next share one sweep over the grains
+    (``verlet_pass``), and a chunk ends with synchronised velocities. (Advancing each grain inside the
+    force loop, as soon as its force is complete, was measured slower: 38.8 against 33 ns per
+    particle-step at n = 1000.)
     """
     INTEGRATOR = literally(INTEGRATOR)
     FRICTION = literally(FRICTION)
@@ -215,39 +330,24 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, nsteps,
     L = prm[P_L]
     inv_L = 1.0 / L
     skin = prm[P_SKIN]
-    half_skin2 = 0.25 * skin * skin
     gx = prm[P_GX]
     gy = prm[P_GY]
-    hdt = 0.5 * dt
     dt2 = dt * dt
     status = OK
 
+    # positions are at step index ic[I_STEP] + 1 once a step's drift is done; the list was built at
+    # step index ic[I_SB]
+    a2max = 0.0
+    if INTEGRATOR == VERLET and nsteps > 0:  # the first drift of the chunk, from synchronised velocities
+        tsb = (ic[I_STEP] + 1 - ic[I_SB]) * dt
+        a2max = verlet_pass(FRICTION, GRAVITY, False, True, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                            force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L)
     for _step in range(nsteps):
-        # ---- 1. advance flowing grains to the new positions (tracking the largest
-        #         displacement since the last list build)
-        d2max = 0.0
-        if INTEGRATOR == VERLET:
-            for i in range(n):
-                vx = vel[i, 0] + hdt * acc[i, 0]
-                vy = vel[i, 1] + hdt * acc[i, 1]
-                vel[i, 0] = vx
-                vel[i, 1] = vy
-                x = pos[i, 0] + vx * dt
-                x -= L * math.floor(x * inv_L)
-                y = pos[i, 1] + vy * dt
-                pos[i, 0] = x
-                pos[i, 1] = y
-                ddx = min_image(x - ref[i, 0], L, inv_L)
-                ddy = y - ref[i, 1]
-                d2max = max(d2max, ddx * ddx + ddy * ddy)
-                vp[i, 0] = vx + hdt * acc[i, 0]
-                vp[i, 1] = vy + hdt * acc[i, 1]
-                if FRICTION:
-                    w = omega[i] + hdt * alpha[i]
-                    omega[i] = w
-                    theta[i] += w * dt
-                    wp[i] = w + hdt * alpha[i]
-        else:  # Gear predictor
+        tsb = (ic[I_STEP] + 1 - ic[I_SB]) * dt
+        # ---- 1. advance flowing grains to the new positions (tracking the largest non-affine
+        #         displacement since the last list build). Verlet: done by the previous sweep.
+        if INTEGRATOR == GEAR:
+            a2max = 0.0
             for i in range(n):
                 for a in range(2):
                     x = pos[i, a] + dt * vel[i, a] + 0.5 * dt2 * acc[i, a] + dt2 * dt * jerk[i, a] / 6.0
@@ -257,14 +357,16 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, nsteps,
                     vel[i, a] += dt * acc[i, a] + 0.5 * dt2 * jerk[i, a]
                     acc[i, a] += dt * jerk[i, a]
                     vp[i, a] = vel[i, a]
+                    force[i, a] = 0.0
                 if FRICTION:
                     theta[i] += dt * omega[i] + 0.5 * dt2 * alpha[i] + dt2 * dt * alpha_dot[i] / 6.0
                     omega[i] += dt * alpha[i] + 0.5 * dt2 * alpha_dot[i]
                     alpha[i] += dt * alpha_dot[i]
                     wp[i] = omega[i]
-                ddx = min_image(pos[i, 0] - ref[i, 0], L, inv_L)
+                    torque[i] = 0.0
+                ddx = min_image(pos[i, 0] - ref[i, 0], L, inv_L) - tsb * ua[i]
                 ddy = pos[i, 1] - ref[i, 1]
-                d2max = max(d2max, ddx * ddx + ddy * ddy)
+                a2max = max(a2max, ddx * ddx + ddy * ddy)
 
         # ---- 2. the top wall moves rigidly (all its grains by the same displacement)
         if WALL != WALL_NONE:
@@ -287,12 +389,12 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, nsteps,
                 vel[i, 0] = V  # kept in step so that observers see the wall's velocity too
                 vel[i, 1] = hd
             if nt > 0:
-                ddx = min_image(pos[top0, 0] - ref[top0, 0], L, inv_L)
+                ddx = min_image(pos[top0, 0] - ref[top0, 0], L, inv_L) - tsb * ua[top0]
                 ddy = pos[top0, 1] - ref[top0, 1]
-                d2max = max(d2max, ddx * ddx + ddy * ddy)
+                a2max = max(a2max, ddx * ddx + ddy * ddy)
 
-        # ---- 3. neighbour list upkeep (Verlet skin criterion)
-        if d2max > half_skin2:
+        # ---- 3. neighbour list upkeep
+        if _list_expired(a2max, tsb, skin, sc):
             k = build_half_list(pos, rad, n, N, L, skin, tmp_start, tmp_nbr, cell_of, order)
             if k < 0:
                 # cannot happen while the caller keeps 25 % headroom (see below)
@@ -312,19 +414,21 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, nsteps,
             for i in range(N):
                 ref[i, 0] = pos[i, 0]
                 ref[i, 1] = pos[i, 1]
+            sc[S_GROW], sc[S_UB] = affine_profile(pos, vel, rad, n, nb, N, skin, ua)
+            ic[I_SB] = ic[I_STEP] + 1
             ic[I_NPAIR] = k
             ic[I_NREB] += 1
             pair_damping(start, nbr, inv_m, zf, n, zeta_k)
 
-        # ---- 4. forces
-        for i in range(N):
+        # ---- 4. forces (those of the flowing grains were zeroed by the drift)
+        for i in range(n, N):
             force[i, 0] = 0.0
             force[i, 1] = 0.0
         if FRICTION:
-            for i in range(N):
+            for i in range(n, N):
                 torque[i] = 0.0
         kwall, cwall, hmax = _pair_forces(FRICTION, CLIP, 0, n, pos, vp, wp, rad, zeta_k, start, nbr, delta,
-                                 force, torque, kn, kt, mu, dt, L, inv_L, top0)
+                                          force, torque, kn, kt, mu, dt, L, inv_L, top0)
         sc[S_HMAX] = max(sc[S_HMAX], hmax)
 
         # ---- 5. wall forces and pressure control
@@ -350,20 +454,14 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, nsteps,
 
         # ---- 6. correct velocities
         if INTEGRATOR == VERLET:
-            for i in range(n):
-                ax = force[i, 0] * inv_m[i]
-                ay = force[i, 1] * inv_m[i]
-                if GRAVITY:
-                    ax += gx
-                    ay += gy
-                acc[i, 0] = ax
-                acc[i, 1] = ay
-                vel[i, 0] += hdt * ax
-                vel[i, 1] += hdt * ay
-                if FRICTION:
-                    al = torque[i] * inv_I[i]
-                    alpha[i] = al
-                    omega[i] += hdt * al
+            # the closing half kick, and (unless the chunk ends here) the next step's drift
+            if _step == nsteps - 1 or status != OK:
+                verlet_pass(FRICTION, GRAVITY, True, False, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                            force, torque, inv_m, inv_I, ref, ua, 0.0, gx, gy, dt, L)
+            else:
+                tsb = (ic[I_STEP] + 2 - ic[I_SB]) * dt  # the next step's positions (after a rebuild too)
+                a2max = verlet_pass(FRICTION, GRAVITY, True, True, n, pos, vel, acc, theta, omega, alpha,
+                                    vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L)
         else:  # Gear corrector
             for i in range(n):
                 for a in range(2):

@@ -15,17 +15,17 @@ import numpy as np
 
 from . import step as K
 from ._jit import specialised
-from .cells import build_half_list, carry_history, initial_capacity
+from .cells import affine_profile, build_half_list, carry_history, initial_capacity
 
 #: names of the per-particle arrays, and their trailing shape
 _PARTICLE_FIELDS = {
     "pos": (2,), "vel": (2,), "acc": (2,), "jerk": (2,), "vp": (2,), "force": (2,), "ref": (2,),
     "theta": (), "omega": (), "alpha": (), "alpha_dot": (), "wp": (), "torque": (),
-    "rad": (), "inv_m": (), "inv_I": (), "mass": (),
+    "rad": (), "inv_m": (), "inv_I": (), "mass": (), "ua": (),
 }
 #: the arrays that make up the dynamical state (what a checkpoint must keep)
 STATE_FIELDS = ("pos", "vel", "acc", "jerk", "theta", "omega", "alpha", "alpha_dot", "vp", "wp",
-                "ref", "rad", "inv_m", "inv_I", "mass")
+                "ref", "ua", "rad", "inv_m", "inv_I", "mass")
 
 
 @dataclass(frozen=True)
@@ -130,6 +130,9 @@ class System:
         self.nbr[:k] = self.tmp_nbr[:k]
         self.delta[:k] = self.tmp_delta[:k]
         self.ref[:] = self.pos
+        self.sc[K.S_GROW], self.sc[K.S_UB] = affine_profile(self.pos, self.vel, self.rad, self.n, self.nb,
+                                                             self.N, skin, self.ua)
+        self.ic[K.I_SB] = self.ic[K.I_STEP]
         self.ic[K.I_NPAIR] = k
         self._derived_pair_data()
 
@@ -162,7 +165,7 @@ class System:
             args = (self.pos, self.vel, self.acc, self.jerk, self.theta, self.omega,
                     self.alpha, self.alpha_dot, self.vp, self.wp, self.force, self.torque,
                     self.rad, self.inv_m, self.inv_I, self.wall_x0,
-                    self.ref, self.start, self.nbr, self.delta, self.zeta_k, self.tmp_start,
+                    self.ref, self.ua, self.start, self.nbr, self.delta, self.zeta_k, self.tmp_start,
                     self.tmp_nbr, self.tmp_delta, self.cell_of, self.order,
                     self.prm, self.sc, self.ic)
             kernel = specialised(K.run_chunk, flags, flags + (0,) + args)
@@ -228,10 +231,15 @@ class System:
         self.features = Features(fe[0], bool(fe[1]), bool(fe[2]), fe[3], bool(fe[4]))
         self.__dict__.update(_carve(self.N, _PARTICLE_FIELDS))
         for k in STATE_FIELDS:
-            getattr(self, k)[:] = d[k]
+            if k in d:
+                getattr(self, k)[:] = d[k]
+            # else (``ua``, a checkpoint of version 0.1.0): zero, and so are S_GROW, S_UB below: the
+            # plain skin criterion until the next build, still exact
         self.prm = np.array(d["prm"], dtype=np.float64)
-        self.sc = np.array(d["sc"], dtype=np.float64)
-        self.ic = ic.copy()
+        self.sc = np.zeros(K.N_SC)
+        self.sc[:len(d["sc"])] = d["sc"]
+        self.ic = np.zeros(K.N_IC, dtype=np.int64)
+        self.ic[:len(ic)] = ic
         self.wall_x0 = np.array(d["wall_x0"], dtype=np.float64)
         self.cell_of = np.zeros(self.N, dtype=np.int32)
         self.order = np.zeros(self.N, dtype=np.int32)
