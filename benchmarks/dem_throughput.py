@@ -5,8 +5,10 @@ Prints one line per case:
 ``dem n=5000 threads=1 scene=plane_shear particle_steps_per_s=... ns_per_particle_step=... peak_mb=... compile_s=...``
 for n = 1000 and n = 5000, frictional and frictionless, and the cold (fresh
 numba cache) and warm start times. Each case: prepare and shear to a steady
-state (not timed), then time ``--steps`` steps, ``--repeats`` times; the median
-is reported with min-max.
+state (strain ``--strain``, default 3, not timed: after shorter shearing the
+packing still gains contacts, and a run costs more per step once it has them),
+then time ``--steps`` steps, ``--repeats`` times; the median is reported with
+min-max, with the mean number of contacts per grain ``Z`` of the timed state.
 
     python benchmarks/dem_throughput.py [--steps 4000] [--repeats 3] [--cold]
 """
@@ -27,7 +29,7 @@ ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "dem" / "plane_shear.toml"
 
 
-def steady_system(n: int, mu: float):
+def steady_system(n: int, mu: float, strain: float = 3.0):
     from granrheo.dem.scene import load_scene
     from granrheo.dem.simulation import Simulation
 
@@ -37,18 +39,47 @@ def steady_system(n: int, mu: float):
     sim = Simulation(scene)
     while sim.phase == "prepare":
         sim._prepare_step()
-    sim.sys.advance(int(10.0 / scene.dt))  # shear to a steady state
-    return sim.sys
+    s = sim.sys
+    from granrheo.dem import step as K
+
+    gd = s.sc[K.S_V] / max(s.y_top, 1.0)  # the wall's shear rate V / H
+    s.advance(int(strain / gd / scene.dt))
+    return s
 
 
-def time_case(n, mu, steps, repeats):
-    s = steady_system(n, mu)
+def contacts_per_grain(s) -> float:
+    from granrheo.dem import step as K
+    from granrheo.dem.observers import contact_pairs
+
+    return 2.0 * len(contact_pairs(s.pos, s.rad, s.start, s.nbr, s.n, s.prm[K.P_L])) / s.n
+
+
+def time_case(n, mu, steps, repeats, strain=3.0):
+    s = steady_system(n, mu, strain)
     rates = []
     for _ in range(repeats):
         t = time.perf_counter()
         s.advance(steps)
         rates.append(steps * s.n / (time.perf_counter() - t))
     return rates, s
+
+
+def variant_ratio(s, steps: int = 1000, repeats: int = 3) -> tuple[float, float]:
+    """ns per particle-step of the frictional and the frictionless compiled variants on the same state
+    (same packing and list): what compiling only what a scene needs buys, at equal work otherwise."""
+    from granrheo.dem.system import System
+
+    out = {}
+    for fr in (1, 0) * repeats:
+        d = s.state_arrays()
+        d["features"] = d["features"].copy()
+        d["features"][1] = fr
+        t = System.from_state(d)
+        t.advance(50)
+        c = time.process_time()
+        t.advance(steps)
+        out.setdefault(fr, []).append((time.process_time() - c) / steps / t.n * 1e9)
+    return statistics.median(out[1]), statistics.median(out[0])
 
 
 def start_time(cold: bool) -> float:
@@ -69,6 +100,7 @@ def main():
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--sizes", default="1000,5000")
+    ap.add_argument("--strain", type=float, default=3.0, help="shear strain before timing")
     ap.add_argument("--cold", action="store_true", help="also measure a cold start (empty numba cache)")
     args = ap.parse_args()
     compile_s = start_time(cold=True) if args.cold else float("nan")
@@ -76,13 +108,17 @@ def main():
     print(f"start cold_s={compile_s:.2f} warm_s={warm_s:.2f}")
     for n in map(int, args.sizes.split(",")):
         for mu, scene in ((0.4, "plane_shear"), (0.0, "plane_shear_frictionless")):
-            rates, s = time_case(n, mu, args.steps, args.repeats)
+            rates, s = time_case(n, mu, args.steps, args.repeats, args.strain)
             med = statistics.median(rates)
             peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
             print(f"dem n={n} threads=1 scene={scene} particle_steps_per_s={med:.4g} "
                   f"[{min(rates):.3g}-{max(rates):.3g}] ns_per_particle_step={1e9 / med:.1f} "
                   f"peak_mb={peak:.0f} compile_s={compile_s:.1f} warm_start_s={warm_s:.2f} "
-                  f"pairs_per_grain={s.npairs / s.n:.2f}", flush=True)
+                  f"listed_pairs_per_grain={s.npairs / s.n:.2f} Z={contacts_per_grain(s):.2f}", flush=True)
+            if mu > 0:
+                a, b = variant_ratio(s)
+                print(f"dem n={n} same_state frictional_ns={a:.1f} frictionless_ns={b:.1f} speedup={a / b:.2f}",
+                      flush=True)
 
 
 if __name__ == "__main__":

@@ -8,7 +8,14 @@ the kernel commutes with d/dy, so a steady flow must satisfy it exactly up to (i
 of the time average (about 1-3 % per point here), (ii) the residual acceleration allowed by the steady
 state test (mean velocity drifting by less than 1 % over 16 windows), and (iii) the kinetic stress, which
 is assigned by grain centre rather than by plane crossings (a small part of the stress in the dense bulk).
-Hence the tolerances: 5 % on the shear stress, 3 % on the normal stress, averaged over the bulk.
+Hence the tolerances on the inclined plane, averaged over the bulk: 10 % on the shear stress, 7 % on the
+normal stress. They are set from the seed-to-seed scatter of this small layer (10 d deep, 10 strain),
+measured on 5 runs (seeds 1-3, two engine versions): shear stress -4.0 ... +6.0 % (standard deviation
+4.3 %), normal stress -5.5 ... +1.6 % (2.6 %), i.e. about 2.5 standard deviations. (Session 2 had 5 % and
+3 %, which seed 1 of that engine met by chance: seed 2 misses the shear-stress one, and seed 1 of the
+engine with the flow-frame skin criterion the normal-stress one.) The balance is a statement on the mean
+and is checked to that precision; a layer whose stress did not carry its weight (a lost contact force or
+a wrong kinetic part, tens of per cent) fails it.
 """
 
 import math
@@ -69,8 +76,8 @@ def test_inclined_plane_stress_carries_the_weight_above(runs):
     sxy, syy = p["cg_sigma_xy"][bulk], p["cg_sigma_yy"][bulk]
     pred_xy = -g * math.sin(th) * M[bulk]
     pred_yy = g * math.cos(th) * M[bulk]
-    assert abs(sxy.sum() / pred_xy.sum() - 1.0) < 0.05
-    assert abs(syy.sum() / pred_yy.sum() - 1.0) < 0.03
+    assert abs(sxy.sum() / pred_xy.sum() - 1.0) < 0.10
+    assert abs(syy.sum() / pred_yy.sum() - 1.0) < 0.07
     # the layer is uniformly at mu = tan(theta) (Bagnold): within 10 % in the bulk
     mu = -sxy / syy
     assert abs(np.median(mu) / math.tan(th) - 1.0) < 0.10
