@@ -20,7 +20,20 @@ import math
 
 import numpy as np
 
-from ._jit import cold, hot
+from ._jit import cold, hot, inline
+
+
+@inline
+def _extent(pos, rad, N):
+    """(largest radius, lowest and highest centre) of grains ``[0, N)``."""
+    rmax = 0.0
+    ymin = pos[0, 1]
+    ymax = pos[0, 1]
+    for i in range(N):
+        rmax = max(rmax, rad[i])
+        ymin = min(ymin, pos[i, 1])
+        ymax = max(ymax, pos[i, 1])
+    return rmax, ymin, ymax
 
 
 @hot
@@ -31,13 +44,7 @@ def build_half_list(pos, rad, n_owner, N, L, skin, start, nbr, cell_of, order):
     usable then and the caller grows the arrays and calls again.
     ``cell_of`` and ``order`` are int32 work arrays of length ``N``.
     """
-    rmax = 0.0
-    ymin = pos[0, 1]
-    ymax = pos[0, 1]
-    for i in range(N):
-        rmax = max(rmax, rad[i])
-        ymin = min(ymin, pos[i, 1])
-        ymax = max(ymax, pos[i, 1])
+    rmax, ymin, ymax = _extent(pos, rad, N)
     cut = 2.0 * rmax + skin
     ncx = max(int(L / cut), 1)
     csx = L / ncx
@@ -110,13 +117,7 @@ def affine_profile(pos, vel, rad, n, nb, N, skin, ua):
     more often). Returns ``(G (2 R_max + skin), max |U|`` over the bottom-wall grains ``[n, n+nb))``
     with ``G`` the largest slope of ``U``.
     """
-    rmax = 0.0
-    ymin = pos[0, 1]
-    ymax = pos[0, 1]
-    for i in range(N):
-        rmax = max(rmax, rad[i])
-        ymin = min(ymin, pos[i, 1])
-        ymax = max(ymax, pos[i, 1])
+    rmax, ymin, ymax = _extent(pos, rad, N)
     w = 4.0 * rmax
     nbin = int((ymax - ymin) / w) + 1
     su = np.zeros(nbin)
