@@ -103,3 +103,41 @@ def test_periodic_wrap():
     s.vel[0, 0] = -1.0
     s.advance(2000)
     assert np.all((s.pos[:, 0] >= 0) & (s.pos[:, 0] < L))
+
+
+def test_the_two_force_loops_agree(repo_root):
+    """The flat two-pass force loop (large systems) and the loop over owners (small ones) give the same
+    forces, torques, tangential histories and wall sums on a dense sheared packing, to rounding."""
+    from numba import njit
+
+    scene = load_scene(repo_root / "dem/plane_shear.toml",
+                       ["geometry.L=12", "geometry.n=120", "drive.I=0.1", "measure.exclude=1"])
+    sim = Simulation(scene)
+    while sim.phase == "prepare":
+        sim._prepare_step()
+    s = sim.sys
+    s.advance(500)
+    p = s.prm
+
+    @njit
+    def forces(flat, pos, vp, wp, rad, zeta_k, start, nbr, own, ck, delta, force, torque, kn, kt, mu, dt, L,
+               n, top0):
+        if flat:
+            return K._flat_forces(True, False, 0, n, pos, vp, wp, rad, zeta_k, start, nbr, own, ck, delta,
+                                  force, torque, kn, kt, mu, dt, L, 1.0 / L, top0)
+        return K._owner_loop_forces(True, False, 0, n, pos, vp, wp, rad, zeta_k, start, nbr, delta, force,
+                                    torque, kn, kt, mu, dt, L, 1.0 / L, top0)
+
+    out = []
+    for flat in (True, False):
+        delta, force, torque = s.delta.copy(), np.zeros_like(s.force), np.zeros_like(s.torque)
+        sums = forces(flat, s.pos, s.vp, s.wp, s.rad, s.zeta_k, s.start, s.nbr, s.own, s.ck, delta, force,
+                      torque, p[K.P_KN], p[K.P_KT], p[K.P_MU], p[K.P_DT], p[K.P_L], s.n, s.n + s.nb)
+        out.append((force, torque, delta, np.array(sums)))
+    (f1, t1, d1, w1), (f2, t2, d2, w2) = out
+    scale = np.abs(f1).max()
+    assert scale > 0 and np.abs(t1).max() > 0 and np.count_nonzero(d1) > 50
+    np.testing.assert_allclose(f1, f2, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(t1, t2, rtol=0, atol=1e-12 * np.abs(t1).max())
+    np.testing.assert_array_equal(d1, d2)  # the history update is the same formula per pair
+    np.testing.assert_allclose(w1, w2, rtol=1e-12)

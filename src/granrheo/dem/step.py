@@ -70,6 +70,13 @@ BAD_NUMBER = 2     # NaN or Inf in the state
 OVERLAP = 3        # an overlap beyond run.max_overlap
 LIST_OVERFLOW = 4  # the list overflowed (a bug or an exploding state)
 
+#: from this many owners on, the flat two-pass force loop (``_flat_forces``) instead of the loop over
+#: owners (``_owner_loop_forces``). Measured on this machine, whole time step, steady shear (ns per
+#: particle-step, loop / flat): n = 1000 33.6 / 40.1, 2000 37.5 / 39.7, 3000 41.8 / 41.4, 5000 52.4 /
+#: 38.8. The branches of the loop over owners are predicted well while the branch predictor can
+#: learn their pattern, which repeats from step to step; beyond a few thousand grains it cannot.
+FLAT_MIN = 3000
+
 # Gear order-3 corrector coefficients (Allen & Tildesley, Computer Simulation of Liquids, app. E)
 G0, G1, G3 = 1.0 / 6.0, 5.0 / 6.0, 1.0 / 3.0
 
@@ -139,9 +146,9 @@ def _owner_forces(FRICTION, CLIP, i, pos, vel, omega, rad, zeta_k, start, nbr, d
 
 
 @inline
-def _pair_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
+def _owner_loop_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
                  force, torque, kn, kt, mu, dt, L, inv_L, top0):
-    """Half-list force loop over owners ``[i0, i1)``. Returns (y stiffness and y damping of the top-wall contacts, max overlap)."""
+    """``_pair_forces`` as a loop over owners, with an early exit for the listed pairs that do not touch."""
     kyw = 0.0
     cyw = 0.0
     hmax = 0.0
@@ -158,13 +165,98 @@ def _pair_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nb
     return kyw, cyw, hmax
 
 
+@inline
+def _flat_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                 force, torque, kn, kt, mu, dt, L, inv_L, top0):
+    """Half-list force loop over the pairs owned by grains ``[i0, i1)``. Returns (y stiffness and y
+    damping of the top-wall contacts, max overlap).
+
+    Two flat, branch-free passes over the list (``own[k]`` is the owner of pair ``k``): the first
+    finds the listed pairs that touch (about half of them) and compacts their indices into ``ck``,
+    resetting the history of the others; the second applies the contact law to those only. A single
+    loop over owners with an early exit for the pairs that do not touch mispredicted that branch and
+    the end of each owner's short pair loop about once per grain each.
+    """
+    # ---- which listed pairs touch
+    m = 0
+    for k in range(start[i0], start[i1]):
+        i = own[k]
+        j = nbr[k]
+        dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
+        dy = pos[j, 1] - pos[i, 1]
+        rs = rad[i] + rad[j]
+        touch = dx * dx + dy * dy < rs * rs
+        ck[m] = k
+        m += touch
+        if FRICTION:
+            delta[k] *= touch  # the history of an open contact is reset
+    # ---- the contact law on the touching pairs
+    kyw = 0.0
+    cyw = 0.0
+    hmax = 0.0
+    for q in range(m):
+        k = ck[q]
+        i = own[k]
+        j = nbr[k]
+        dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
+        dy = pos[j, 1] - pos[i, 1]
+        ri = rad[i]
+        rs = ri + rad[j]
+        dist = math.sqrt(dx * dx + dy * dy)
+        inv_d = 1.0 / dist
+        nx = dx * inv_d
+        ny = dy * inv_d
+        h = rs - dist
+        c = contact_mask(h)  # 0 in the rare case where rounding gives dist = rs
+        hmax = max(hmax, h)
+        dvx = vel[i, 0] - vel[j, 0]
+        dvy = vel[i, 1] - vel[j, 1]
+        hdot = nx * dvx + ny * dvy
+        zeta = zeta_k[k]
+        nf, ne = normal_force(h, hdot, kn, zeta, c, CLIP)
+        fx = nf * nx
+        fy = nf * ny
+        if FRICTION:
+            rj = rad[j]
+            # tangent t = (-ny, nx); V_T = t.(v_i - v_j) + R_i w_i + R_j w_j
+            vt = -ny * dvx + nx * dvy + ri * omega[i] + rj * omega[j]
+            d, tf = tangential_update(delta[k], vt, dt, kt, mu, ne, c)
+            delta[k] = d
+            fx -= tf * ny
+            fy += tf * nx
+            torque[i] -= ri * tf
+            torque[j] -= rj * tf
+        force[i, 0] -= fx
+        force[i, 1] -= fy
+        force[j, 0] += fx
+        force[j, 1] += fy
+        wy = c * ny * ny * (j >= top0)
+        kyw += wy
+        cyw += zeta * wy
+    return kn * kyw, cyw, hmax
+
+
+@inline
+def _pair_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                 force, torque, kn, kt, mu, dt, L, inv_L, top0):
+    """Half-list force loop over the pairs owned by grains ``[i0, i1)``: (y stiffness and y damping of
+    the top-wall contacts, max overlap)."""
+    if i1 - i0 >= FLAT_MIN:
+        return _flat_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                            force, torque, kn, kt, mu, dt, L, inv_L, top0)
+    return _owner_loop_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
+                              force, torque, kn, kt, mu, dt, L, inv_L, top0)
+
+
 @hot
-def pair_damping(start, nbr, inv_m, zf, n, zeta_k):
-    """Damping coefficient of every listed pair, ``zeta = zeta_factor sqrt(k_n m_ij)`` (at each rebuild)."""
+def pair_damping(start, nbr, inv_m, zf, n, zeta_k, own):
+    """Owner and damping coefficient of every listed pair, ``zeta = zeta_factor sqrt(k_n m_ij)`` (at
+    each rebuild)."""
     for i in range(n):
         imi = inv_m[i]
         for k in range(start[i], start[i + 1]):
             zeta_k[k] = zf * math.sqrt(1.0 / (imi + inv_m[nbr[k]]))
+            own[k] = i
 
 
 @inline
@@ -179,7 +271,7 @@ def _total_force(force, i0, i1):
 
 
 @hot
-def compute_forces(FRICTION, CLIP, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque,
+def compute_forces(FRICTION, CLIP, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta, force, torque,
                    prm, n, N, top0):
     """Forces and torques of the current state (used at start-up and by observers)."""
     FRICTION = literally(FRICTION)
@@ -189,7 +281,7 @@ def compute_forces(FRICTION, CLIP, pos, vel, omega, rad, zeta_k, start, nbr, del
         force[i, 1] = 0.0
         torque[i] = 0.0
     L = prm[P_L]
-    return _pair_forces(FRICTION, CLIP, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, delta,
+    return _pair_forces(FRICTION, CLIP, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
                         force, torque, prm[P_KN], prm[P_KT], prm[P_MU], prm[P_DT], L,
                         1.0 / L, top0)
 
@@ -289,15 +381,16 @@ def _list_expired(a2max, tsb, skin, sc):
 def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, nsteps,
               pos, vel, acc, jerk, theta, omega, alpha, alpha_dot, vp, wp,
               force, torque, rad, inv_m, inv_I, wall_x0,
-              ref, ua, start, nbr, delta, zeta_k, tmp_start, tmp_nbr, tmp_delta, cell_of, order,
+              ref, ua, start, nbr, own, ck, delta, zeta_k, tmp_start, tmp_nbr, tmp_delta, cell_of, order,
               prm, sc, ic):
     """Advance ``nsteps`` time steps; return a status code (``OK``, ``LIST_FULL``, ...).
 
     Arrays: ``pos, vel, acc, jerk, force, vp, ref`` are ``(N, 2)``; ``theta,
     omega, alpha, alpha_dot, torque, wp, rad, inv_m, inv_I, ua`` are ``(N,)``;
     ``wall_x0`` ``(nt,)`` the x offsets of the top-wall grains; ``start``
-    ``(N+1,)`` int, ``nbr`` int32, ``delta`` and ``zeta_k`` float the half list,
-    its tangential history and the damping coefficient of each pair (``tmp_*`` the same sizes, scratch for rebuilds);
+    ``(N+1,)`` int, ``nbr`` and ``own`` int32, ``delta`` and ``zeta_k`` float the half list (partner
+    and owner of each pair), its tangential history and the damping coefficient of each pair, ``ck``
+    int32 scratch of the same size (``tmp_*`` the same sizes, scratch for rebuilds);
     ``cell_of``, ``order`` int32 ``(N,)`` scratch; ``ref`` the positions and ``ua`` the x velocity
     profile at the last list build. ``prm``, ``sc``, ``ic``
     are the parameter and state vectors indexed by the ``P_*``, ``S_*`` and
@@ -418,7 +511,7 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, nsteps,
             ic[I_SB] = ic[I_STEP] + 1
             ic[I_NPAIR] = k
             ic[I_NREB] += 1
-            pair_damping(start, nbr, inv_m, zf, n, zeta_k)
+            pair_damping(start, nbr, inv_m, zf, n, zeta_k, own)
 
         # ---- 4. forces (those of the flowing grains were zeroed by the drift)
         for i in range(n, N):
@@ -427,8 +520,8 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, nsteps,
         if FRICTION:
             for i in range(n, N):
                 torque[i] = 0.0
-        kwall, cwall, hmax = _pair_forces(FRICTION, CLIP, 0, n, pos, vp, wp, rad, zeta_k, start, nbr, delta,
-                                          force, torque, kn, kt, mu, dt, L, inv_L, top0)
+        kwall, cwall, hmax = _pair_forces(FRICTION, CLIP, 0, n, pos, vp, wp, rad, zeta_k, start, nbr, own, ck,
+                                          delta, force, torque, kn, kt, mu, dt, L, inv_L, top0)
         sc[S_HMAX] = max(sc[S_HMAX], hmax)
 
         # ---- 5. wall forces and pressure control

@@ -99,11 +99,13 @@ class System:
     # ------------------------------------------------------------------ lists
     def _derived_pair_data(self):
         """Per-pair damping coefficients: derived from the list at each build."""
-        K.pair_damping(self.start, self.nbr, self.inv_m, self.prm[K.P_ZF], self.n, self.zeta_k)
+        K.pair_damping(self.start, self.nbr, self.inv_m, self.prm[K.P_ZF], self.n, self.zeta_k, self.own)
 
     def _alloc_list(self, cap: int, keep: int = 0):
-        old = {k: getattr(self, k, None) for k in ("nbr", "delta", "zeta_k")}
+        old = {k: getattr(self, k, None) for k in ("nbr", "delta", "zeta_k", "own")}
         self.nbr = np.zeros(cap, dtype=np.int32)
+        self.own = np.zeros(cap, dtype=np.int32)  # derived (pair_damping), not state
+        self.ck = np.zeros(cap, dtype=np.int32)  # scratch of the force loop
         self.delta = np.zeros(cap)
         self.zeta_k = np.zeros(cap)
         self.tmp_nbr = np.zeros(cap, dtype=np.int32)
@@ -142,7 +144,7 @@ class System:
         self.vp[:] = self.vel
         self.wp[:] = self.omega
         flags = (f.friction, f.clip)
-        args = (self.pos, self.vp, self.wp, self.rad, self.zeta_k, self.start, self.nbr, self.delta,
+        args = (self.pos, self.vp, self.wp, self.rad, self.zeta_k, self.start, self.nbr, self.own, self.ck, self.delta,
                 self.force, self.torque, self.prm, self.n, self.N, self.n + self.nb)
         specialised(K.compute_forces, flags, flags + args)(*flags, *args)
         n = self.n
@@ -165,7 +167,7 @@ class System:
             args = (self.pos, self.vel, self.acc, self.jerk, self.theta, self.omega,
                     self.alpha, self.alpha_dot, self.vp, self.wp, self.force, self.torque,
                     self.rad, self.inv_m, self.inv_I, self.wall_x0,
-                    self.ref, self.ua, self.start, self.nbr, self.delta, self.zeta_k, self.tmp_start,
+                    self.ref, self.ua, self.start, self.nbr, self.own, self.ck, self.delta, self.zeta_k, self.tmp_start,
                     self.tmp_nbr, self.tmp_delta, self.cell_of, self.order,
                     self.prm, self.sc, self.ic)
             kernel = specialised(K.run_chunk, flags, flags + (0,) + args)
