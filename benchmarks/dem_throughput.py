@@ -25,6 +25,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "dem" / "plane_shear.toml"
 
@@ -82,6 +84,22 @@ def variant_ratio(s, steps: int = 1000, repeats: int = 3) -> tuple[float, float]
     return statistics.median(out[1]), statistics.median(out[0])
 
 
+def threaded_rates(s, threads: int, steps: int, repeats: int) -> list:
+    """Wall-clock particle-steps/s of the same state run with ``threads`` threads (numba parallel mode)."""
+    from granrheo.dem.system import System
+
+    d = s.state_arrays()
+    d["features"] = np.array(list(d["features"][:5]) + [threads])
+    t = System.from_state(d)
+    t.advance(50)  # compile or load
+    rates = []
+    for _ in range(repeats):
+        c = time.perf_counter()
+        t.advance(steps)
+        rates.append(steps * t.n / (time.perf_counter() - c))
+    return rates
+
+
 def start_time(cold: bool) -> float:
     """Seconds for a fresh process to import, compile or load the kernels and run 10 steps."""
     env = dict(os.environ)
@@ -101,6 +119,7 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--sizes", default="1000,5000")
     ap.add_argument("--strain", type=float, default=3.0, help="shear strain before timing")
+    ap.add_argument("--threads", default="1,2", help="thread counts to time (the frictional case)")
     ap.add_argument("--cold", action="store_true", help="also measure a cold start (empty numba cache)")
     args = ap.parse_args()
     compile_s = start_time(cold=True) if args.cold else float("nan")
@@ -116,6 +135,13 @@ def main():
                   f"peak_mb={peak:.0f} compile_s={compile_s:.1f} warm_start_s={warm_s:.2f} "
                   f"listed_pairs_per_grain={s.npairs / s.n:.2f} Z={contacts_per_grain(s):.2f}", flush=True)
             if mu > 0:
+                for T in map(int, args.threads.split(",")):
+                    if T > 1:
+                        tr = threaded_rates(s, T, args.steps, args.repeats)
+                        tm = statistics.median(tr)
+                        print(f"dem n={n} threads={T} scene={scene} particle_steps_per_s={tm:.4g} "
+                              f"[{min(tr):.3g}-{max(tr):.3g}] ns_per_particle_step={1e9 / tm:.1f} "
+                              f"speedup_over_1_thread={tm / med:.2f}", flush=True)
                 a, b = variant_ratio(s)
                 print(f"dem n={n} same_state frictional_ns={a:.1f} frictionless_ns={b:.1f} speedup={a / b:.2f}",
                       flush=True)

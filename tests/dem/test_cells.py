@@ -123,8 +123,9 @@ def test_the_two_force_loops_agree(repo_root):
     def forces(flat, pos, vp, wp, rad, zeta_k, start, nbr, own, ck, delta, force, torque, kn, kt, mu, dt, L,
                n, top0):
         if flat:
-            return K._flat_forces(True, False, 0, n, pos, vp, wp, rad, zeta_k, start, nbr, own, ck, delta,
-                                  force, torque, kn, kt, mu, dt, L, 1.0 / L, top0)
+            ky, cy, h, _ = K._flat_forces(True, False, False, 0, n, pos, vp, wp, rad, zeta_k, start, nbr, own, ck,
+                                          delta, force, torque, kn, kt, mu, dt, L, 1.0 / L, top0, 0, ck, force)
+            return ky, cy, h
         return K._owner_loop_forces(True, False, 0, n, pos, vp, wp, rad, zeta_k, start, nbr, delta, force,
                                     torque, kn, kt, mu, dt, L, 1.0 / L, top0)
 

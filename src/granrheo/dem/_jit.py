@@ -17,6 +17,11 @@ hot = njit(cache=True, fastmath=FASTMATH, error_model="numpy", boundscheck=False
 #: without it inherits the fastmath flags of the first caller it is compiled for (numba's flag
 #: inheritance), and then rounds differently when called from elsewhere.
 exact = njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, nogil=True)
+#: the threaded variants (``run.threads > 1``): numba's parallel mode, same options as ``hot`` / ``exact``
+hot_parallel = njit(cache=True, parallel=True, fastmath=FASTMATH, error_model="numpy", boundscheck=False,
+                    nogil=True)
+exact_parallel = njit(cache=True, parallel=True, fastmath=False, error_model="numpy", boundscheck=False,
+                      nogil=True)
 #: small scalar helpers, inlined at the numba IR level into the loops that call them
 inline = njit(inline="always", fastmath=FASTMATH, error_model="numpy", cache=True)
 #: cold helpers (setup, observers): cached, default float semantics

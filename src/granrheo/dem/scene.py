@@ -98,6 +98,9 @@ class Run:
                              choices=("loose", "dense"))
     seed: int = param(1, "random seed (packing)", lo=0)
     skin: float = param(0.15, "Verlet skin of the neighbour list, in d", lo=0.01, hi=2.0)
+    threads: int = param(1, "threads of one run (numba parallel mode: the force loop and the Verlet sweeps; "
+                         "results differ from 1 thread at rounding level and are reproducible for the same "
+                         "number); a sweep runs one point per worker instead", lo=1, hi=256)
     samples_per_strain: float = param(40.0, "measurement samples per unit strain", lo=1.0, hi=1e5)
     checkpoint_every_s: float = param(60.0, "wall-clock seconds between checkpoints", lo=1.0)
     max_overlap: float = param(0.1, "stop the run if an overlap exceeds this fraction of d", lo=1e-4, hi=1.0)

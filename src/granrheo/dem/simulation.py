@@ -69,7 +69,7 @@ def features_of(scene: Scene) -> Features:
     return Features(integrator=K.GEAR if scene.run.integrator == "gear" else K.VERLET,
                     friction=scene.material.mu > 0.0,
                     gravity=scene.geometry.gravity > 0.0,
-                    wall=wall, clip=scene.material.clip_attractive)
+                    wall=wall, clip=scene.material.clip_attractive, threads=scene.run.threads)
 
 
 def parameters(scene: Scene) -> np.ndarray:

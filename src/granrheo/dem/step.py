@@ -40,9 +40,12 @@ from __future__ import annotations
 
 import math
 
-from numba import literally
+from numba import literally, prange
+from numba.extending import overload
 
-from ._jit import exact, hot, inline
+from numba import njit
+
+from ._jit import FASTMATH, exact, exact_parallel, hot, hot_parallel, inline
 from .cells import affine_profile, build_half_list, carry_history
 from .contact import contact_mask, min_image, normal_force, tangential_update
 
@@ -166,10 +169,14 @@ def _owner_loop_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, sta
 
 
 @inline
-def _flat_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                 force, torque, kn, kt, mu, dt, L, inv_L, top0):
+def _flat_forces(FRICTION, CLIP, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                 force, torque, kn, kt, mu, dt, L, inv_L, top0, lim, sj, sf):
     """Half-list force loop over the pairs owned by grains ``[i0, i1)``. Returns (y stiffness and y
-    damping of the top-wall contacts, max overlap).
+    damping of the top-wall contacts, max overlap, number of spilled forces).
+
+    With ``SPILL``, forces and torques on partners ``j >= lim`` are not added but spilled into ``sj`` (partner) and
+    ``sf`` (fx, fy, torque), to be added afterwards in a fixed order: in the threaded step each thread
+    owns the grains below the next thread's first owner. Without (one thread) that code is not there.
 
     Two flat, branch-free passes over the list (``own[k]`` is the owner of pair ``k``): the first
     finds the listed pairs that touch (about half of them) and compacts their indices into ``ck``,
@@ -178,8 +185,9 @@ def _flat_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nb
     the end of each owner's short pair loop about once per grain each.
     """
     # ---- which listed pairs touch
+    k0 = start[i0]
     m = 0
-    for k in range(start[i0], start[i1]):
+    for k in range(k0, start[i1]):
         i = own[k]
         j = nbr[k]
         dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
@@ -194,6 +202,7 @@ def _flat_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nb
     kyw = 0.0
     cyw = 0.0
     hmax = 0.0
+    ns = 0
     for q in range(m):
         k = ck[q]
         i = own[k]
@@ -225,15 +234,25 @@ def _flat_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nb
             fx -= tf * ny
             fy += tf * nx
             torque[i] -= ri * tf
-            torque[j] -= rj * tf
+            if not SPILL or j < lim:
+                torque[j] -= rj * tf
         force[i, 0] -= fx
         force[i, 1] -= fy
-        force[j, 0] += fx
-        force[j, 1] += fy
+        if not SPILL or j < lim:
+            force[j, 0] += fx
+            force[j, 1] += fy
+        else:
+            sj[ns] = j
+            sf[ns, 0] = fx
+            sf[ns, 1] = fy
+            sf[ns, 2] = 0.0
+            if FRICTION:
+                sf[ns, 2] = -rj * tf
+            ns += 1
         wy = c * ny * ny * (j >= top0)
         kyw += wy
         cyw += zeta * wy
-    return kn * kyw, cyw, hmax
+    return kn * kyw, cyw, hmax, ns
 
 
 @inline
@@ -242,10 +261,65 @@ def _pair_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nb
     """Half-list force loop over the pairs owned by grains ``[i0, i1)``: (y stiffness and y damping of
     the top-wall contacts, max overlap)."""
     if i1 - i0 >= FLAT_MIN:
-        return _flat_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                            force, torque, kn, kt, mu, dt, L, inv_L, top0)
+        ky, cy, h, _ = _flat_forces(FRICTION, CLIP, False, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own,
+                                    ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, top0, 0, ck, force)
+        return ky, cy, h
     return _owner_loop_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
                               force, torque, kn, kt, mu, dt, L, inv_L, top0)
+
+
+@hot_parallel
+def forces_threaded(FRICTION, CLIP, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                    force, torque, kn, kt, mu, dt, L, inv_L, top0, bounds, sj, sf, red):
+    """The flat force loop on ``T`` threads (``run.threads``), one contiguous range of owners each, with
+    about equal numbers of listed pairs.
+
+    Thread ``t`` adds forces directly to the grains below the next thread's first owner (its owners
+    and most partners: no other thread writes there) and spills those on later grains (the partners
+    across the boundary and the wall grains) into ``sj[t], sf[t]``, added afterwards in thread order:
+    no races, and the same result for the same ``T`` (at rounding level different from ``T = 1``).
+    ``bounds`` int64 ``(T+1,)``, ``sj`` int32 ``(T, cap)``, ``sf`` ``(T, cap, 3)``, ``red`` ``(4 T,)``
+    scratch. Returns what ``_pair_forces`` returns.
+    """
+    FRICTION = literally(FRICTION)
+    CLIP = literally(CLIP)
+    npair = start[n]
+    bounds[0] = 0
+    bounds[T] = n
+    for t in range(1, T):
+        target = t * npair // T
+        lo = 0
+        hi = n
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if start[mid] < target:
+                lo = mid + 1
+            else:
+                hi = mid
+        bounds[t] = max(lo, bounds[t - 1])
+    for t in prange(T):
+        lim = bounds[t + 1] if t < T - 1 else N + 1
+        ky, cy, h, ns = _flat_forces(FRICTION, CLIP, True, bounds[t], bounds[t + 1], pos, vel, omega, rad, zeta_k,
+                                     start, nbr, own, ck[start[bounds[t]]:], delta, force, torque, kn, kt, mu, dt, L, inv_L, top0,
+                                     lim, sj[t], sf[t])
+        red[4 * t] = ky
+        red[4 * t + 1] = cy
+        red[4 * t + 2] = h
+        red[4 * t + 3] = ns
+    kyw = 0.0
+    cyw = 0.0
+    hmax = 0.0
+    for t in range(T):
+        kyw += red[4 * t]
+        cyw += red[4 * t + 1]
+        hmax = max(hmax, red[4 * t + 2])
+        for q in range(int(red[4 * t + 3])):
+            j = sj[t, q]
+            force[j, 0] += sf[t, q, 0]
+            force[j, 1] += sf[t, q, 1]
+            if FRICTION:
+                torque[j] += sf[t, q, 2]
+    return kyw, cyw, hmax
 
 
 @hot
@@ -284,6 +358,64 @@ def compute_forces(FRICTION, CLIP, pos, vel, omega, rad, zeta_k, start, nbr, own
     return _pair_forces(FRICTION, CLIP, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
                         force, torque, prm[P_KN], prm[P_KT], prm[P_MU], prm[P_DT], L,
                         1.0 / L, top0)
+
+
+@njit(inline="always", fastmath=False, error_model="numpy", boundscheck=False, cache=True)
+def _verlet_grain(FRICTION, GRAVITY, KICK, DRIFT, i, pos, vel, acc, theta, omega, alpha, vp, wp, force, torque,
+                  inv_m, inv_I, ref, ua, tsb, gx, gy, dt, hdt, L, inv_L):
+    """``verlet_pass`` for grain ``i``: returns its squared displacement (0 without ``DRIFT``)."""
+    a2 = 0.0
+    vx = vel[i, 0]
+    vy = vel[i, 1]
+    if KICK:
+        ax = force[i, 0] * inv_m[i]
+        ay = force[i, 1] * inv_m[i]
+        if GRAVITY:
+            ax += gx
+            ay += gy
+        if not DRIFT:  # only read again at the start of the next chunk
+            acc[i, 0] = ax
+            acc[i, 1] = ay
+        vx += hdt * ax
+        vy += hdt * ay
+    else:
+        ax = acc[i, 0]
+        ay = acc[i, 1]
+    if DRIFT:
+        force[i, 0] = 0.0
+        force[i, 1] = 0.0
+        vx += hdt * ax
+        vy += hdt * ay
+        x = pos[i, 0] + vx * dt
+        x -= L * math.floor(x * inv_L)
+        y = pos[i, 1] + vy * dt
+        pos[i, 0] = x
+        pos[i, 1] = y
+        ddx = x - ref[i, 0]
+        ddx -= L * round(ddx * inv_L)
+        ddx -= tsb * ua[i]
+        ddy = y - ref[i, 1]
+        a2 = ddx * ddx + ddy * ddy
+        vp[i, 0] = vx + hdt * ax
+        vp[i, 1] = vy + hdt * ay
+    vel[i, 0] = vx
+    vel[i, 1] = vy
+    if FRICTION:
+        w = omega[i]
+        if KICK:
+            al = torque[i] * inv_I[i]
+            if not DRIFT:
+                alpha[i] = al
+            w += hdt * al
+        else:
+            al = alpha[i]
+        if DRIFT:
+            torque[i] = 0.0
+            w += hdt * al
+            theta[i] += w * dt
+            wp[i] = w + hdt * al
+        omega[i] = w
+    return a2
 
 
 @exact
@@ -361,6 +493,30 @@ def verlet_pass(FRICTION, GRAVITY, KICK, DRIFT, n, pos, vel, acc, theta, omega, 
     return a2max
 
 
+@exact_parallel
+def verlet_pass_threaded(FRICTION, GRAVITY, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                         force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, red):
+    """``verlet_pass`` in ``T`` contiguous chunks of grains, one per thread (the same arithmetic per
+    grain: the result does not depend on ``T``). ``red`` is float scratch of length ``>= T``."""
+    FRICTION = literally(FRICTION)
+    GRAVITY = literally(GRAVITY)
+    KICK = literally(KICK)
+    DRIFT = literally(DRIFT)
+    hdt = 0.5 * dt
+    inv_L = 1.0 / L
+    for t in prange(T):
+        a2max = 0.0
+        for i in range(t * n // T, (t + 1) * n // T):
+            a2max = max(a2max, _verlet_grain(FRICTION, GRAVITY, KICK, DRIFT, i, pos, vel, acc, theta, omega,
+                                             alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy,
+                                             dt, hdt, L, inv_L))
+        red[t] = a2max
+    a2max = 0.0
+    for t in range(T):
+        a2max = max(a2max, red[t])
+    return a2max
+
+
 @inline
 def _list_expired(a2max, tsb, skin, sc):
     """Whether the half list may miss a contact: the Verlet skin criterion in the flow's frame.
@@ -377,12 +533,56 @@ def _list_expired(a2max, tsb, skin, sc):
     return 2.0 * amax + tsb * sc[S_GROW] >= skin
 
 
+def _forces(THREADED, FRICTION, CLIP, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+            force, torque, kn, kt, mu, dt, L, inv_L, top0, bounds, sj, sf, red):
+    """The force loop of the time step: ``forces_threaded`` or ``_pair_forces`` (chosen when compiling)."""
+
+
+@overload(_forces, prefer_literal=True, jit_options=dict(fastmath=FASTMATH, error_model="numpy", boundscheck=False))
+def _forces_impl(THREADED, FRICTION, CLIP, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                 force, torque, kn, kt, mu, dt, L, inv_L, top0, bounds, sj, sf, red):
+    # an overload, so that a one-thread step never types (and compiles) the parallel kernels: a plain
+    # ``if THREADED:`` is removed by LLVM but only after its callees were compiled
+    if getattr(THREADED, "literal_value", False):
+        def impl(THREADED, FRICTION, CLIP, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                 force, torque, kn, kt, mu, dt, L, inv_L, top0, bounds, sj, sf, red):
+            return forces_threaded(FRICTION, CLIP, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck,
+                                   delta, force, torque, kn, kt, mu, dt, L, inv_L, top0, bounds, sj, sf, red)
+    else:
+        def impl(THREADED, FRICTION, CLIP, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                 force, torque, kn, kt, mu, dt, L, inv_L, top0, bounds, sj, sf, red):
+            return _pair_forces(FRICTION, CLIP, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                                force, torque, kn, kt, mu, dt, L, inv_L, top0)
+    return impl
+
+
+def _verlet(THREADED, FRICTION, GRAVITY, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp, force,
+            torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, red):
+    """A Verlet sweep of the time step: ``verlet_pass_threaded`` or ``verlet_pass``."""
+
+
+@overload(_verlet, prefer_literal=True, jit_options=dict(fastmath=False, error_model="numpy", boundscheck=False))
+def _verlet_impl(THREADED, FRICTION, GRAVITY, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                 force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, red):
+    if getattr(THREADED, "literal_value", False):
+        def impl(THREADED, FRICTION, GRAVITY, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                 force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, red):
+            return verlet_pass_threaded(FRICTION, GRAVITY, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha,
+                                        vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, red)
+    else:
+        def impl(THREADED, FRICTION, GRAVITY, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                 force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, red):
+            return verlet_pass(FRICTION, GRAVITY, KICK, DRIFT, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                               force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L)
+    return impl
+
+
 @hot
-def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, nsteps,
+def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
               pos, vel, acc, jerk, theta, omega, alpha, alpha_dot, vp, wp,
               force, torque, rad, inv_m, inv_I, wall_x0,
               ref, ua, start, nbr, own, ck, delta, zeta_k, tmp_start, tmp_nbr, tmp_delta, cell_of, order,
-              prm, sc, ic):
+              pbounds, psj, psf, pred, prm, sc, ic):
     """Advance ``nsteps`` time steps; return a status code (``OK``, ``LIST_FULL``, ...).
 
     Arrays: ``pos, vel, acc, jerk, force, vp, ref`` are ``(N, 2)``; ``theta,
@@ -409,6 +609,8 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, nsteps,
     GRAVITY = literally(GRAVITY)
     WALL = literally(WALL)
     CLIP = literally(CLIP)
+    literally(THREADED)  # (not reassigned: the overloads _forces, _verlet need its literal type)
+    T = pbounds.shape[0] - 1  # threads (THREADED)
 
     n = ic[I_N]
     nb = ic[I_NB]
@@ -433,8 +635,8 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, nsteps,
     a2max = 0.0
     if INTEGRATOR == VERLET and nsteps > 0:  # the first drift of the chunk, from synchronised velocities
         tsb = (ic[I_STEP] + 1 - ic[I_SB]) * dt
-        a2max = verlet_pass(FRICTION, GRAVITY, False, True, n, pos, vel, acc, theta, omega, alpha, vp, wp,
-                            force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L)
+        a2max = _verlet(THREADED, FRICTION, GRAVITY, False, True, T, n, pos, vel, acc, theta, omega, alpha, vp,
+                        wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, pred)
     for _step in range(nsteps):
         tsb = (ic[I_STEP] + 1 - ic[I_SB]) * dt
         # ---- 1. advance flowing grains to the new positions (tracking the largest non-affine
@@ -520,8 +722,9 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, nsteps,
         if FRICTION:
             for i in range(n, N):
                 torque[i] = 0.0
-        kwall, cwall, hmax = _pair_forces(FRICTION, CLIP, 0, n, pos, vp, wp, rad, zeta_k, start, nbr, own, ck,
-                                          delta, force, torque, kn, kt, mu, dt, L, inv_L, top0)
+        kwall, cwall, hmax = _forces(THREADED, FRICTION, CLIP, T, n, N, pos, vp, wp, rad, zeta_k, start, nbr, own,
+                                     ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, top0, pbounds, psj, psf,
+                                     pred)
         sc[S_HMAX] = max(sc[S_HMAX], hmax)
 
         # ---- 5. wall forces and pressure control
@@ -549,12 +752,12 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, nsteps,
         if INTEGRATOR == VERLET:
             # the closing half kick, and (unless the chunk ends here) the next step's drift
             if _step == nsteps - 1 or status != OK:
-                verlet_pass(FRICTION, GRAVITY, True, False, n, pos, vel, acc, theta, omega, alpha, vp, wp,
-                            force, torque, inv_m, inv_I, ref, ua, 0.0, gx, gy, dt, L)
+                _verlet(THREADED, FRICTION, GRAVITY, True, False, T, n, pos, vel, acc, theta, omega, alpha, vp,
+                        wp, force, torque, inv_m, inv_I, ref, ua, 0.0, gx, gy, dt, L, pred)
             else:
                 tsb = (ic[I_STEP] + 2 - ic[I_SB]) * dt  # the next step's positions (after a rebuild too)
-                a2max = verlet_pass(FRICTION, GRAVITY, True, True, n, pos, vel, acc, theta, omega, alpha,
-                                    vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L)
+                a2max = _verlet(THREADED, FRICTION, GRAVITY, True, True, T, n, pos, vel, acc, theta, omega, alpha,
+                                vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, pred)
         else:  # Gear corrector
             for i in range(n):
                 for a in range(2):

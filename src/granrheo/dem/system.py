@@ -37,6 +37,7 @@ class Features:
     gravity: bool = False
     wall: int = K.WALL_PRESSURE
     clip: bool = False
+    threads: int = 1  # > 1: the threaded force loop and Verlet sweeps (numba parallel)
 
 
 def _carve(N: int, fields: dict) -> dict:
@@ -106,6 +107,12 @@ class System:
         self.nbr = np.zeros(cap, dtype=np.int32)
         self.own = np.zeros(cap, dtype=np.int32)  # derived (pair_damping), not state
         self.ck = np.zeros(cap, dtype=np.int32)  # scratch of the force loop
+        T = max(int(getattr(self, "features", Features()).threads), 1)
+        cs = cap if T > 1 else 1  # the spill buffers of the threaded force loop
+        self.psj = np.zeros((T, cs), dtype=np.int32)
+        self.psf = np.zeros((T, cs, 3))
+        self.pbounds = np.zeros(T + 1, dtype=np.int64)
+        self.pred = np.zeros(4 * T)
         self.delta = np.zeros(cap)
         self.zeta_k = np.zeros(cap)
         self.tmp_nbr = np.zeros(cap, dtype=np.int32)
@@ -163,13 +170,13 @@ class System:
         status = K.OK
         while self.ic[K.I_STEP] < target:
             left = target - int(self.ic[K.I_STEP])
-            flags = (f.integrator, f.friction, f.gravity, f.wall, f.clip)
+            flags = (f.integrator, f.friction, f.gravity, f.wall, f.clip, int(f.threads) > 1)
             args = (self.pos, self.vel, self.acc, self.jerk, self.theta, self.omega,
                     self.alpha, self.alpha_dot, self.vp, self.wp, self.force, self.torque,
                     self.rad, self.inv_m, self.inv_I, self.wall_x0,
                     self.ref, self.ua, self.start, self.nbr, self.own, self.ck, self.delta, self.zeta_k, self.tmp_start,
                     self.tmp_nbr, self.tmp_delta, self.cell_of, self.order,
-                    self.prm, self.sc, self.ic)
+                    self.pbounds, self.psj, self.psf, self.pred, self.prm, self.sc, self.ic)
             kernel = specialised(K.run_chunk, flags, flags + (0,) + args)
             status = kernel(*flags, left, *args)
             if status == K.LIST_FULL:
@@ -220,7 +227,8 @@ class System:
         d.update(start=self.start.copy(), nbr=self.nbr[:k].copy(), delta=self.delta[:k].copy(),
                  prm=self.prm.copy(), sc=self.sc.copy(), ic=self.ic.copy(), wall_x0=self.wall_x0.copy(),
                  features=np.array([self.features.integrator, self.features.friction,
-                                    self.features.gravity, self.features.wall, self.features.clip]))
+                                    self.features.gravity, self.features.wall, self.features.clip,
+                                    self.features.threads]))
         return d
 
     @classmethod
@@ -230,7 +238,8 @@ class System:
         ic = np.asarray(d["ic"], dtype=np.int64)
         n, nb, nt = int(ic[K.I_N]), int(ic[K.I_NB]), int(ic[K.I_NT])
         self.n, self.nb, self.nt, self.N = n, nb, nt, n + nb + nt
-        self.features = Features(fe[0], bool(fe[1]), bool(fe[2]), fe[3], bool(fe[4]))
+        self.features = Features(fe[0], bool(fe[1]), bool(fe[2]), fe[3], bool(fe[4]),
+                                 fe[5] if len(fe) > 5 else 1)
         self.__dict__.update(_carve(self.N, _PARTICLE_FIELDS))
         for k in STATE_FIELDS:
             if k in d:

@@ -1,0 +1,68 @@
+"""The threaded step (``run.threads > 1``): the same physics as one thread, reproducible, and no race.
+
+Each thread owns a contiguous range of owners and adds forces directly only to grains no other thread
+writes, spilling the rest (partners across the boundary, wall grains) into buffers added in thread
+order (``granrheo.dem.step.forces_threaded``). So the forces equal the one-thread forces up to the order
+of additions (rounding), a threaded run is bit-reproducible for a given number of threads, and does not
+depend on where its chunks end.
+"""
+
+import numpy as np
+import pytest
+
+from granrheo.dem.scene import load_scene
+from granrheo.dem.simulation import Simulation
+from granrheo.dem.system import System
+
+
+@pytest.fixture(scope="module")
+def sheared_state(repo_root):
+    scene = load_scene(repo_root / "dem/plane_shear.toml",
+                       ["geometry.L=20", "geometry.n=400", "drive.I=0.1", "measure.exclude=1"])
+    sim = Simulation(scene)
+    while sim.phase == "prepare":
+        sim._prepare_step()
+    sim.sys.advance(2000)
+    return sim.sys.state_arrays()
+
+
+def _system(state, threads):
+    d = dict(state)
+    d["features"] = np.array(list(d["features"][:5]) + [threads])
+    return System.from_state(d)
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+def test_threaded_forces_equal_one_thread(sheared_state, threads):
+    one, many = _system(sheared_state, 1), _system(sheared_state, threads)
+    assert many.features.threads == threads
+    one.advance(1)
+    many.advance(1)
+    scale = np.abs(one.force).max()
+    assert scale > 0
+    np.testing.assert_array_equal(one.pos, many.pos)  # the drift does not depend on the forces' order
+    np.testing.assert_allclose(many.force, one.force, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(many.torque, one.torque, rtol=0, atol=1e-12 * np.abs(one.torque).max())
+    np.testing.assert_allclose(many.sc, one.sc, rtol=1e-12, atol=1e-12)  # wall sums, pressure control
+
+
+def test_threaded_run_is_reproducible_and_chunking_independent(sheared_state):
+    runs = []
+    for chunks in ([400], [1, 7, 192, 200], [400]):
+        s = _system(sheared_state, 2)
+        for c in chunks:
+            s.advance(c)
+        runs.append((s.pos.copy(), s.vel.copy(), s.omega.copy(), s.force.copy(), s.delta[:s.npairs].copy()))
+    for other in runs[1:]:
+        for a, b in zip(runs[0], other):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_threads_is_a_scene_key(repo_root):
+    from granrheo.config import ConfigError
+    from granrheo.dem.simulation import features_of
+
+    sc = load_scene(repo_root / "dem/plane_shear.toml", ["run.threads=2"])
+    assert features_of(sc).threads == 2
+    with pytest.raises(ConfigError, match="run.threads"):
+        load_scene(repo_root / "dem/plane_shear.toml", ["run.threads=0"])
