@@ -81,3 +81,14 @@ def total_energy(s):
 
     return s.kinetic_energy() + elastic_energy(s.pos, s.rad, s.start, s.nbr, s.delta, s.n,
                                                s.prm[K.P_L], s.prm[K.P_KN], s.prm[K.P_KT])
+
+
+def prepared(repo_root, scene_file, sets):
+    """The system of a scene file with ``--set`` overrides, after its preparation (dense, flowing)."""
+    from granrheo.dem.scene import load_scene
+    from granrheo.dem.simulation import Simulation
+
+    sim = Simulation(load_scene(repo_root / scene_file, sets))
+    while sim.phase == "prepare":
+        sim._prepare_step()
+    return sim.sys

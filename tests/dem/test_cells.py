@@ -15,19 +15,14 @@ import pytest
 from granrheo.dem import step as K
 from granrheo.dem.cells import brute_force_contacts, list_pairs
 from granrheo.dem.observers import contact_pairs
-from granrheo.dem.scene import load_scene
-from granrheo.dem.simulation import Simulation
+
+from .helpers import prepared
 
 
 @pytest.mark.parametrize("skin", [0.15, 0.02])
 def test_list_equals_brute_force_over_a_sheared_run(repo_root, skin):
-    scene = load_scene(repo_root / "dem/plane_shear.toml",
-                       ["geometry.L=12", "geometry.n=120", "drive.I=0.3", "measure.exclude=1",
-                        f"run.skin={skin}"])
-    sim = Simulation(scene)
-    while sim.phase == "prepare":
-        sim._prepare_step()
-    s = sim.sys
+    s = prepared(repo_root, "dem/plane_shear.toml",
+                 ["geometry.L=12", "geometry.n=120", "drive.I=0.3", "measure.exclude=1", f"run.skin={skin}"])
     L = s.prm[K.P_L]
     checked = 0
     step0, reb0 = int(s.ic[K.I_STEP]), int(s.ic[K.I_NREB])
@@ -49,12 +44,7 @@ def test_list_equals_brute_force_over_a_sheared_run(repo_root, skin):
 
 def test_list_equals_brute_force_on_an_incline(repo_root):
     """Free surface, gravity, a Bagnold-like profile, no top wall: the frame's profile is not linear."""
-    scene = load_scene(repo_root / "dem/inclined_plane.toml", ["geometry.n=120", "geometry.L=12",
-                                                               "run.skin=0.02"])
-    sim = Simulation(scene)
-    while sim.phase == "prepare":
-        sim._prepare_step()
-    s = sim.sys
+    s = prepared(repo_root, "dem/inclined_plane.toml", ["geometry.n=120", "geometry.L=12", "run.skin=0.02"])
     L = s.prm[K.P_L]
     s.advance(3000)
     checked = 0
@@ -72,12 +62,9 @@ def test_a_checkpoint_without_the_profile_resumes_exactly_listed(repo_root):
     """Checkpoints of 0.1.0 have no ``ua`` and shorter state vectors: they resume with the plain rule."""
     from granrheo.dem.system import System
 
-    scene = load_scene(repo_root / "dem/plane_shear.toml",
-                       ["geometry.L=12", "geometry.n=120", "drive.I=0.3", "measure.exclude=1"])
-    sim = Simulation(scene)
-    while sim.phase == "prepare":
-        sim._prepare_step()
-    d = sim.sys.state_arrays()
+    s = prepared(repo_root, "dem/plane_shear.toml",
+                 ["geometry.L=12", "geometry.n=120", "drive.I=0.3", "measure.exclude=1"])
+    d = s.state_arrays()
     d.pop("ua")
     d["sc"] = d["sc"][:12]
     d["ic"] = d["ic"][:6]
@@ -110,12 +97,8 @@ def test_the_two_force_loops_agree(repo_root):
     forces, torques, tangential histories and wall sums on a dense sheared packing, to rounding."""
     from numba import njit
 
-    scene = load_scene(repo_root / "dem/plane_shear.toml",
-                       ["geometry.L=12", "geometry.n=120", "drive.I=0.1", "measure.exclude=1"])
-    sim = Simulation(scene)
-    while sim.phase == "prepare":
-        sim._prepare_step()
-    s = sim.sys
+    s = prepared(repo_root, "dem/plane_shear.toml",
+                 ["geometry.L=12", "geometry.n=120", "drive.I=0.1", "measure.exclude=1"])
     s.advance(500)
     p = s.prm
 

@@ -11,19 +11,17 @@ import numpy as np
 import pytest
 
 from granrheo.dem.scene import load_scene
-from granrheo.dem.simulation import Simulation
 from granrheo.dem.system import System
+
+from .helpers import prepared
 
 
 @pytest.fixture(scope="module")
 def sheared_state(repo_root):
-    scene = load_scene(repo_root / "dem/plane_shear.toml",
-                       ["geometry.L=20", "geometry.n=400", "drive.I=0.1", "measure.exclude=1"])
-    sim = Simulation(scene)
-    while sim.phase == "prepare":
-        sim._prepare_step()
-    sim.sys.advance(2000)
-    return sim.sys.state_arrays()
+    s = prepared(repo_root, "dem/plane_shear.toml",
+                 ["geometry.L=20", "geometry.n=400", "drive.I=0.1", "measure.exclude=1"])
+    s.advance(2000)
+    return s.state_arrays()
 
 
 def _system(state, threads):

@@ -17,7 +17,10 @@ each variant is cached on disk after its first compilation.
 * ``WALL``: ``WALL_NONE`` (no top wall), ``WALL_DRIVEN`` (top wall at fixed
   height, moving at ``V``), ``WALL_PRESSURE`` (top wall moving at ``V`` and
   free along ``y`` under the viscous pressure control of MODEL.md);
-* ``CLIP``: clip attractive normal forces at zero.
+* ``CLIP``: clip attractive normal forces at zero;
+* ``THREADED``: ``run.threads > 1``, the force loop and the Verlet sweeps on threads (numba's parallel
+  mode, ``forces_threaded``, ``verlet_pass_threaded``); chosen by overloads, so that a one-thread
+  step does not even compile them.
 
 Particle layout: flowing grains ``[0, n)``, then bottom-wall grains
 ``[n, n + nb)``, then top-wall grains ``[n + nb, N)``. Wall grains have
@@ -85,6 +88,36 @@ G0, G1, G3 = 1.0 / 6.0, 5.0 / 6.0, 1.0 / 3.0
 
 
 @inline
+def _contact(FRICTION, CLIP, k, j, dx, dy, d2, rs, vxi, vyi, wri, vel, omega, rad, zeta_k, delta, kn, kt, mu, dt):
+    """The contact law of the listed pair ``k`` (partner ``j``, separation ``(dx, dy)``, ``d2 = |.|^2``,
+    ``rs = R_i + R_j``), with the owner's velocity ``(vxi, vyi)`` and ``wri = R_i omega_i``; updates the
+    tangential history. Returns the force on ``j`` ``(fx, fy)``, the tangential force ``tf``, the
+    overlap ``h``, the contact mask ``c``, ``n_y`` and the damping coefficient ``zeta``."""
+    dist = math.sqrt(d2)
+    inv_d = 1.0 / dist
+    nx = dx * inv_d
+    ny = dy * inv_d
+    h = rs - dist
+    c = contact_mask(h)  # 0 when the pair does not touch (or rounding gives dist = rs)
+    dvx = vxi - vel[j, 0]
+    dvy = vyi - vel[j, 1]
+    hdot = nx * dvx + ny * dvy
+    zeta = zeta_k[k]
+    nf, ne = normal_force(h, hdot, kn, zeta, c, CLIP)
+    fx = nf * nx
+    fy = nf * ny
+    tf = 0.0
+    if FRICTION:
+        # tangent t = (-ny, nx); V_T = t.(v_i - v_j) + R_i w_i + R_j w_j
+        vt = -ny * dvx + nx * dvy + wri + rad[j] * omega[j]
+        d, tf = tangential_update(delta[k], vt, dt, kt, mu, ne, c)
+        delta[k] = d
+        fx -= tf * ny
+        fy += tf * nx
+    return fx, fy, tf, h, c, ny, zeta
+
+
+@inline
 def _owner_forces(FRICTION, CLIP, i, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque,
                   kn, kt, mu, dt, L, inv_L, top0):
     """The pairs owned by grain ``i`` (half list): adds their forces and torques to the partners ``j > i``
@@ -114,30 +147,12 @@ def _owner_forces(FRICTION, CLIP, i, pos, vel, omega, rad, zeta_k, start, nbr, d
             if FRICTION:
                 delta[k] = 0.0
             continue
-        dist = math.sqrt(d2)
-        inv_d = 1.0 / dist
-        nx = dx * inv_d
-        ny = dy * inv_d
-        h = rs - dist
-        c = contact_mask(h)  # 0 in the rare case where rounding gives dist = rs
+        fx, fy, tf, h, c, ny, zeta = _contact(FRICTION, CLIP, k, j, dx, dy, d2, rs, vxi, vyi, wri, vel, omega,
+                                              rad, zeta_k, delta, kn, kt, mu, dt)
         hmax = max(hmax, h)
-        dvx = vxi - vel[j, 0]
-        dvy = vyi - vel[j, 1]
-        hdot = nx * dvx + ny * dvy
-        zeta = zeta_k[k]
-        nf, ne = normal_force(h, hdot, kn, zeta, c, CLIP)
-        fx = nf * nx
-        fy = nf * ny
         if FRICTION:
-            rj = rad[j]
-            # tangent t = (-ny, nx); V_T = t.(v_i - v_j) + R_i w_i + R_j w_j
-            vt = -ny * dvx + nx * dvy + wri + rj * omega[j]
-            d, tf = tangential_update(delta[k], vt, dt, kt, mu, ne, c)
-            delta[k] = d
-            fx -= tf * ny
-            fy += tf * nx
             ti -= ri * tf
-            torque[j] -= rj * tf
+            torque[j] -= rad[j] * tf
         fxi -= fx
         fyi -= fy
         force[j, 0] += fx
@@ -211,28 +226,14 @@ def _flat_forces(FRICTION, CLIP, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, st
         dy = pos[j, 1] - pos[i, 1]
         ri = rad[i]
         rs = ri + rad[j]
-        dist = math.sqrt(dx * dx + dy * dy)
-        inv_d = 1.0 / dist
-        nx = dx * inv_d
-        ny = dy * inv_d
-        h = rs - dist
-        c = contact_mask(h)  # 0 in the rare case where rounding gives dist = rs
+        wri = 0.0
+        if FRICTION:
+            wri = ri * omega[i]
+        fx, fy, tf, h, c, ny, zeta = _contact(FRICTION, CLIP, k, j, dx, dy, dx * dx + dy * dy, rs, vel[i, 0],
+                                              vel[i, 1], wri, vel, omega, rad, zeta_k, delta, kn, kt, mu, dt)
         hmax = max(hmax, h)
-        dvx = vel[i, 0] - vel[j, 0]
-        dvy = vel[i, 1] - vel[j, 1]
-        hdot = nx * dvx + ny * dvy
-        zeta = zeta_k[k]
-        nf, ne = normal_force(h, hdot, kn, zeta, c, CLIP)
-        fx = nf * nx
-        fy = nf * ny
         if FRICTION:
             rj = rad[j]
-            # tangent t = (-ny, nx); V_T = t.(v_i - v_j) + R_i w_i + R_j w_j
-            vt = -ny * dvx + nx * dvy + ri * omega[i] + rj * omega[j]
-            d, tf = tangential_update(delta[k], vt, dt, kt, mu, ne, c)
-            delta[k] = d
-            fx -= tf * ny
-            fy += tf * nx
             torque[i] -= ri * tf
             if not SPILL or j < lim:
                 torque[j] -= rj * tf
@@ -440,56 +441,9 @@ def verlet_pass(FRICTION, GRAVITY, KICK, DRIFT, n, pos, vel, acc, theta, omega, 
     inv_L = 1.0 / L
     a2max = 0.0
     for i in range(n):
-        vx = vel[i, 0]
-        vy = vel[i, 1]
-        if KICK:
-            ax = force[i, 0] * inv_m[i]
-            ay = force[i, 1] * inv_m[i]
-            if GRAVITY:
-                ax += gx
-                ay += gy
-            if not DRIFT:  # only read again at the start of the next chunk
-                acc[i, 0] = ax
-                acc[i, 1] = ay
-            vx += hdt * ax
-            vy += hdt * ay
-        else:
-            ax = acc[i, 0]
-            ay = acc[i, 1]
-        if DRIFT:
-            force[i, 0] = 0.0
-            force[i, 1] = 0.0
-            vx += hdt * ax
-            vy += hdt * ay
-            x = pos[i, 0] + vx * dt
-            x -= L * math.floor(x * inv_L)
-            y = pos[i, 1] + vy * dt
-            pos[i, 0] = x
-            pos[i, 1] = y
-            ddx = x - ref[i, 0]
-            ddx -= L * round(ddx * inv_L)
-            ddx -= tsb * ua[i]
-            ddy = y - ref[i, 1]
-            a2max = max(a2max, ddx * ddx + ddy * ddy)
-            vp[i, 0] = vx + hdt * ax
-            vp[i, 1] = vy + hdt * ay
-        vel[i, 0] = vx
-        vel[i, 1] = vy
-        if FRICTION:
-            w = omega[i]
-            if KICK:
-                al = torque[i] * inv_I[i]
-                if not DRIFT:
-                    alpha[i] = al
-                w += hdt * al
-            else:
-                al = alpha[i]
-            if DRIFT:
-                torque[i] = 0.0
-                w += hdt * al
-                theta[i] += w * dt
-                wp[i] = w + hdt * al
-            omega[i] = w
+        a2max = max(a2max, _verlet_grain(FRICTION, GRAVITY, KICK, DRIFT, i, pos, vel, acc, theta, omega, alpha,
+                                         vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, hdt,
+                                         L, inv_L))
     return a2max
 
 
