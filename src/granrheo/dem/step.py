@@ -79,8 +79,9 @@ LIST_OVERFLOW = 4  # the list overflowed (a bug or an exploding state)
 #: from this many owners on, the flat two-pass force loop (``_flat_forces``) instead of the loop over
 #: owners (``_owner_loop_forces``). Measured on this machine, whole time step, steady shear (ns per
 #: particle-step, loop / flat): n = 1000 33.6 / 40.1, 2000 37.5 / 39.7, 3000 41.8 / 41.4, 5000 52.4 /
-#: 38.8. The branches of the loop over owners are predicted well while the branch predictor can
-#: learn their pattern, which repeats from step to step; beyond a few thousand grains it cannot.
+#: 38.8. Our explanation (no hardware counters on that VM): the branches of the loop over owners are
+#: predicted well while the predictor can learn their pattern, which repeats from step to step;
+#: beyond a few thousand grains it cannot.
 FLAT_MIN = 3000
 
 # Gear order-3 corrector coefficients (Allen & Tildesley, Computer Simulation of Liquids, app. E)
