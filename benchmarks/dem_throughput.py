@@ -66,18 +66,28 @@ def time_case(n, mu, steps, repeats, strain=3.0):
     return rates, s
 
 
+def variant(s, friction: int | None = None, threads: int | None = None):
+    """A copy of system ``s`` (same state and list) compiled as another variant."""
+    from granrheo.dem.system import System
+
+    d = s.state_arrays()
+    fe = list(d["features"][:5]) + [s.features.threads]
+    if friction is not None:
+        fe[1] = friction
+    if threads is not None:
+        fe[5] = threads
+    d["features"] = np.array(fe)
+    t = System.from_state(d)
+    t.advance(50)  # compile or load
+    return t
+
+
 def variant_ratio(s, steps: int = 1000, repeats: int = 3) -> tuple[float, float]:
     """ns per particle-step of the frictional and the frictionless compiled variants on the same state
     (same packing and list): what compiling only what a scene needs buys, at equal work otherwise."""
-    from granrheo.dem.system import System
-
     out = {}
     for fr in (1, 0) * repeats:
-        d = s.state_arrays()
-        d["features"] = d["features"].copy()
-        d["features"][1] = fr
-        t = System.from_state(d)
-        t.advance(50)
+        t = variant(s, friction=fr)
         c = time.process_time()
         t.advance(steps)
         out.setdefault(fr, []).append((time.process_time() - c) / steps / t.n * 1e9)
@@ -86,12 +96,7 @@ def variant_ratio(s, steps: int = 1000, repeats: int = 3) -> tuple[float, float]
 
 def threaded_rates(s, threads: int, steps: int, repeats: int) -> list:
     """Wall-clock particle-steps/s of the same state run with ``threads`` threads (numba parallel mode)."""
-    from granrheo.dem.system import System
-
-    d = s.state_arrays()
-    d["features"] = np.array(list(d["features"][:5]) + [threads])
-    t = System.from_state(d)
-    t.advance(50)  # compile or load
+    t = variant(s, threads=threads)
     rates = []
     for _ in range(repeats):
         c = time.perf_counter()
@@ -139,9 +144,11 @@ def main():
                     if T > 1:
                         tr = threaded_rates(s, T, args.steps, args.repeats)
                         tm = statistics.median(tr)
+                        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
                         print(f"dem n={n} threads={T} scene={scene} particle_steps_per_s={tm:.4g} "
                               f"[{min(tr):.3g}-{max(tr):.3g}] ns_per_particle_step={1e9 / tm:.1f} "
-                              f"speedup_over_1_thread={tm / med:.2f}", flush=True)
+                              f"peak_mb={peak:.0f} compile_s={compile_s:.1f} speedup_over_1_thread={tm / med:.2f}",
+                              flush=True)
                 a, b = variant_ratio(s)
                 print(f"dem n={n} same_state frictional_ns={a:.1f} frictionless_ns={b:.1f} speedup={a / b:.2f}",
                       flush=True)
