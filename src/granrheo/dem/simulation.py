@@ -27,7 +27,7 @@ import math
 import signal
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +39,7 @@ from . import observers as O
 from . import prepare
 from . import step as K
 from .scene import Scene, scene_from_dict
+from . import summary
 from .summary import rate_from_profile
 from .system import Features, System
 
@@ -126,7 +127,7 @@ def build_system(scene: Scene) -> System:
     mass = prepare.masses(d, p)
     feats = features_of(scene)
     if feats.wall == K.WALL_DRIVEN:  # compacted by a pressure-controlled wall first, then held fixed
-        feats = Features(feats.integrator, feats.friction, feats.gravity, K.WALL_PRESSURE, feats.clip)
+        feats = replace(feats, wall=K.WALL_PRESSURE)
     return System(pos, d / 2, mass, n, nb, nt, parameters(scene), feats, y_top=y_top)
 
 
@@ -161,9 +162,52 @@ class Samples:
         s.ts = {k[3:]: list(map(float, d[k])) for k in d if k.startswith("ts_")}
         s.cen = list(d["cen"]) if "cen" in d else []
         s.slab = list(d["slab"]) if "slab" in d else []
+        s.cen, s.slab = list(d["cen"]), list(d["slab"])
         s.prof = list(d["prof"]) if "prof" in d else []
         s.fab = list(d["fab"]) if "fab" in d else []
         return s
+
+
+# --------------------------------------------------------------------------- run state
+@dataclass
+class RunState:
+    """Where a run stands, besides its :class:`System` and its :class:`Samples`: everything the run
+    loop carries from one sampling interval to the next, and so everything a checkpoint keeps of it.
+
+    Arrays are stored as checkpoint arrays, everything else as JSON (floats round-trip exactly).
+    """
+
+    phase: str = "prepare"          # prepare, transient, average, done
+    V: float = 0.0                  # top-wall velocity
+    gd_est: float = 0.0             # shear-rate estimate (central or bulk) that counts the strain
+    strain_tr: float = 0.0          # strain sheared in the transient
+    strain_avg: float = 0.0         # strain averaged so far
+    steady: bool = False            # the transient ended in a steady state
+    stop_reason: str = ""           # why the run ended otherwise (a note in summary.json)
+    t_prepare_end: float = 0.0      # time at which the preparation ended
+    prep_last_H: float | None = None  # gap (or mean height) at the end of the last preparation chunk
+    wall_time: float = 0.0          # seconds spent in run(), summed over resumes
+    bins: list | None = None        # observation slabs [y0, width, count] (bin_factor per profile slab)
+    bin_factor: int = 1
+    u_ref: np.ndarray | None = None  # running mean velocity and rotation per slab (reference of the
+    w_ref: np.ndarray | None = None  # fluctuations)
+    windows: list = field(default_factory=list)  # closed transient windows (dicts: H, E, I, V, Q, adjusted)
+    # the open transient window (one unit of strain): number of samples and sums of H, E, m vx, m per slab
+    win_n: int = 0
+    win_H: float = 0.0
+    win_E: float = 0.0
+    win_mvx: np.ndarray | None = None
+    win_m: np.ndarray | None = None
+
+    def split(self) -> tuple[dict, dict]:
+        """(JSON-serialisable values, arrays)."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        arrays = {k: v for k, v in values.items() if isinstance(v, np.ndarray)}
+        return {k: v for k, v in values.items() if k not in arrays}, arrays
+
+    @classmethod
+    def join(cls, values: dict, arrays: dict) -> "RunState":
+        return cls(**values, **{k: np.array(v) for k, v in arrays.items()})
 
 
 # --------------------------------------------------------------------------- checkpoints
@@ -203,37 +247,110 @@ def read_checkpoint(path: Path) -> dict:
     return d
 
 
+def save_run(path: Path, scene: Scene, sys_state: dict, samples: Samples, state: RunState) -> None:
+    """The checkpoint of a run: system arrays ``sys_*``, samples ``smp_*``, run-state arrays ``run_*``,
+    and ``meta`` (JSON: the rest of the run state, the scene, the version)."""
+    values, arrays = state.split()
+    out = {f"sys_{k}": v for k, v in sys_state.items()}
+    out.update({f"smp_{k}": v for k, v in samples.arrays().items()})
+    out.update({f"run_{k}": v for k, v in arrays.items()})
+    out["meta"] = np.array(json.dumps({"state": values, "scene": scene.to_dict(), "version": __version__}))
+    write_checkpoint(path, out)
+
+
+def load_run(path: Path) -> tuple[Scene, System, Samples, RunState]:
+    """What ``save_run`` wrote; a checkpoint of another layout is refused with a clear message."""
+    d = read_checkpoint(path)
+    meta: dict = {}
+
+    def part(prefix):
+        return {k[len(prefix):]: v for k, v in d.items() if k.startswith(prefix)}
+
+    try:
+        meta = json.loads(str(d["meta"]))
+        scene = scene_from_dict(meta["scene"], source=str(path))
+        return (scene, System.from_state(part("sys_")), Samples.from_arrays(part("smp_")),
+                RunState.join(meta["state"], part("run_")))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"{path}: checkpoint of another layout (written by granrheo "
+                          f"{meta.get('version', '?')}: {exc!r}); "
+                          "delete it to start again") from None
+
+
 # --------------------------------------------------------------------------- the run
 class Simulation:
-    """One run of a scene. See the module docstring for the phases."""
+    """One run of a scene. See the module docstring for the phases.
+
+    A run is its scene, its :class:`System`, its :class:`Samples` and its
+    :class:`RunState`; ``checkpoint`` writes the last three and ``resume``
+    reads them back. ``run()`` goes to the end; to drive a run by hand
+    (benchmarks, tests) use ``step()`` (one unit of the current phase),
+    ``run_until(phase)`` and ``advance(steps)``.
+    """
 
     def __init__(self, scene: Scene, out_dir: str | Path | None = None, quiet: bool = True,
                  progress: bool | None = None):
+        self._attach(scene, out_dir, quiet, progress, build_system(scene), Samples(), RunState())
+
+    def _attach(self, scene, out_dir, quiet, progress, system: System, samples: Samples, state: RunState):
         self.scene = scene
         self.out = Path(out_dir) if out_dir is not None else None
         self.quiet = quiet
         self.progress = (not quiet and sys.stderr.isatty()) if progress is None else progress
-        self.sys = build_system(scene)
-        self.samples = Samples()
-        self.phase = "prepare"
-        self.V = 0.0
-        self.gd_est = 0.0          # shear-rate estimate (central) used to count strain
-        self.strain_avg = 0.0      # strain averaged so far
-        self.strain_tr = 0.0       # strain sheared in the transient
-        self.windows = []          # transient windows: dicts of H, E, I
-        self.win_acc = None        # accumulating window: [sum H, sum E, n, sum m vx per bin, sum m per bin]
-        self.steady = False
-        self.t_prepare_end = 0.0
-        self.prep_last_H = None
-        self.wall_time = 0.0       # accumulated over resumes
-        self.bins = None           # (y0, bw, nb) of the observation slabs (bin_factor per profile slab)
-        self.bin_factor = 1
-        self.u_ref = None
-        self.w_ref = None
-        self.stop_reason = ""
-        self._interrupt = None
+        self.sys = system
+        self.samples = samples
+        self.state = state
+        # derived, not state: rebuilt from the above after a resume
+        self._psum = None          # running sums of samples.prof (see _profile_sums)
+        self._good_state = None    # the last system state that passed every guard
+        self._interrupt = None     # the signal that asked the run to stop
+
+    @classmethod
+    def resume(cls, out_dir: str | Path, scene: Scene | None = None, quiet: bool = True,
+               progress: bool | None = None) -> "Simulation":
+        """Continue the run stored in ``out_dir/checkpoint.npz``.
+
+        If ``scene`` is given it must equal the checkpoint's scene except for
+        the length of the averaging (``run.strain``, ``run.target_error``,
+        ``run.max_strain``, ``run.checkpoint_every_s``), which may be extended.
+        """
+        out = Path(out_dir)
+        saved, system, samples, state = load_run(out / "checkpoint.npz")
+        if scene is not None:
+            a, b = saved.to_dict(), scene.to_dict()
+            for k in ("strain", "target_error", "max_strain", "checkpoint_every_s"):
+                a["run"].pop(k, None)
+                b["run"].pop(k, None)
+            a.pop("name", None)
+            b.pop("name", None)
+            if a != b:
+                diff = (first_difference(a, b) or ("(top)",))[0]
+                raise ConfigError(f"--resume: the scene differs from the checkpoint's at {diff}; "
+                                  "resume with the same scene or start a new run")
+        else:
+            scene = saved
+        self = cls.__new__(cls)
+        self._attach(scene, out, quiet, progress, system, samples, state)
+        if state.phase == "done" and scene.run.strain > state.strain_avg + 1e-9:
+            state.phase = "average"  # extend a finished run
+        return self
 
     # ------------------------------------------------------------ properties
+    @property
+    def phase(self) -> str:
+        """prepare, transient, average or done."""
+        return self.state.phase
+
+    @property
+    def bins(self):
+        """The observation slabs ``(y0, width, count)``, set at the end of the preparation."""
+        return self.state.bins
+
+    @property
+    def wall_time(self) -> float:
+        """Seconds spent in ``run()``, summed over resumes."""
+        return self.state.wall_time
+
     @property
     def n(self) -> int:
         return self.sys.n
@@ -248,27 +365,27 @@ class Simulation:
         return self.scene.geometry.walls == "shear" and self.scene.geometry.gravity == 0.0
 
     def _set_V(self, V: float):
-        self.V = float(V)
-        self.sys.sc[K.S_V] = self.V
+        self.state.V = float(V)
+        self.sys.sc[K.S_V] = self.state.V
 
     # ------------------------------------------------------------ sampling
     def _setup_bins(self):
-        sc = self.scene
+        sc, st = self.scene, self.state
         # observation slabs: bin_factor per profile slab, fine enough for the Gaussian kernel
         cg = sc.measure.cg_width
-        self.bin_factor = min(max(int(math.ceil(4.0 * sc.measure.bin_width / cg - 1e-9)), 1), 8) if cg > 0 else 1
-        bw = sc.measure.bin_width / self.bin_factor
+        st.bin_factor = min(max(int(math.ceil(4.0 * sc.measure.bin_width / cg - 1e-9)), 1), 8) if cg > 0 else 1
+        bw = sc.measure.bin_width / st.bin_factor
         if sc.has_top_wall:
             ymax = 1.25 * self.H + 2.0
         else:
             ymax = 1.3 * float(self.sys.pos[: self.n, 1].max()) + 2.0
         nb = int(math.ceil(ymax / bw))
-        self.bins = (0.0, bw, nb)
-        self.u_ref = np.zeros(nb)
-        self.w_ref = np.zeros(nb)
+        st.bins = [0.0, bw, nb]
+        st.u_ref = np.zeros(nb)
+        st.w_ref = np.zeros(nb)
         if sc.has_top_wall:  # linear start so that the first fluctuations are sensible
             yc = (np.arange(nb) + 0.5) * bw
-            self.u_ref[:] = np.clip(yc / max(self.H, 1e-9), 0.0, 1.0) * self.V
+            st.u_ref[:] = np.clip(yc / max(self.H, 1e-9), 0.0, 1.0) * st.V
 
     def _central_slab(self) -> tuple[float, float]:
         ex = self.scene.measure.exclude
@@ -278,13 +395,13 @@ class Simulation:
         return 0.5 + ex, top - ex
 
     def _observe(self):
-        s, sc = self.sys, self.scene
-        y0, bw, nb = self.bins
+        s, sc, st = self.sys, self.scene, self.state
+        y0, bw, nb = st.bins
         ya, yb = self._central_slab()
         prof, cen, fab = O.empty_buffers(nb, sc.measure.fabric_bins)
         O.sample(s.pos, s.vel, s.omega, s.rad, s.mass, s.inv_m, s.start, s.nbr, s.delta, s.n, s.N,
                  s.prm[K.P_L], s.prm[K.P_KN], s.prm[K.P_KT], s.prm[K.P_ZF], s.prm[K.P_MU],
-                 s.features.friction, y0, bw, nb, ya, yb, self.u_ref, self.w_ref,
+                 s.features.friction, y0, bw, nb, ya, yb, st.u_ref, st.w_ref,
                  sc.measure.fabric_bins, prof, cen, fab)
         return prof, cen, fab, (ya, yb)
 
@@ -294,28 +411,32 @@ class Simulation:
         self.samples.add_ts(t=self.sys.time, H=wall["y_top"], P_wall=fy / L,
                             mu_wall=(-wall["Fx_top"] / fy) if fy > 0 else math.nan,
                             mu_bottom=(wall["Fx_bot"] / -wall["Fy_bot"]) if wall["Fy_bot"] < 0 else math.nan,
-                            E_kin=self.sys.kinetic_energy(), V=self.V,
+                            E_kin=self.sys.kinetic_energy(), V=self.state.V,
                             phase={"prepare": 0, "transient": 1, "average": 2}.get(self.phase, 3))
 
     def _update_refs(self, prof):
         """Running mean velocity / rotation profiles (reference for the fluctuations)."""
+        st = self.state
         m = prof[:, O.F_M]
         c = prof[:, O.F_COUNT]
         ok = m > 0
-        a = 0.1 if self.phase == "transient" else None
+        a = 0.1 if st.phase == "transient" else None
         if a is None:  # averaging: cumulative mean over all averaging samples
             k = len(self.samples.prof) + 1
             a = 1.0 / k if k > 1 else 0.2
-        self.u_ref[ok] += a * (prof[ok, O.F_MVX] / m[ok] - self.u_ref[ok])
+        st.u_ref[ok] += a * (prof[ok, O.F_MVX] / m[ok] - st.u_ref[ok])
         okc = c > 0
-        self.w_ref[okc] += a * (prof[okc, O.F_W] / c[okc] - self.w_ref[okc])
+        st.w_ref[okc] += a * (prof[okc, O.F_W] / c[okc] - st.w_ref[okc])
 
-    # ------------------------------------------------------------ phases
-    def _advance(self, nsteps: int):
+    # ------------------------------------------------------------ stepping
+    def advance(self, steps: int):
+        """Advance the system by ``steps`` time steps (fewer if ``run.max_steps`` comes first), without
+        sampling, then apply the run-time guards: RunStopped if the state is bad (NaN, overlap, lost
+        grains, runaway wall, kinetic-energy blow-up, ``run.max_steps`` reached)."""
         sc = self.scene
         if sc.run.max_steps:
-            nsteps = max(1, min(nsteps, sc.run.max_steps - self.sys.steps))
-        st = self.sys.advance(nsteps)
+            steps = max(1, min(steps, sc.run.max_steps - self.sys.steps))
+        st = self.sys.advance(steps)
         if st not in (K.OK, K.LIST_FULL):
             msg = _GUARD_MESSAGES.get(st, f"guard {st}")
             raise RunStopped(msg.format(hmax=self.sys.sc[K.S_HMAX], maxh=sc.run.max_overlap))
@@ -331,7 +452,7 @@ class Simulation:
             vmax = float(np.sqrt((self.sys.vel[:n] ** 2).sum(axis=1).max()))
             g = sc.geometry.gravity
             depth = self.H if sc.has_top_wall else n / max(sc.geometry.L, 1.0)
-            scale = abs(self.V) + math.sqrt(sc.drive.P) + math.sqrt(g * max(depth, 1.0))
+            scale = abs(self.state.V) + math.sqrt(sc.drive.P) + math.sqrt(g * max(depth, 1.0))
             if not vmax < 50.0 * scale:
                 raise RunStopped(f"kinetic energy blow-up: a grain moves at {vmax:.3g} sqrt(P/m), 50 times the "
                                  "scene's velocity scale (an accelerating flow with no steady state, e.g. a "
@@ -346,9 +467,28 @@ class Simulation:
         # once per sampling interval), written as checkpoint_failed.npz if a later chunk goes wrong
         self._good_state = self.sys.state_arrays()
 
+    def step(self) -> str:
+        """One unit of the current phase: a preparation chunk of 2 time units, or one sampling
+        interval (``1 / run.samples_per_strain`` of strain) of the transient or the averaging, with
+        its phase change; returns the phase after it. The run loop is ``step()`` until done."""
+        {"prepare": self._prepare_step, "transient": self._transient_step,
+         "average": self._average_step}[self.phase]()
+        return self.phase
+
+    def run_until(self, phase: str) -> None:
+        """``step()`` until the run is in ``phase`` (``"transient"``: a prepared packing, sheared at the
+        target; ``"average"``: a steady state); ValueError if the run has gone past it."""
+        order = ("prepare", "transient", "average", "done")
+        if phase not in order:
+            raise ValueError(f"phase {phase!r}: one of {', '.join(order)}")
+        while order.index(self.phase) < order.index(phase):
+            self.step()
+        if self.phase != phase:
+            raise ValueError(f"the run is in phase {self.phase!r}, past {phase!r}")
+
     def _prepare_step(self):
         """Compaction by the walls (or settling under gravity) until the packing stops moving."""
-        sc, s = self.scene, self.sys
+        sc, s, st = self.scene, self.sys, self.state
         chunk = max(1, int(round(2.0 / sc.dt)))  # 2 time units
         if s.steps == 0:
             if sc.run.preparation == "dense":
@@ -359,35 +499,34 @@ class Simulation:
                 target = self._target_V()
                 self._set_V(min(V_slow, target) if target > 0 else V_slow)
         s.reset_wall_sums()
-        self._advance(chunk)
+        self.advance(chunk)
         wall = s.wall_means()
         self._record_ts(wall)
         H = self.H if sc.has_top_wall else float(np.mean(s.pos[: self.n, 1]))
         done = False
-        if self.prep_last_H is not None:
+        if st.prep_last_H is not None:
             touching = (not sc.has_top_wall) or wall["Fy_top"] > 0.5 * sc.drive.P * sc.geometry.L
             # sheared or gravity-driven packings never come to rest: their height must stop changing
             calm = (s.kinetic_energy() / max(self.n, 1) < 1e-3 * sc.drive.P or sc.geometry.walls == "shear"
                     or sc.geometry.gravity > 0.0)
-            done = touching and calm and abs(H - self.prep_last_H) < 1e-3 * max(H, 1.0)
-        self.prep_last_H = H
+            done = touching and calm and abs(H - st.prep_last_H) < 1e-3 * max(H, 1.0)
+        st.prep_last_H = H
         if done or s.time > 400.0 + 0.5 * self.n:
             s.prm[K.P_MU] = sc.material.mu
             if features_of(sc).wall == K.WALL_DRIVEN and s.features.wall != K.WALL_DRIVEN:
                 # hold the gap fixed from now on
-                f = s.features
-                s.features = Features(f.integrator, f.friction, f.gravity, K.WALL_DRIVEN, f.clip)
+                s.features = replace(s.features, wall=K.WALL_DRIVEN)
                 s.sc[K.S_HDOT] = 0.0
-            self.t_prepare_end = s.time
-            self.phase = "transient"
+            st.t_prepare_end = s.time
+            st.phase = "transient"
             self._set_V(self._target_V())
             if sc.geometry.walls == "shear":
                 # start from the linear velocity profile of the target flow (momentum would
                 # otherwise take ~H^2 / (mu P / (rho gamma_dot)) to diffuse across the layer)
                 y = s.pos[: self.n, 1]
-                s.vel[: self.n, 0] = self.V * np.clip(y / max(self.H, 1e-9), 0.0, 1.0)
+                s.vel[: self.n, 0] = st.V * np.clip(y / max(self.H, 1e-9), 0.0, 1.0)
                 s.vp[: self.n, 0] = s.vel[: self.n, 0]
-            self.gd_est = self._nominal_rate()
+            st.gd_est = self._nominal_rate()
             self._setup_bins()
 
     def _target_V(self) -> float:
@@ -403,16 +542,16 @@ class Simulation:
         if sc.geometry.walls == "shear":
             if sc.drive.I > 0 and sc.drive.I_control == "central":
                 return sc.drive.I * math.sqrt(sc.drive.P)
-            return self.V / max(self.H, 1e-9)
+            return self.state.V / max(self.H, 1e-9)
         return math.sqrt(max(sc.geometry.gravity, 1e-12))
 
     def _steps_per_sample(self) -> int:
-        rate = max(self.gd_est, 1e-9)
+        rate = max(self.state.gd_est, 1e-9)
         return max(1, int(round(1.0 / (self.scene.run.samples_per_strain * rate * self.scene.dt))))
 
     def _central_rate(self, mvx, m) -> float:
         """Slope of the mean velocity over the central slabs (weighted least squares)."""
-        y0, bw, nb = self.bins
+        y0, bw, nb = self.state.bins
         ya, yb = self._central_slab()
         return rate_from_profile(mvx, m, y0 + (np.arange(nb) + 0.5) * bw, ya, yb)
 
@@ -422,11 +561,11 @@ class Simulation:
         (chute)."""
         sc = self.scene
         if sc.geometry.walls == "shear":
-            return self.V / max(self.H, 1e-9)
+            return self.state.V / max(self.H, 1e-9)
         ok = m > 0.3 * np.median(m[m > 0]) if (m > 0).any() else m > 0
         if ok.sum() < 3:
             return math.nan
-        y0, bw, nb = self.bins
+        y0, bw, nb = self.state.bins
         yc = y0 + (np.arange(nb) + 0.5) * bw
         u = mvx[ok] / m[ok]
         if sc.geometry.walls == "chute":
@@ -440,7 +579,7 @@ class Simulation:
         s = self.sys
         nsps = self._steps_per_sample()
         s.reset_wall_sums()
-        self._advance(nsps)
+        self.advance(nsps)
         wall = s.wall_means()
         self._record_ts(wall)
         prof, cen, fab, slab = self._observe()
@@ -448,37 +587,37 @@ class Simulation:
         return nsps, wall, prof, cen, fab, slab
 
     def _transient_step(self):
-        sc, s = self.scene, self.sys
+        sc, s, st = self.scene, self.sys, self.state
         nsps, wall, prof, cen, fab, slab = self._sample_interval()
-        if self.win_acc is None:
-            self.win_acc = [0.0, 0.0, 0, np.zeros(self.bins[2]), np.zeros(self.bins[2])]
-        w = self.win_acc
-        w[0] += wall["y_top"]
-        w[1] += s.kinetic_energy()
-        w[2] += 1
-        w[3] += prof[:, O.F_MVX]
-        w[4] += prof[:, O.F_M]
-        self.strain_tr += nsps * sc.dt * self.gd_est
-        if w[2] >= sc.run.samples_per_strain:  # one unit of strain
+        if st.win_n == 0:  # open a window
+            st.win_H, st.win_E = 0.0, 0.0
+            st.win_mvx, st.win_m = np.zeros(st.bins[2]), np.zeros(st.bins[2])
+        st.win_H += wall["y_top"]
+        st.win_E += s.kinetic_energy()
+        st.win_n += 1
+        st.win_mvx += prof[:, O.F_MVX]
+        st.win_m += prof[:, O.F_M]
+        st.strain_tr += nsps * sc.dt * st.gd_est
+        if st.win_n >= sc.run.samples_per_strain:  # one unit of strain
             self._close_window()
 
     def _close_window(self):
-        sc = self.scene
-        w = self.win_acc
-        self.win_acc = None
-        gd = self._central_rate(w[3], w[4]) if sc.has_top_wall else math.nan
+        sc, st = self.scene, self.state
+        n, mvx, m = st.win_n, st.win_mvx, st.win_m
+        win = {"H": st.win_H / n, "E": st.win_E / n}
+        st.win_n, st.win_mvx, st.win_m = 0, None, None
+        gd = self._central_rate(mvx, m) if sc.has_top_wall else math.nan
         I_meas = gd * math.sqrt(1.0 / sc.drive.P) if math.isfinite(gd) else math.nan
-        win = {"H": w[0] / w[2], "E": w[1] / w[2], "I": I_meas, "V": self.V,
-               "Q": float(w[3].sum() / w[4].sum()) if w[4].sum() > 0 else math.nan}
-        self.windows.append(win)
+        win.update(I=I_meas, V=st.V, Q=float(mvx.sum() / m.sum()) if m.sum() > 0 else math.nan)
+        st.windows.append(win)
         adjusted = False
         if sc.geometry.walls == "shear" and sc.drive.I > 0 and sc.drive.I_control == "central" \
                 and math.isfinite(I_meas) and I_meas > 0:
             ratio = sc.drive.I / I_meas
             V_nom = sc.drive.I * math.sqrt(sc.drive.P) * win["H"]
-            if abs(ratio - 1.0) > 0.02 and len(self.windows) >= 2:
+            if abs(ratio - 1.0) > 0.02 and len(st.windows) >= 2:
                 # damped correction, bounded so that wall slip can never make V run away
-                V = self.V * min(max(ratio, 0.8), 1.25) ** 0.8
+                V = st.V * min(max(ratio, 0.8), 1.25) ** 0.8
                 self._set_V(min(max(V, 0.8 * V_nom), 3.0 * V_nom))
                 adjusted = True
         win["adjusted"] = adjusted
@@ -486,22 +625,21 @@ class Simulation:
             # floored: a shear localised at the walls leaves the centre still, and the transient
             # (counted in central strain) must still end at run.max_transient_strain
             nominal = self._nominal_rate()
-            self.gd_est = max(gd, 0.05 * nominal) if math.isfinite(gd) and gd > 0 else nominal
+            st.gd_est = max(gd, 0.05 * nominal) if math.isfinite(gd) and gd > 0 else nominal
         elif not self.shear_only:
-            gb = self._bulk_rate(w[3], w[4])
-            self.gd_est = gb if math.isfinite(gb) and gb > 0 else self._nominal_rate()
+            gb = self._bulk_rate(mvx, m)
+            st.gd_est = gb if math.isfinite(gb) and gb > 0 else self._nominal_rate()
         if self._is_steady():
             self._start_averaging()
-        elif self.strain_tr >= sc.run.max_transient_strain:
-            self.steady = False
-            self.stop_reason = "no steady state within run.max_transient_strain"
+        elif st.strain_tr >= sc.run.max_transient_strain:
+            st.stop_reason = "no steady state within run.max_transient_strain"
             self._start_averaging(steady=False)
 
     def _is_steady(self) -> bool:
-        sc = self.scene
-        if self.strain_tr < sc.run.transient_strain or len(self.windows) < 4:
+        sc, windows = self.scene, self.state.windows
+        if self.state.strain_tr < sc.run.transient_strain or len(windows) < 4:
             return False
-        last = self.windows[-4:]
+        last = windows[-4:]
         if any(w["adjusted"] for w in last[1:]):
             return False
         H = np.array([w["H"] for w in last])
@@ -514,25 +652,25 @@ class Simulation:
             # gravity flows approach their steady state slowly (momentum diffuses over the depth in
             # ~h^2 rho gamma_dot / (mu P)): the mean velocity of the last 8 windows must differ from that
             # of the 8 before by less than 1 % (a drift the fluctuations cannot hide)
-            if len(self.windows) < 16:
+            if len(windows) < 16:
                 return False
-            Q = np.array([w.get("Q", math.nan) for w in self.windows[-16:]])
+            Q = np.array([w["Q"] for w in windows[-16:]])
             if not np.isfinite(Q).all():
                 return False
             ok = abs(Q[8:].mean() - Q[:8].mean()) < 0.01 * abs(Q.mean()) + 1e-3 * math.sqrt(sc.drive.P)
         return ok
 
     def _start_averaging(self, steady: bool = True):
-        self.steady = steady
-        self.phase = "average"
-        if self.scene.geometry.walls == "shear" and self.scene.drive.I > 0 \
-                and self.scene.drive.I_control == "central":
-            I_last = self.windows[-1]["I"] if self.windows else math.nan
+        sc, st = self.scene, self.state
+        st.steady = steady
+        st.phase = "average"
+        if sc.geometry.walls == "shear" and sc.drive.I > 0 and sc.drive.I_control == "central":
+            I_last = st.windows[-1]["I"] if st.windows else math.nan
             if math.isfinite(I_last) and I_last > 0:
-                self.gd_est = I_last * math.sqrt(self.scene.drive.P)
+                st.gd_est = I_last * math.sqrt(sc.drive.P)
 
     def _average_step(self):
-        sc = self.scene
+        sc, st = self.scene, self.state
         nsps, wall, prof, cen, fab, slab = self._sample_interval()
         smp = self.samples
         smp.cen.append(cen)
@@ -545,29 +683,29 @@ class Simulation:
             smp.prof.append(keep)
         if sc.measure.fabric:
             smp.fab.append(fab)
-        self.strain_avg += nsps * sc.dt * self.gd_est
+        st.strain_avg += nsps * sc.dt * st.gd_est
         every = max(int(sc.run.samples_per_strain), 1)
-        if self.shear_only and (self.strain_avg >= sc.run.strain - 1e-9 or len(smp.prof) % every == 0):
+        if self.shear_only and (st.strain_avg >= sc.run.strain - 1e-9 or len(smp.prof) % every == 0):
             # count the strain with the shear rate measured so far (once per unit of strain, so that
             # run.strain is not overshot when the transient's estimate was off), not the estimate
             mvx, m = self._profile_sums()
             gd = self._central_rate(mvx, m)
             if math.isfinite(gd) and gd > 0:
-                self.strain_avg *= gd / self.gd_est
-                self.gd_est = gd
-        if self.strain_avg >= sc.run.strain - 1e-9:
-            if sc.run.target_error > 0 and self.strain_avg < sc.run.max_strain:
+                st.strain_avg *= gd / st.gd_est
+                st.gd_est = gd
+        if st.strain_avg >= sc.run.strain - 1e-9:
+            if sc.run.target_error > 0 and st.strain_avg < sc.run.max_strain:
                 err = self._mu_error()
                 if not (math.isfinite(err) and err <= sc.run.target_error):
                     return
-            self.phase = "done"
+            st.phase = "done"
 
     def _profile_sums(self):
         """Running sums of the averaging samples' momentum and mass per slab (added one sample at a
         time, in order, so that a resumed run gets the same sums bit for bit)."""
-        acc = getattr(self, "_psum", None)
-        if acc is None:
-            acc = self._psum = [0, np.zeros(self.bins[2]), np.zeros(self.bins[2])]
+        if self._psum is None:
+            self._psum = [0, np.zeros(self.state.bins[2]), np.zeros(self.state.bins[2])]
+        acc = self._psum
         for q in range(acc[0], len(self.samples.prof)):
             pr = self.samples.prof[q]
             acc[1] += pr[:, O.F_MVX]
@@ -576,12 +714,10 @@ class Simulation:
         return acc[1], acc[2]
 
     def _mu_error(self) -> float:
-        from .summary import central_averages
-        try:
-            res = central_averages(self)
-        except Exception:
+        """The standard error of mu_eff so far (NaN with fewer than two samples: no error bar yet)."""
+        if len(self.samples.cen) < 2:
             return math.nan
-        return res.get("mu_eff_err", math.nan)
+        return summary.central_averages(self)["mu_eff_err"]
 
     # ------------------------------------------------------------ driver
     def _on_signal(self, signum, frame):
@@ -594,8 +730,7 @@ class Simulation:
 
     def run(self) -> dict:
         """Run to the end (or to an interruption); write the outputs; return the summary."""
-        from .summary import summarize, write_outputs
-
+        st = self.state
         handlers = {}
         if _main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
@@ -606,31 +741,26 @@ class Simulation:
         steps0 = self.sys.steps
         try:
             while self.phase != "done":
-                if self.phase == "prepare":
-                    self._prepare_step()
-                elif self.phase == "transient":
-                    self._transient_step()
-                else:
-                    self._average_step()
+                self.step()
                 now = time.perf_counter()
                 if bar is not None:
                     self._update_bar(bar, now - t0, self.sys.steps - steps0)
                 if self._interrupt is not None:
-                    self.wall_time += now - t0
+                    st.wall_time += now - t0
                     t0 = now
                     self.checkpoint()
                     raise Interrupted(f"interrupted by signal {self._interrupt}; checkpoint written to "
                                       f"{self.out / 'checkpoint.npz' if self.out else '(no folder)'}; "
                                       "continue with --resume")
                 if self.out is not None and now - t_ckpt > self.scene.run.checkpoint_every_s:
-                    self.wall_time += now - t0
+                    st.wall_time += now - t0
                     t0 = now
                     self.checkpoint()
                     t_ckpt = time.perf_counter()
         except RunStopped as exc:
-            self.wall_time += time.perf_counter() - t0
+            st.wall_time += time.perf_counter() - t0
             if self.out is not None:  # the last state that passed the guards (or the bad one if none did)
-                self.checkpoint(name="checkpoint_failed.npz", sys_state=getattr(self, "_good_state", None))
+                self.checkpoint(name="checkpoint_failed.npz", sys_state=self._good_state)
             raise RunStopped(f"run stopped at t = {self.sys.time:.4g} (step {self.sys.steps}, phase "
                              f"{self.phase}): {exc}") from None
         finally:
@@ -638,13 +768,13 @@ class Simulation:
                 bar.close()
             for sig, h in handlers.items():
                 signal.signal(sig, h)
-        self.wall_time += time.perf_counter() - t0
+        st.wall_time += time.perf_counter() - t0
         if self.out is not None:
             self.checkpoint()  # first, so that nothing is lost if the summary fails
-        summary = summarize(self)
+        result = summary.summarize(self)
         if self.out is not None:
-            write_outputs(self, summary)
-        return summary
+            summary.write_outputs(self, result)
+        return result
 
     # ------------------------------------------------------------ progress
     def _progress_bar(self):
@@ -657,92 +787,18 @@ class Simulation:
                                "[{elapsed}<{remaining}{postfix}]", file=sys.stderr, leave=False)
 
     def _update_bar(self, bar, elapsed, steps):
-        bar.n = min(self.strain_avg, float(self.scene.run.strain))
+        bar.n = min(self.state.strain_avg, float(self.scene.run.strain))
         rate = steps / elapsed if elapsed > 0 else 0.0
         bar.set_postfix_str(f"{self.phase}, {rate:,.0f} steps/s", refresh=False)
         bar.refresh()
 
     # ------------------------------------------------------------ checkpoints
-    def _meta(self) -> dict:
-        return {"phase": self.phase, "V": self.V, "gd_est": self.gd_est, "strain_avg": self.strain_avg,
-                "strain_tr": self.strain_tr, "windows": self.windows, "steady": self.steady,
-                "t_prepare_end": self.t_prepare_end, "prep_last_H": self.prep_last_H,
-                "wall_time": self.wall_time, "bins": self.bins, "bin_factor": self.bin_factor, "stop_reason": self.stop_reason,
-                "win_acc": None if self.win_acc is None else
-                [self.win_acc[0], self.win_acc[1], self.win_acc[2]],
-                "scene": self.scene.to_dict(), "version": __version__}
-
     def checkpoint(self, name: str = "checkpoint.npz", sys_state: dict | None = None):
+        """Write the run to ``out_dir/name`` (atomically; nothing without an output folder)."""
         if self.out is None:
             return
-        state = self.sys.state_arrays() if sys_state is None else sys_state
-        arrays = {f"sys_{k}": v for k, v in state.items()}
-        arrays.update({f"smp_{k}": v for k, v in self.samples.arrays().items()})
-        if self.u_ref is not None:
-            arrays["u_ref"] = self.u_ref
-            arrays["w_ref"] = self.w_ref
-        if self.win_acc is not None:
-            arrays["win_mvx"] = self.win_acc[3]
-            arrays["win_m"] = self.win_acc[4]
-        arrays["meta"] = np.array(json.dumps(self._meta()))
-        write_checkpoint(self.out / name, arrays)
-
-    @classmethod
-    def resume(cls, out_dir: str | Path, scene: Scene | None = None, quiet: bool = True,
-               progress: bool | None = None) -> "Simulation":
-        """Continue the run stored in ``out_dir/checkpoint.npz``.
-
-        If ``scene`` is given it must equal the checkpoint's scene except for
-        the length of the averaging (``run.strain``, ``run.target_error``,
-        ``run.max_strain``, ``run.checkpoint_every_s``), which may be extended.
-        """
-        out = Path(out_dir)
-        d = read_checkpoint(out / "checkpoint.npz")
-        meta = json.loads(str(d["meta"]))
-        saved = scene_from_dict(meta["scene"], source=str(out / "checkpoint.npz"))
-        if scene is not None:
-            a, b = saved.to_dict(), scene.to_dict()
-            for k in ("strain", "target_error", "max_strain", "checkpoint_every_s"):
-                a["run"].pop(k, None)
-                b["run"].pop(k, None)
-            a.pop("name", None)
-            b.pop("name", None)
-            if a != b:
-                diff = (first_difference(a, b) or ("(top)",))[0]
-                raise ConfigError(f"--resume: the scene differs from the checkpoint's at {diff}; "
-                                  "resume with the same scene or start a new run")
-        else:
-            scene = saved
-        self = cls.__new__(cls)
-        self.scene = scene
-        self.out = out
-        self.quiet = quiet
-        self.progress = (not quiet and sys.stderr.isatty()) if progress is None else progress
-        self.sys = System.from_state({k[4:]: v for k, v in d.items() if k.startswith("sys_")})
-        self.samples = Samples.from_arrays({k[4:]: v for k, v in d.items() if k.startswith("smp_")})
-        self.phase = meta["phase"]
-        self.V = meta["V"]
-        self.gd_est = meta["gd_est"]
-        self.strain_avg = meta["strain_avg"]
-        self.strain_tr = meta["strain_tr"]
-        self.windows = meta["windows"]
-        self.steady = meta["steady"]
-        self.t_prepare_end = meta["t_prepare_end"]
-        self.prep_last_H = meta["prep_last_H"]
-        self.wall_time = meta["wall_time"]
-        self.bins = tuple(meta["bins"]) if meta["bins"] else None
-        self.bin_factor = int(meta.get("bin_factor", 1))
-        self.stop_reason = meta["stop_reason"]
-        self.u_ref = d["u_ref"].copy() if "u_ref" in d else None
-        self.w_ref = d["w_ref"].copy() if "w_ref" in d else None
-        wa = meta["win_acc"]
-        self.win_acc = None if wa is None else [wa[0], wa[1], int(wa[2]), d["win_mvx"].copy(), d["win_m"].copy()]
-        self._interrupt = None
-        if self.phase == "done" and scene.run.strain > self.strain_avg + 1e-9:
-            self.phase = "average"  # extend a finished run
-        return self
-
-
+        save_run(self.out / name, self.scene, self.sys.state_arrays() if sys_state is None else sys_state,
+                 self.samples, self.state)
 
 
 def _main_thread() -> bool:

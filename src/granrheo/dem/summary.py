@@ -249,7 +249,7 @@ def profile_arrays(sim) -> dict:
     """
     prof = np.asarray(sim.samples.prof)
     y0, bwf, nbf = sim.bins
-    k = max(int(getattr(sim, "bin_factor", 1)), 1)
+    k = sim.state.bin_factor
     L = sim.scene.geometry.L
     ns = prof.shape[0]
     nbk = max(min(n_blocks_for(prof[:, :, O.F_AREA].sum(axis=1)), ns), 2) if ns >= 2 else 1
@@ -288,7 +288,7 @@ def profile_arrays(sim) -> dict:
 
 def summarize(sim) -> dict:
     """summary.json content (CONTRACT.md): averages with errors plus run metadata."""
-    sc, s = sim.scene, sim.sys
+    sc, s, st = sim.scene, sim.sys, sim.state
     out = {}
     if len(sim.samples.cen) >= 2 and sc.has_top_wall:
         out.update(central_averages(sim))
@@ -300,9 +300,9 @@ def summarize(sim) -> dict:
     # plane shear whose centre barely shears (a crystallised or jammed block sliding at the walls):
     # its central I and mu_eff are not those of a uniform flow
     localised = False
-    notes = [sim.stop_reason] if sim.stop_reason else []
+    notes = [st.stop_reason] if st.stop_reason else []
     if sc.geometry.walls == "shear" and sc.geometry.gravity == 0.0 and "gamma_dot" in out:
-        nominal = sim.V / max(sim.H, 1e-9)
+        nominal = st.V / max(sim.H, 1e-9)
         gd = out["gamma_dot"]
         if nominal > 0 and not (math.isfinite(gd) and gd > 0.2 * nominal):
             localised = True
@@ -311,15 +311,15 @@ def summarize(sim) -> dict:
     out.update({
         "n": int(s.n), "L": float(sc.geometry.L),
         "H_mean": out.get("H_mean", float(np.mean(ts["H"][avg])) if avg.any() else float(sim.H)),
-        "strain_averaged": float(out.get("gamma_dot", sim.gd_est) * (ts["t"][avg][-1] - ts["t"][avg][0]
+        "strain_averaged": float(out.get("gamma_dot", st.gd_est) * (ts["t"][avg][-1] - ts["t"][avg][0]
                                  + (ts["t"][avg][1] - ts["t"][avg][0])) if avg.sum() > 1 else 0.0),
-        "strain_averaged_nominal": float(sim.strain_avg),
-        "strain_transient": float(sim.strain_tr),
-        "steady": bool(sim.steady), "intermittent": intermittent, "localised": localised,
+        "strain_averaged_nominal": float(st.strain_avg),
+        "strain_transient": float(st.strain_tr),
+        "steady": bool(st.steady), "intermittent": intermittent, "localised": localised,
         "steps": int(steps), "time": float(s.time), "dt": float(sc.dt), "tau_c": float(sc.tau_c),
         "wall_time_s": float(wall),
         "particle_steps_per_s": float(steps * s.n / wall) if wall > 0 else 0.0,
-        "V": float(sim.V), "I_target": float(sc.drive.I),
+        "V": float(st.V), "I_target": float(sc.drive.I),
         "neighbour_rebuilds": int(s.ic[K.I_NREB]),
         "scene": sc.to_dict(), "seed": int(sc.run.seed), "version": __version__,
         "notes": "; ".join(notes),

@@ -9,7 +9,7 @@ what a checkpoint stores: resuming from it is bit-identical to not stopping.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -38,6 +38,17 @@ class Features:
     wall: int = K.WALL_PRESSURE
     clip: bool = False
     threads: int = 1  # > 1: the threaded force loop and Verlet sweeps (numba parallel)
+
+    def to_array(self) -> np.ndarray:
+        """The switches as integers, in field order (how a checkpoint stores them)."""
+        return np.array([int(getattr(self, f.name)) for f in fields(self)])
+
+    @classmethod
+    def from_array(cls, a) -> "Features":
+        names = fields(cls)
+        if len(a) != len(names):
+            raise ValueError(f"features: {len(a)} values for {len(names)} switches")
+        return cls(**{f.name: type(f.default)(int(v)) for f, v in zip(names, a)})
 
 
 def _carve(N: int, fields: dict) -> dict:
@@ -107,7 +118,7 @@ class System:
         self.nbr = np.zeros(cap, dtype=np.int32)
         self.own = np.zeros(cap, dtype=np.int32)  # derived (pair_damping), not state
         self.ck = np.zeros(cap, dtype=np.int32)  # scratch of the force loop
-        T = max(int(getattr(self, "features", Features()).threads), 1)
+        T = max(int(self.features.threads), 1)
         cs = cap if T > 1 else 1  # the spill buffers of the threaded force loop
         self.psj = np.zeros((T, cs), dtype=np.int32)
         self.psf = np.zeros((T, cs, 3))
@@ -226,31 +237,25 @@ class System:
         k = self.npairs
         d.update(start=self.start.copy(), nbr=self.nbr[:k].copy(), delta=self.delta[:k].copy(),
                  prm=self.prm.copy(), sc=self.sc.copy(), ic=self.ic.copy(), wall_x0=self.wall_x0.copy(),
-                 features=np.array([self.features.integrator, self.features.friction,
-                                    self.features.gravity, self.features.wall, self.features.clip,
-                                    self.features.threads]))
+                 features=self.features.to_array())
         return d
 
     @classmethod
     def from_state(cls, d: dict) -> "System":
-        fe = [int(x) for x in d["features"]]
+        """The system of ``state_arrays``; a ValueError if the arrays do not have this code's layout."""
         self = cls.__new__(cls)
-        ic = np.asarray(d["ic"], dtype=np.int64)
-        n, nb, nt = int(ic[K.I_N]), int(ic[K.I_NB]), int(ic[K.I_NT])
+        self.prm = np.array(d["prm"], dtype=np.float64)
+        self.sc = np.array(d["sc"], dtype=np.float64)
+        self.ic = np.array(d["ic"], dtype=np.int64)
+        for name, a, size in (("prm", self.prm, K.N_PRM), ("sc", self.sc, K.N_SC), ("ic", self.ic, K.N_IC)):
+            if a.shape != (size,):
+                raise ValueError(f"{name} has shape {a.shape}, this code's has ({size},)")
+        n, nb, nt = int(self.ic[K.I_N]), int(self.ic[K.I_NB]), int(self.ic[K.I_NT])
         self.n, self.nb, self.nt, self.N = n, nb, nt, n + nb + nt
-        self.features = Features(fe[0], bool(fe[1]), bool(fe[2]), fe[3], bool(fe[4]),
-                                 fe[5] if len(fe) > 5 else 1)
+        self.features = Features.from_array(d["features"])
         self.__dict__.update(_carve(self.N, _PARTICLE_FIELDS))
         for k in STATE_FIELDS:
-            if k in d:
-                getattr(self, k)[:] = d[k]
-            # else (``ua``, a checkpoint of version 0.1.0): zero, and so are S_GROW, S_UB below: the
-            # plain skin criterion until the next build, still exact
-        self.prm = np.array(d["prm"], dtype=np.float64)
-        self.sc = np.zeros(K.N_SC)
-        self.sc[:len(d["sc"])] = d["sc"]
-        self.ic = np.zeros(K.N_IC, dtype=np.int64)
-        self.ic[:len(ic)] = ic
+            getattr(self, k)[:] = d[k]
         self.wall_x0 = np.array(d["wall_x0"], dtype=np.float64)
         self.cell_of = np.zeros(self.N, dtype=np.int32)
         self.order = np.zeros(self.N, dtype=np.int32)
@@ -262,3 +267,10 @@ class System:
         self.delta[:k] = d["delta"]
         self._derived_pair_data()
         return self
+
+    def variant(self, **changes) -> "System":
+        """A copy of this system (same state and neighbour list) compiled with some features changed,
+        e.g. ``s.variant(threads=2)`` or ``s.variant(friction=False)`` (``dataclasses.replace``)."""
+        d = self.state_arrays()
+        d["features"] = replace(self.features, **changes).to_array()
+        return System.from_state(d)
