@@ -25,7 +25,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "dem" / "plane_shear.toml"
@@ -39,14 +38,10 @@ def steady_system(n: int, mu: float, strain: float = 3.0):
     scene = load_scene(SCENE, [f"geometry.n={n}", f"geometry.L={L}", "drive.I=0.05", f"material.mu={mu}",
                                'drive.I_control="nominal"'])
     sim = Simulation(scene)
-    while sim.phase == "prepare":
-        sim._prepare_step()
-    s = sim.sys
-    from granrheo.dem import step as K
-
-    gd = s.sc[K.S_V] / max(s.y_top, 1.0)  # the wall's shear rate V / H
-    s.advance(int(strain / gd / scene.dt))
-    return s
+    sim.run_until("transient")
+    gd = sim.state.V / max(sim.H, 1.0)  # the wall's shear rate V / H
+    sim.advance(int(strain / gd / scene.dt))
+    return sim.sys
 
 
 def contacts_per_grain(s) -> float:
@@ -66,19 +61,10 @@ def time_case(n, mu, steps, repeats, strain=3.0):
     return rates, s
 
 
-def variant(s, friction: int | None = None, threads: int | None = None):
-    """A copy of system ``s`` (same state and list) compiled as another variant."""
-    from granrheo.dem.system import System
-
-    d = s.state_arrays()
-    fe = list(d["features"][:5]) + [s.features.threads]
-    if friction is not None:
-        fe[1] = friction
-    if threads is not None:
-        fe[5] = threads
-    d["features"] = np.array(fe)
-    t = System.from_state(d)
-    t.advance(50)  # compile or load
+def variant(s, **changes):
+    """A copy of system ``s`` (same state and list) compiled as another variant, compiled or loaded."""
+    t = s.variant(**changes)
+    t.advance(50)
     return t
 
 
@@ -86,12 +72,12 @@ def variant_ratio(s, steps: int = 1000, repeats: int = 3) -> tuple[float, float]
     """ns per particle-step of the frictional and the frictionless compiled variants on the same state
     (same packing and list): what compiling only what a scene needs buys, at equal work otherwise."""
     out = {}
-    for fr in (1, 0) * repeats:
+    for fr in (True, False) * repeats:
         t = variant(s, friction=fr)
         c = time.process_time()
         t.advance(steps)
         out.setdefault(fr, []).append((time.process_time() - c) / steps / t.n * 1e9)
-    return statistics.median(out[1]), statistics.median(out[0])
+    return statistics.median(out[True]), statistics.median(out[False])
 
 
 def threaded_rates(s, threads: int, steps: int, repeats: int) -> list:

@@ -89,6 +89,5 @@ def prepared(repo_root, scene_file, sets):
     from granrheo.dem.simulation import Simulation
 
     sim = Simulation(load_scene(repo_root / scene_file, sets))
-    while sim.phase == "prepare":
-        sim._prepare_step()
+    sim.run_until("transient")
     return sim.sys

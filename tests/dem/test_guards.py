@@ -67,16 +67,18 @@ def test_nan_in_the_state(tmp_path):
 
 
 def test_failed_checkpoint_is_the_last_good_state(tmp_path):
+    good = []
+
     def poison_later(sim):
         for _ in range(3):  # three chunks of the preparation pass every guard
-            sim._prepare_step()
-        sim._steps_good = sim.sys.steps
+            sim.step()
+        good.append(sim.sys.steps)
         sim.sys.vel[3, 0] = math.nan
 
     msg, d, sim = stop(small(), tmp_path, poison_later)
     assert "NaN or Inf" in msg
     assert finite_state(d)  # not the poisoned state
-    assert int(d["sys_ic"][K.I_STEP]) == sim._steps_good < sim.sys.steps
+    assert int(d["sys_ic"][K.I_STEP]) == good[0] < sim.sys.steps
 
 
 @pytest.mark.parametrize("changes", [

@@ -50,3 +50,21 @@ def test_corrupted_checkpoint_is_refused(tmp_path, repo_root):
     r = subprocess.run(_cmd(out, "--resume"), cwd=repo_root, capture_output=True, text=True)
     assert r.returncode == 2
     assert "checkpoint is unreadable" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_checkpoint_of_another_layout_is_refused(tmp_path, repo_root):
+    """A checkpoint whose arrays do not have this code's layout (valid checksum, a state vector of
+    another length) is refused with one clear line, never resumed with the missing values made up."""
+    from granrheo.config import ConfigError
+    from granrheo.dem.scene import load_scene
+    from granrheo.dem.simulation import Simulation, read_checkpoint, write_checkpoint
+
+    out = tmp_path / "run"
+    Simulation(load_scene(repo_root / "dem/plane_shear.toml", SETS), out).checkpoint()
+    assert Simulation.resume(out).phase == "prepare"
+    d = read_checkpoint(out / "checkpoint.npz")
+    d["sys_sc"] = d["sys_sc"][:-1]
+    write_checkpoint(out / "checkpoint.npz", d)
+    with pytest.raises(ConfigError, match="checkpoint of another layout") as exc:
+        Simulation.resume(out)
+    assert "\n" not in str(exc.value) and "sc has shape" in str(exc.value)

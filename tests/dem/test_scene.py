@@ -35,3 +35,17 @@ def test_missing_file_and_bad_toml(tmp_path):
     p.write_text("[grains\n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_scene(p)
+
+
+def test_docs_list_every_key_with_its_default(repo_root):
+    """docs/dem.md's key table is the one generated from the dataclasses (so a default, e.g. that of
+    drive.I_control, is stated in one place); regenerate it with
+    ``python -m granrheo.dem.scene docs/dem.md``."""
+    from granrheo.config import describe
+    from granrheo.dem.scene import Drive, Scene, keys_markdown, with_keys_table
+
+    text = (repo_root / "docs/dem.md").read_text()
+    assert with_keys_table(text) == text, "docs/dem.md: the scene-key table is stale; regenerate it"
+    table = keys_markdown()
+    assert len(table.splitlines()) == 2 + len(describe(Scene))
+    assert f'| `drive.I_control` | str | `"{Drive().I_control}"` |' in table

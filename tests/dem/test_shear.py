@@ -72,10 +72,9 @@ def test_same_seed_same_run_and_resume_is_bit_identical(tmp_path, repo_root):
     a = Simulation(scene, tmp_path / "a").run()
     # interrupted run: stop in the middle of the averaging, checkpoint, resume
     sim = Simulation(scene, tmp_path / "b")
-    while sim.phase != "average":
-        {"prepare": sim._prepare_step, "transient": sim._transient_step}[sim.phase]()
+    sim.run_until("average")
     for _ in range(10):
-        sim._average_step()
+        sim.step()
     sim.checkpoint()
     b = Simulation.resume(tmp_path / "b").run()
     c = Simulation(scene, tmp_path / "c").run()

@@ -89,3 +89,20 @@ def test_intermediate_target_stops_at_first_sample_below_it(repo_root, loose, un
     assert s_c["mu_eff_err"] <= target
     assert all(errs[k] > target for k in range(k0, j))
     assert s_c["strain_averaged_nominal"] < 3.0 - 1e-9          # it stopped before run.max_strain
+
+
+def test_a_failing_error_bar_stops_the_run(repo_root, monkeypatch):
+    """An exception while computing the error bar of mu_eff ends the run at once with that exception;
+    swallowed, it would read as 'target not reached' and the run would average on to run.max_strain."""
+    from granrheo.dem import summary
+
+    calls = []
+
+    def broken(sim):
+        calls.append(len(sim.samples.cen))
+        raise ZeroDivisionError("broken error bar")
+
+    monkeypatch.setattr(summary, "central_averages", broken)
+    with pytest.raises(ZeroDivisionError, match="broken error bar"):
+        run(repo_root, 0.5)
+    assert len(calls) == 1   # the first check at run.strain, not every sample up to run.max_strain

@@ -7,32 +7,30 @@ of additions (rounding), a threaded run is bit-reproducible for a given number o
 depend on where its chunks end.
 """
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
+from granrheo.dem import step as K
 from granrheo.dem.scene import load_scene
-from granrheo.dem.system import System
+from granrheo.dem.simulation import Simulation, features_of
 
 from .helpers import prepared
 
 
 @pytest.fixture(scope="module")
 def sheared_state(repo_root):
+    """A sheared one-thread system; each test runs copies of it (``System.variant``)."""
     s = prepared(repo_root, "dem/plane_shear.toml",
                  ["geometry.L=20", "geometry.n=400", "drive.I=0.1", "measure.exclude=1"])
     s.advance(2000)
-    return s.state_arrays()
-
-
-def _system(state, threads):
-    d = dict(state)
-    d["features"] = np.array(list(d["features"][:5]) + [threads])
-    return System.from_state(d)
+    return s
 
 
 @pytest.mark.parametrize("threads", [2, 3])
 def test_threaded_forces_equal_one_thread(sheared_state, threads):
-    one, many = _system(sheared_state, 1), _system(sheared_state, threads)
+    one, many = sheared_state.variant(threads=1), sheared_state.variant(threads=threads)
     assert many.features.threads == threads
     one.advance(1)
     many.advance(1)
@@ -47,7 +45,7 @@ def test_threaded_forces_equal_one_thread(sheared_state, threads):
 def test_threaded_run_is_reproducible_and_chunking_independent(sheared_state):
     runs = []
     for chunks in ([400], [1, 7, 192, 200], [400]):
-        s = _system(sheared_state, 2)
+        s = sheared_state.variant(threads=2)
         for c in chunks:
             s.advance(c)
         runs.append((s.pos.copy(), s.vel.copy(), s.omega.copy(), s.force.copy(), s.delta[:s.npairs].copy()))
@@ -56,9 +54,24 @@ def test_threaded_run_is_reproducible_and_chunking_independent(sheared_state):
             np.testing.assert_array_equal(a, b)
 
 
+def test_fixed_gap_scene_runs_threaded(repo_root):
+    """A fixed-gap scene is compacted with the pressure-controlled wall, then its gap is held: both
+    changes of the wall switch keep every other switch, ``run.threads`` included."""
+    sim = Simulation(load_scene(repo_root / "dem/plane_shear.toml",
+                                ["geometry.L=16", "geometry.n=150", "measure.exclude=2", "drive.I=0.2",
+                                 "drive.pressure_control=false", "run.threads=2"]))
+    target = features_of(sim.scene)
+    assert target.wall == K.WALL_DRIVEN and target.threads == 2
+    assert sim.sys.features == replace(target, wall=K.WALL_PRESSURE)   # the preparation
+    sim.run_until("transient")
+    assert sim.sys.features == target                                   # the shear at a fixed gap
+    H = sim.H
+    sim.step()
+    assert sim.H == H
+
+
 def test_threads_is_a_scene_key(repo_root):
     from granrheo.config import ConfigError
-    from granrheo.dem.simulation import features_of
 
     sc = load_scene(repo_root / "dem/plane_shear.toml", ["run.threads=2"])
     assert features_of(sc).threads == 2

@@ -3,8 +3,9 @@
 A scene file (TOML) has the tables ``[grains]``, ``[material]``,
 ``[geometry]``, ``[drive]``, ``[run]`` and ``[measure]``; every key, its
 meaning, default and allowed range is listed by ``granrheo run --keys`` and
-in docs/scenes.md (generated from the dataclasses below). Reduced units of
-MODEL.md: ``d = 1``, ``m = 1``, stresses in units of the imposed ``P``.
+in docs/dem.md, "Scene keys" (both generated from the dataclasses below:
+``python -m granrheo.dem.scene docs/dem.md`` rewrites the table). Reduced
+units of MODEL.md: ``d = 1``, ``m = 1``, stresses in units of the imposed ``P``.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import ConfigError, apply_overrides, from_table, load_toml, param, show, to_table
+from ..config import ConfigError, apply_overrides, describe, from_table, load_toml, param, show, to_table
 from .. import units
 
 
@@ -337,3 +338,39 @@ def with_values(scene: Scene, **sections) -> Scene:
         else:
             d[sec] = vals
     return from_table(Scene, d)
+
+
+# --------------------------------------------------------------------------- the key table of the docs
+KEYS_BEGIN, KEYS_END = "<!-- scene-keys -->", "<!-- /scene-keys -->"
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v)
+
+
+def keys_markdown() -> str:
+    """Every scene key with its type, default and meaning (with its range), as a Markdown table."""
+    rows = ["| key | type | default | meaning and allowed values |", "| --- | --- | --- | --- |"]
+    for key, tp, default, doc in describe(Scene):
+        rows.append(f"| `{key}` | {tp} | `{_toml_value(default)}` | {doc.replace('|', chr(92) + '|')} |")
+    return "\n".join(rows)
+
+
+def with_keys_table(text: str) -> str:
+    """``text`` with the table between the ``KEYS_BEGIN`` and ``KEYS_END`` markers regenerated."""
+    a, b = text.index(KEYS_BEGIN) + len(KEYS_BEGIN), text.index(KEYS_END)
+    return text[:a] + "\n" + keys_markdown() + "\n" + text[b:]
+
+
+if __name__ == "__main__":  # python -m granrheo.dem.scene docs/dem.md
+    import sys
+
+    for name in sys.argv[1:]:
+        p = Path(name)
+        p.write_text(with_keys_table(p.read_text()))

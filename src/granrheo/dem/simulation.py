@@ -471,6 +471,9 @@ class Simulation:
         """One unit of the current phase: a preparation chunk of 2 time units, or one sampling
         interval (``1 / run.samples_per_strain`` of strain) of the transient or the averaging, with
         its phase change; returns the phase after it. The run loop is ``step()`` until done."""
+        if self.phase == "done":
+            raise ValueError("the run is done: nothing to step (extend it with Simulation.resume and a "
+                             "longer run.strain)")
         {"prepare": self._prepare_step, "transient": self._transient_step,
          "average": self._average_step}[self.phase]()
         return self.phase
