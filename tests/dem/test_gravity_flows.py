@@ -10,10 +10,9 @@ state test (mean velocity drifting by less than 1 % over 16 windows), and (iii) 
 is assigned by grain centre rather than by plane crossings (a small part of the stress in the dense bulk).
 Hence the tolerances on the inclined plane, averaged over the bulk: 10 % on the shear stress, 7 % on the
 normal stress. They are set from the seed-to-seed scatter of this small layer (10 d deep, 10 strain),
-measured on 5 runs (seeds 1-3, two engine versions): shear stress -4.0 ... +6.0 % (standard deviation
-4.3 %), normal stress -5.5 ... +1.6 % (2.6 %), i.e. about 2.5 standard deviations. (Session 2 had 5 % and
-3 %, which seed 1 of that engine met by chance: seed 2 misses the shear-stress one, and seed 1 of the
-engine with the flow-frame skin criterion the normal-stress one.) The balance is a statement on the mean
+measured on 5 runs (seeds 1-3, with the plain and the flow-frame skin criterion, which change the
+trajectories at rounding level): shear stress -4.0 ... +6.0 % (standard deviation 4.3 %), normal stress
+-5.5 ... +1.6 % (2.6 %), i.e. about 2.5 standard deviations; 5 % and 3 % fail for some seeds. The balance is a statement on the mean
 and is checked to that precision; a layer whose stress did not carry its weight (a lost contact force or
 a wrong kinetic part, tens of per cent) fails it.
 """

@@ -70,8 +70,15 @@ def test_same_seed_same_run_and_resume_is_bit_identical(tmp_path, repo_root):
                          "geometry.n=150", "geometry.L=16", "measure.exclude=2"]
     scene = load_scene(repo_root / SCENE, sets)
     a = Simulation(scene, tmp_path / "a").run()
-    # interrupted run: stop in the middle of the averaging, checkpoint, resume
+    # interrupted twice: in a transient window (open: its sums are part of the state), then in the
+    # middle of the averaging; each time checkpointed and resumed
     sim = Simulation(scene, tmp_path / "b")
+    sim.run_until("transient")
+    for _ in range(3):
+        sim.step()
+    assert sim.state.win_n == 3
+    sim.checkpoint()
+    sim = Simulation.resume(tmp_path / "b")
     sim.run_until("average")
     for _ in range(10):
         sim.step()

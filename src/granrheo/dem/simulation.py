@@ -7,9 +7,10 @@
    switched on afterwards) preparation, until the gap stops moving;
 2. ``transient``: shear at the target; with ``drive.I_control = "central"``
    the wall velocity is corrected once per unit strain so that the measured
-   central inertial number matches ``drive.I``; steady state is declared
-   when the gap, the kinetic energy and the measured ``I`` no longer drift
-   (``steady_state``);
+   central inertial number matches ``drive.I``; the state is steady when the
+   gap and the kinetic energy do not drift over the last four units of
+   strain (and, in gravity flows, the flow rate over the last sixteen):
+   ``_is_steady``;
 3. ``average``: samples every ``1 / run.samples_per_strain`` of strain, over
    ``run.strain`` (or until ``run.target_error`` is reached).
 
@@ -160,8 +161,6 @@ class Samples:
     def from_arrays(cls, d: dict) -> "Samples":
         s = cls()
         s.ts = {k[3:]: list(map(float, d[k])) for k in d if k.startswith("ts_")}
-        s.cen = list(d["cen"]) if "cen" in d else []
-        s.slab = list(d["slab"]) if "slab" in d else []
         s.cen, s.slab = list(d["cen"]), list(d["slab"])
         s.prof = list(d["prof"]) if "prof" in d else []
         s.fab = list(d["fab"]) if "fab" in d else []
@@ -268,13 +267,14 @@ def load_run(path: Path) -> tuple[Scene, System, Samples, RunState]:
 
     try:
         meta = json.loads(str(d["meta"]))
-        scene = scene_from_dict(meta["scene"], source=str(path))
-        return (scene, System.from_state(part("sys_")), Samples.from_arrays(part("smp_")),
-                RunState.join(meta["state"], part("run_")))
+        scene_table = meta["scene"]
+        parts = (System.from_state(part("sys_")), Samples.from_arrays(part("smp_")),
+                 RunState.join(meta["state"], part("run_")))
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(f"{path}: checkpoint of another layout (written by granrheo "
                           f"{meta.get('version', '?')}: {exc!r}); "
                           "delete it to start again") from None
+    return (scene_from_dict(scene_table, source=str(path)),) + parts
 
 
 # --------------------------------------------------------------------------- the run
