@@ -416,13 +416,13 @@ def run_shear(folder: Path, sets, scene_path=SCENE, extend: dict | None = None) 
         while sim.phase != "done":
             ph = sim.phase
             t, k = time.process_time(), sim.sys.steps
-            getattr(sim, f"_{ph}_step")()
+            sim.step()
             cpu[ph] += time.process_time() - t
             steps[ph] += sim.sys.steps - k
     except RunStopped as exc:
         return {"status": "stopped", "reason": str(exc).splitlines()[0], "sets": list(sets),
                 "cpu_total": sum(cpu.values())}
-    sim.wall_time = time.perf_counter() - w0 + (extend["wall_s"] if extend else 0.0)
+    sim.state.wall_time = time.perf_counter() - w0 + (extend["wall_s"] if extend else 0.0)
     s = summarize(sim)
     write_outputs(sim, s)
     sim.checkpoint()
@@ -514,13 +514,12 @@ def section_throughput(args):
                     return {"status": "unavailable", "integrator": integ, "ftz": flush}
                 sc = load_scene(SCENE, SMALL + ["drive.I=0.1", f'run.integrator="{integ}"'])
                 sim = Simulation(sc)
-                while sim.phase == "prepare":
-                    sim._prepare_step()
+                sim.run_until("transient")
                 for _ in range(20):
-                    sim._transient_step()
+                    sim.step()
                 t, k = time.process_time(), sim.sys.steps
                 for _ in range(40):
-                    sim._transient_step()
+                    sim.step()
                 ns = 1e9 * (time.process_time() - t) / ((sim.sys.steps - k) * sim.sys.N)
                 return {"status": "ok", "integrator": integ, "ftz": flush, "ns_per_particle_step": ns,
                         "steps": sim.sys.steps - k}
@@ -850,13 +849,12 @@ def section_peer(args):
         from granrheo.dem.simulation import Simulation
 
         sim = Simulation(load_scene(SCENE, ["drive.I=0.01", "measure.vtu=false"]))
-        while sim.phase == "prepare":
-            sim._prepare_step()
+        sim.run_until("transient")
         for _ in range(8):
-            sim._transient_step()
+            sim.step()
         t, k = time.process_time(), sim.sys.steps
         for _ in range(8):
-            sim._transient_step()
+            sim.step()
         return {"status": "ok", "code": "granrheo", "I_target": 0.01, "steps": sim.sys.steps - k,
                 "ns_per_particle_step": 1e9 * (time.process_time() - t) / ((sim.sys.steps - k) * sim.sys.N)}
     res = cases.get("granrheo_I0.01_throughput", ours_throughput_low)
