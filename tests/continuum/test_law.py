@@ -1,4 +1,4 @@
-"""The law as the solver sees it: inverse, regularised stress and its tangent, well-posedness."""
+"""The law as the solver sees it: the friction form plus regularisation (inverse, stress and its tangent, well-posedness)."""
 
 import numpy as np
 import pytest
@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from granrheo.config import ConfigError
-from granrheo.continuum.law import NoSteadyFlow, SolverLaw
+from granrheo.continuum.law import NoSteadyFlow, SolverLaw, load_solver_law
 from granrheo.laws import Law, LinearDilatancy, LinearFriction, SaturatingFriction
 
 SAT = Law(friction=SaturatingFriction(mu_s=0.25, mu_2=0.70, I_0=0.40),
@@ -39,9 +39,51 @@ def test_no_steady_flow_above_mu2(ref_law):
 
 
 def test_refuses_unknown_I_definition(ref_law):
-    bad = Law(friction=ref_law.friction, I_definition="gamma_dot*d*sqrt(rho_s/P)")
+    """A law the solver could be given has been checked when built: an unknown I_definition cannot reach it."""
     with pytest.raises(ConfigError, match="I_definition"):
-        SolverLaw(bad)
+        Law(friction=ref_law.friction, material={"grain_density": 1.2565}, I_definition="gamma_dot*d*sqrt(rho_s/P)")
+    with pytest.raises(ConfigError, match="L.json: I_definition"):
+        load_solver_law({"friction": ref_law.friction.to_dict(), "material": {"grain_density": 1.2565},
+                         "I_definition": "gamma_dot*d*sqrt(rho_s/P)"}, source="L.json")
+
+
+def test_law_without_grain_density_never_reaches_the_solver(ref_law):
+    """``material.grain_density`` is required (laws.Law): no silent 4/pi, whichever way the law is made."""
+    with pytest.raises(ConfigError, match=r"^material\.grain_density is missing"):
+        SolverLaw(Law(friction=ref_law.friction))
+    with pytest.raises(ConfigError, match=r"^L\.json: material\.grain_density is missing"):
+        load_solver_law({"friction": ref_law.friction.to_dict()}, source="L.json")
+
+
+def test_law_built_in_code_is_checked(ref_law):
+    """A saturating law with mu_2 < mu_s, built in code, is refused before the solver sees it."""
+    with pytest.raises(ConfigError, match=r"friction\.mu_2 = 0\.2 must exceed friction\.mu_s = 0\.25"):
+        SolverLaw(Law(friction=SaturatingFriction(mu_s=0.25, mu_2=0.2, I_0=0.4), material={"grain_density": 1.0}))
+
+
+@pytest.mark.parametrize("law", [SAT, LIN], ids=["saturating", "linear"])
+def test_solver_law_without_regularisation_is_the_form(law):
+    """Without partial regularisation, SolverLaw's mu, inverse, M and well-posedness are the friction form's."""
+    sl = SolverLaw(law)
+    I = np.geomspace(1e-6, 10.0, 30)
+    np.testing.assert_array_equal(sl.mu(I), law.friction.mu(I))
+    np.testing.assert_array_equal(sl.M(I), law.friction.M(I))
+    np.testing.assert_array_equal(sl.wellposedness(I), law.friction.wellposedness(I))
+    assert sl.well_posed_range() == law.friction.well_posed_range()
+    mu = law.friction.mu(I)
+    np.testing.assert_array_equal(sl.I_of_mu(mu), law.friction.I_of_mu(mu))
+    assert (sl.mu_s, sl.mu_2) == (law.friction.mu_static, law.friction.mu_limit)
+
+
+def test_partially_regularised_M_is_the_integral_of_mu(make_saturating):
+    """``M`` with the Barker-Gray branch below ``I_1``: against adaptive quadrature of ``mu`` (rtol 1e-8)."""
+    from scipy.integrate import quad
+
+    law = SolverLaw(make_saturating(), partial_regularisation=True)
+    for x in (0.3 * law.I_1, law.I_1, 3 * law.I_1, 2.0):
+        pts = [law.I_1] if x > law.I_1 else None
+        ref = quad(lambda t: float(law.mu(t)), 0.0, x, points=pts, epsabs=1e-15, epsrel=1e-12, limit=200)[0]
+        assert float(law.M(x)) == pytest.approx(ref, rel=1e-8)
 
 
 def test_tangent_and_potential_match_finite_differences(ref_law):

@@ -738,11 +738,10 @@ def _material(points: list[dict], notes: list[str]) -> dict:
     missing = [k for k in seen if k not in out]
     if missing:
         notes.append(f"material: {', '.join(missing)} not found in the points' scenes")
-    if "polydispersity" in out:
-        out = {"grain_density": grain_density(out["polydispersity"]), **out}
-    else:
-        notes.append("material: grain_density not recorded (no scene.grains.polydispersity)")
-    return out
+    if "polydispersity" not in out:
+        raise ConfigError("sweep.json: no point's scene gives grains.polydispersity, so LAW.json cannot record "
+                          "material.grain_density (the grain density the law is calibrated with)")
+    return {"grain_density": grain_density(out["polydispersity"]), **out}
 
 
 def _law_entry(fit: ParamFit, cls):
@@ -883,17 +882,15 @@ def fit_sweep(summaries: list[dict], include_unsteady: bool = False, law: str = 
             notes.append(f"{name}: the linear law is rejected even on the {r.n_points} lowest-I points "
                          f"(p < {p_min}); its errors are scaled by sqrt(chi2/dof)")
 
-    dil = _law_entry(fits["dilatancy"], LinearDilatancy)
     extra: dict = {}
-    if law == "linear":
-        friction = _law_entry(fits["friction_linear"], LinearFriction)
-    else:
-        friction = _law_entry(fits["friction_saturating"], SaturatingFriction)
     if law == "all":
-        extra["friction_linear"] = {"form": "linear", **{k: v for k, v in dataclasses.asdict(
-            _law_entry(fits["friction_linear"], LinearFriction)).items()}}
-        extra["friction_linear"]["I_range"] = list(extra["friction_linear"]["I_range"])
-        extra["bagnold_linear"] = _bagnold_linear(fits["dilatancy"], fits["friction_linear"])
+        try:
+            linear = _law_entry(fits["friction_linear"], LinearFriction)
+        except ConfigError as exc:
+            notes.append(f"friction_linear not written (nor bagnold_linear): {exc}")
+        else:
+            extra["friction_linear"] = linear.to_dict()
+            extra["bagnold_linear"] = _bagnold_linear(fits["dilatancy"], fits["friction_linear"])
     if "coordination" in fits:
         f = fits["coordination"]
         extra["coordination"] = {"form": "Z_max - c*I**gamma",
@@ -907,18 +904,26 @@ def fit_sweep(summaries: list[dict], include_unsteady: bool = False, law: str = 
                         expo: f["exponent"], expo + "_err": f.err("exponent"), "I_range": list(f.I_range)}
     if flu:
         extra["fluctuations"] = flu
-    result = FitResult(
-        law=Law(friction=friction, dilatancy=dil, material=material, I_definition=INERTIAL_NUMBER_DEFINITION,
-                source="", extra=extra),
-        law_option=law, fits=fits, dense_range=ranges, comparison=comparison, points=points, used=used,
-        excluded=excluded, failed=failed, notes=notes, include_unsteady=include_unsteady)
+    def inadmissible(exc: ConfigError) -> ConfigError:
+        return ConfigError(f"fitted law: {exc} (not admissible: LAW.json not written; try another --law or "
+                           "check the points)")
+
+    try:  # the forms and the Law check themselves (granrheo.laws)
+        dil = _law_entry(fits["dilatancy"], LinearDilatancy)
+        friction = (_law_entry(fits["friction_linear"], LinearFriction) if law == "linear"
+                    else _law_entry(fits["friction_saturating"], SaturatingFriction))
+        fitted = Law(friction=friction, dilatancy=dil, material=material, I_definition=INERTIAL_NUMBER_DEFINITION,
+                     source="", extra=extra)
+    except ConfigError as exc:
+        raise inadmissible(exc) from None
+    result = FitResult(law=fitted, law_option=law, fits=fits, dense_range=ranges, comparison=comparison,
+                       points=points, used=used, excluded=excluded, failed=failed, notes=notes,
+                       include_unsteady=include_unsteady)
     result.law.extra["fit_report"] = result.report()
-    # the law must be readable by granrheo.laws.load_law: check it the same way
-    try:
+    try:  # LAW.json must read back through granrheo.laws.load_law
         law_from_dict(_jsonable(result.law.to_dict()), source="fitted law")
     except ConfigError as exc:
-        raise ConfigError(f"{exc} (not admissible: LAW.json not written; try another --law or check the "
-                          f"points)") from None
+        raise inadmissible(exc) from None
     return result
 
 
