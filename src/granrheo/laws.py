@@ -364,8 +364,6 @@ class Bagnold(_Form):
 FRICTION_FORMS = {"linear": LinearFriction, "saturating": SaturatingFriction}
 DILATANCY_FORMS = {"linear": LinearDilatancy}
 
-_GRAIN_DENSITY_DOC = ("the grain density the law was calibrated with (mass per area of the grains, "
-                      "4/(pi <d^2>): 1.2565 for +-20 % polydispersity); the bulk density is nu times it")
 
 
 @dataclass(frozen=True)
@@ -392,11 +390,12 @@ class Law:
                               f"got {type(self.dilatancy).__name__}")
         if self.I_definition != INERTIAL_NUMBER_DEFINITION:
             raise ConfigError(f"I_definition = {show(self.I_definition)} is not known; granrheo uses "
-                              f"{INERTIAL_NUMBER_DEFINITION!r} (convert the law first)")
+                              f"{INERTIAL_NUMBER_DEFINITION!r}")
         if not isinstance(self.material, dict):
             raise ConfigError(f"material must be an object with grain_density, got {show(self.material)}")
         if "grain_density" not in self.material:
-            raise ConfigError(f"material.grain_density is missing: {_GRAIN_DENSITY_DOC}")
+            raise ConfigError("material.grain_density is missing: the solver needs the grain density the law was "
+                              "calibrated with (mass per area, 4/(pi <d^2>): 1.2565 for +-20 % polydispersity)")
         rho = _number(self.material["grain_density"])
         if rho is None or rho <= 0:
             raise ConfigError(f"material.grain_density = {show(self.material['grain_density'])} must be "

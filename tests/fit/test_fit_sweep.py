@@ -156,3 +156,29 @@ def test_bad_sweeps_are_config_errors():
     flat = make_summaries(friction="linear", true={"b": -0.5})
     with pytest.raises(ConfigError, match="b = "):
         fit_sweep(flat, law="linear")
+
+
+def test_sweep_without_polydispersity_is_refused():
+    """LAW.json records the grain density it was calibrated with: without scene.grains.polydispersity, no LAW.json."""
+    s = make_summaries()
+    for p in s:
+        p["scene"] = {"material": SCENE["material"]}
+    with pytest.raises(ConfigError, match=r"grains\.polydispersity.*material\.grain_density"):
+        fit_sweep(s)
+
+
+def test_inadmissible_linear_friction_is_noted_not_written():
+    """``--law all``: a linear friction with b < 0 on the dense range is left out (with a note), as is its Bagnold form.
+
+    Friction data ``0.30 - 0.5 I`` up to ``I = 0.04``, then rising with slope 1.5: the dense range stops at
+    the kink (b = -0.5), the saturating fit over all points is admissible.
+    """
+    s = make_summaries(seed=3, mu_err=0.002)
+    for p in s:
+        p["mu_eff"] = 0.30 - 0.5 * p["I"] if p["I"] <= 0.04 else 0.28 + 1.5 * (p["I"] - 0.04)
+        p["S"] = p["mu_eff"] * p["P"]
+    r = fit_sweep(s, law="all")
+    assert r.fits["friction_linear"]["b"] < 0
+    assert isinstance(r.law.friction, SaturatingFriction)
+    assert "friction_linear" not in r.law.extra and "bagnold_linear" not in r.law.extra
+    assert any(n.startswith("friction_linear not written") and "friction.b = " in n for n in r.notes)

@@ -47,7 +47,8 @@ LAW.json (written through :class:`granrheo.laws.Law` and
 * ``bagnold``: the Bagnold forms of the two linear laws, written by
   :class:`~granrheo.laws.Law` itself when the friction is linear; with
   ``--law all`` the same object (plus ``nu_star_err`` and ``I_range``) is the
-  extra key ``bagnold_linear``; with ``--law saturating`` no Bagnold forms
+  extra key ``bagnold_linear`` (both left out, with a note, when the linear
+  friction law is not admissible); with ``--law saturating`` no Bagnold forms
   (the linear friction law is not fitted);
 * extra keys ``coordination`` (``Z(I)``), ``fluctuations`` (``alpha``,
   ``beta``) when their data are present, and ``fit_report``;
@@ -775,8 +776,9 @@ def fit_sweep(summaries: list[dict], include_unsteady: bool = False, law: str = 
     intermittent points are left out of the law fits unless
     ``include_unsteady``. ``law`` chooses the friction form(s) fitted and the
     one in ``FitResult.law.friction`` (see the module docstring). Raises
-    :class:`ConfigError` when too few points are usable or the fitted law is
-    not admissible (e.g. ``b <= 0``).
+    :class:`ConfigError` when too few points are usable, the points' scenes do
+    not give ``grains.polydispersity`` (LAW.json must record the grain density),
+    or the fitted law is not admissible (e.g. ``b <= 0``).
     """
     if law not in LAW_CHOICES:
         raise ConfigError(f"--law {law!r} is not known; choose one of {', '.join(LAW_CHOICES)}")
