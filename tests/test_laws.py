@@ -52,6 +52,15 @@ def test_integral_M_is_the_integral_of_mu(fr):
         assert float(fr.M(x)) == pytest.approx(quad(lambda t: float(fr.mu(t)), 0.0, x, epsrel=1e-13)[0], rel=1e-10)
 
 
+@pytest.mark.parametrize("fr", FRICTIONS, ids=lambda f: f.form)
+def test_int_I_dmu_is_an_antiderivative_of_the_inverse(fr):
+    """``int_I_dmu(b) - int_I_dmu(a) = int_a^b I(mu) dmu`` on the flowing range (adaptive quadrature, rtol 1e-10)."""
+    top = min(fr.mu_limit, 1.5)
+    for lo, hi in ((fr.mu_static, fr.mu_static + 0.01), (fr.mu_static + 0.05, top - 0.02), (0.3, top - 1e-6)):
+        ref = quad(lambda t: float(fr.I_of_mu(t)), lo, hi, epsabs=1e-15, epsrel=1e-13, limit=200)[0]
+        assert float(fr.int_I_dmu(hi) - fr.int_I_dmu(lo)) == pytest.approx(ref, rel=1e-10)
+
+
 def test_well_posed_range_of_the_saturating_form():
     """Barker et al. (2015): Q < 0 on one interval of intermediate I, Q = 0 at its ends (Brent, xtol 1e-15)."""
     fr = FRICTIONS[1]

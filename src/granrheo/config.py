@@ -160,6 +160,13 @@ def range_text(meta) -> str:
     return f"{left}{'-inf' if lo is None else _num(lo)}, {'inf' if hi is None else _num(hi)}{right}"
 
 
+def outside_range(x, meta) -> bool:
+    """True when the number ``x`` is outside the range ``lo``/``hi`` (``lo_open``/``hi_open``) of a :func:`param`."""
+    lo, hi = meta.get("lo"), meta.get("hi")
+    return ((lo is not None and (x < lo or (bool(meta.get("lo_open")) and x == lo)))
+            or (hi is not None and (x > hi or (bool(meta.get("hi_open")) and x == hi))))
+
+
 def _check_range(value, meta, key: str, where: str):
     if value is None:
         return

@@ -23,8 +23,9 @@ Forms (MODEL.md, "Constitutive laws to extract"; da Cruz et al. 2005):
   ``nu* = nu_max + a mu_min / b``, and ``mu_eff(nu) = b (nu* - nu) / a``.
 
 A friction form carries what a flow solver needs from ``mu(I)``: ``mu``,
-``dmu_dI``, the inverse ``I_of_mu``, the integral ``M(I) = int_0^I mu``, the
-static and limiting frictions, and the Hadamard well-posedness of the
+``dmu_dI``, the inverse ``I_of_mu``, the integrals ``M(I) = int_0^I mu`` and
+``int_I_dmu(mu)`` (an antiderivative of the inverse), the static and limiting
+frictions, and the Hadamard well-posedness of the
 incompressible mu(I) equations (Barker, Schaeffer, Bohorquez and Gray,
 J. Fluid Mech. 779, 794, 2015): with ``c = I mu'(I) / mu(I)`` they are well
 posed where ``Q(I) = 4 c^2 - 4 c + mu^2 (1 - c/2)^2 < 0``.
@@ -46,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ConfigError, did_you_mean, load_json, param, range_text, show
+from .config import ConfigError, did_you_mean, load_json, outside_range, param, range_text, show
 from .io import write_json
 from .units import INERTIAL_NUMBER_DEFINITION
 
@@ -85,12 +86,6 @@ def _bound_text(meta) -> str:
     return f"{'<' if meta.get('hi_open') else '<='} {hi:g}"
 
 
-def _outside(x: float, meta) -> bool:
-    lo, hi = meta.get("lo"), meta.get("hi")
-    return ((lo is not None and (x < lo or (meta.get("lo_open") and x == lo)))
-            or (hi is not None and (x > hi or (meta.get("hi_open") and x == hi))))
-
-
 def _I_range(v, key: str) -> tuple[float, float]:
     """``[I_lo, I_hi]`` with ``0 <= I_lo < I_hi``; ``null`` stands for 0 (low end) and inf (high end)."""
     if not isinstance(v, (list, tuple)) or len(v) != 2:
@@ -122,7 +117,7 @@ def _checked(role: str, f: dataclasses.Field, v):
     x = _number(v)
     if x is None:
         raise ConfigError(f"{key} must be a finite number, got {show(v)}")
-    if _outside(x, f.metadata):
+    if outside_range(x, f.metadata):
         raise ConfigError(f"{key} = {x:g} must be {_bound_text(f.metadata)} ({f.metadata['doc']})")
     return x
 
@@ -200,7 +195,8 @@ class WellPosedness:
 
 
 class _Friction(_Form, WellPosedness):
-    """What every friction form offers: ``mu``, ``dmu_dI``, ``I_of_mu``, ``M``, ``mu_static``, ``mu_limit``."""
+    """What every friction form offers: ``mu``, ``dmu_dI``, ``I_of_mu``, ``M``, ``int_I_dmu``, ``mu_static``,
+    ``mu_limit``, and (from :class:`WellPosedness`) ``wellposedness`` and ``well_posed_range``."""
 
     role = "friction"
 
@@ -267,6 +263,10 @@ class LinearFriction(_Friction):
         I = np.asarray(I, dtype=float)
         return self.mu_min * I + 0.5 * self.b * I * I
 
+    def int_I_dmu(self, mu):
+        """An antiderivative of ``I(mu)`` for ``mu >= mu_min``: ``(mu - mu_min)^2 / (2 b)``."""
+        return (np.asarray(mu, dtype=float) - self.mu_min) ** 2 / (2 * self.b)
+
     def bagnold(self, dilatancy):
         if dilatancy is None:
             return None
@@ -319,6 +319,11 @@ class SaturatingFriction(_Friction):
         I = np.asarray(I, dtype=float)
         return self.mu_s * I + (self.mu_2 - self.mu_s) * (I - self.I_0 * np.log1p(I / self.I_0))
 
+    def int_I_dmu(self, mu):
+        """An antiderivative of ``I(mu)`` for ``mu_s <= mu < mu_2``: ``I_0 [-(mu - mu_s) - (mu_2 - mu_s) ln(mu_2 - mu)]``."""
+        mu = np.asarray(mu, dtype=float)
+        return self.I_0 * (-(mu - self.mu_s) - (self.mu_2 - self.mu_s) * np.log(self.mu_2 - mu))
+
 
 @dataclass(frozen=True)
 class Bagnold(_Form):
@@ -365,7 +370,6 @@ FRICTION_FORMS = {"linear": LinearFriction, "saturating": SaturatingFriction}
 DILATANCY_FORMS = {"linear": LinearDilatancy}
 
 
-
 @dataclass(frozen=True)
 class Law:
     """A calibrated rheology: friction law, dilatancy law (optional), Bagnold forms, provenance.
@@ -385,7 +389,7 @@ class Law:
         if not isinstance(self.friction, _Friction):
             raise ConfigError(f"friction must be a friction law ({', '.join(FRICTION_FORMS)}), "
                               f"got {type(self.friction).__name__}")
-        if self.dilatancy is not None and not isinstance(self.dilatancy, LinearDilatancy):
+        if self.dilatancy is not None and not isinstance(self.dilatancy, tuple(DILATANCY_FORMS.values())):
             raise ConfigError(f"dilatancy must be a dilatancy law ({', '.join(DILATANCY_FORMS)}), "
                               f"got {type(self.dilatancy).__name__}")
         if self.I_definition != INERTIAL_NUMBER_DEFINITION:
