@@ -198,7 +198,8 @@ LAWS = [
                    "I_range": [0.001, None]},
      "material": {"grain_density": 1.2565, "mu": 0.4}, "I_definition": "gamma_dot*sqrt(m/P)",
      "source": "sweep"},
-    {"friction": {"form": "saturating", "mu_s": 0.25, "mu_2": 0.6, "I_0": 0.3}},
+    {"friction": {"form": "saturating", "mu_s": 0.25, "mu_2": 0.6, "I_0": 0.3},
+     "material": {"grain_density": 1.2565}},
 ]
 LAW_KEYS = ["form", "mu_min", "b", "mu_s", "mu_2", "I_0", "nu_max", "a", "I_range", "mu_min_err", "b_err",
             "mu_s_err", "I_0_err", "a_err", "grain_density"]
@@ -290,7 +291,8 @@ def test_law_messages_name_the_key():
             law_from_dict(d, source="L.json")
         check_error(exc.value, "L.json")
     # a standard error the fit could not estimate is written as null (NaN): accepted
-    law = law_from_dict({"friction": {"form": "linear", "mu_min": 0.2, "b": 1, "b_err": None}})
+    law = law_from_dict({"friction": {"form": "linear", "mu_min": 0.2, "b": 1, "b_err": None},
+                         "material": {"grain_density": 1.2565}})
     assert math.isnan(law.friction.b_err)
 
 

@@ -113,8 +113,10 @@ class Run:
 
 @dataclass(frozen=True)
 class Measure:
-    exclude: float = param(5.0, "layers (in d) excluded next to each wall from the central averages", lo=0.0)
-    bin_width: float = param(1.0, "width of the slabs of the profiles across the layer, in d", lo=0.05)
+    exclude: float = param(5.0, "layers (in d) excluded next to each wall from the central averages", lo=0.0,
+                            hi=1e4)
+    bin_width: float = param(1.0, "width of the slabs of the profiles across the layer, in d", lo=0.05,
+                              hi=1e3)
     cg_width: float = param(1.0, "standard deviation of the Gaussian kernel of the coarse-grained profiles "
                             "(cg_* in profiles.npz), in d; 0: no coarse-grained profiles", lo=0.0, hi=20.0)
     profiles: bool = param(True, "profiles across the layer (profiles.npz)")
@@ -227,10 +229,9 @@ class Scene:
             n_need = math.ceil(need_gap * 0.8 * g.L / (math.pi / 4 * units.mean_d2(p)))
             raise ConfigError(
                 f"geometry: the {what} at solid fraction 0.8 is about {gap:.3g} d ({how}, geometry.L = "
-                f"{g.L:g}), too thin for measure.exclude = {ms.exclude:g} d next to each wall plus "
-                f"{MIN_CENTRAL_SLABS} slabs of measure.bin_width = {ms.bin_width:g} in the centre (needs "
-                f">= {need_gap:.3g} d): raise geometry.n to >= {n_need} (or geometry.H to >= {need_gap:.3g}), "
-                f"or lower measure.exclude")
+                f"{g.L:g}), too thin for measure.exclude = {ms.exclude:g} d at each wall plus "
+                f"{MIN_CENTRAL_SLABS} slabs of measure.bin_width = {ms.bin_width:g} (needs {need_gap:.3g} d): "
+                f"raise geometry.n to >= {n_need} (or geometry.H to >= {need_gap:.3g}), or lower measure.exclude")
 
     def _check_budget(self):
         """With run.max_steps, refuse a run that cannot finish: it needs at least the transient and the
