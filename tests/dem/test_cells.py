@@ -125,3 +125,27 @@ def test_the_two_force_loops_agree(repo_root):
     np.testing.assert_allclose(t1, t2, rtol=0, atol=1e-12 * np.abs(t1).max())
     np.testing.assert_array_equal(d1, d2)  # the history update is the same formula per pair
     np.testing.assert_allclose(w1, w2, rtol=1e-12)
+
+
+def test_min_image_and_into_box():
+    """The one periodic wrap: ``min_image`` is congruent to ``dx`` modulo L and in ``[-L/2, L/2]``;
+    ``into_box`` is congruent to ``x`` and in ``[0, L)``."""
+    from numba import njit
+
+    from granrheo.dem.cells import into_box, min_image
+
+    @njit
+    def wrap(a, L):
+        out = np.empty((a.size, 2))
+        for q in range(a.size):
+            out[q, 0] = min_image(a[q], L, 1.0 / L)
+            out[q, 1] = into_box(a[q], L, 1.0 / L)
+        return out
+
+    L = 12.5
+    a = np.random.default_rng(0).uniform(-3 * L, 3 * L, 1000)
+    w = wrap(a, L)
+    assert np.all(np.abs(w[:, 0]) <= 0.5 * L) and np.all((w[:, 1] >= 0) & (w[:, 1] < L))
+    for c in (0, 1):
+        k = (a - w[:, c]) / L
+        np.testing.assert_allclose(k, np.round(k), rtol=0, atol=1e-12)

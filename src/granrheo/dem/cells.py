@@ -24,6 +24,19 @@ from ._jit import cold, hot, inline
 
 
 @inline
+def min_image(dx, L, inv_L):
+    """Periodic minimum image along x of a separation ``dx`` (box length ``L``, ``inv_L = 1 / L``):
+    the one used for every pair, by the lists, the step and the observers."""
+    return dx - L * round(dx * inv_L)
+
+
+@inline
+def into_box(x, L, inv_L):
+    """A position along x wrapped into the periodic box ``[0, L)``."""
+    return x - L * math.floor(x * inv_L)
+
+
+@inline
 def _extent(pos, rad, N):
     """(largest radius, lowest and highest centre) of grains ``[0, N)``."""
     rmax = 0.0
@@ -92,8 +105,7 @@ def build_half_list(pos, rad, n_owner, N, L, skin, start, nbr, cell_of, order):
                     j = order[p]
                     if j <= i:
                         continue
-                    dx = pos[j, 0] - xi
-                    dx -= L * round(dx * inv_L)
+                    dx = min_image(pos[j, 0] - xi, L, inv_L)
                     dy = pos[j, 1] - yi
                     rc = ri + rad[j]
                     if dx * dx + dy * dy < rc * rc:
@@ -183,8 +195,7 @@ def brute_force_contacts(pos, rad, n_owner, N, L, margin):
     out = []
     for i in range(n_owner):
         for j in range(i + 1, N):
-            dx = pos[j, 0] - pos[i, 0]
-            dx -= L * round(dx * inv_L)
+            dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
             dy = pos[j, 1] - pos[i, 1]
             rc = rad[i] + rad[j] + margin
             if dx * dx + dy * dy < rc * rc:

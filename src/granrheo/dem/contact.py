@@ -1,14 +1,20 @@
-"""The contact law of MODEL.md as small scalar kernels (one formula each).
+"""The contact law of MODEL.md: small scalar kernels (one formula each) and the pair law built on them.
 
-All functions are pure and branch-free (``min``/``max`` and masks, so LLVM
-emits selects) and are inlined into the force loop of ``granrheo.dem.step``.
-Grains i, j; ``n`` the unit vector from i to j, ``t = (-n_y, n_x)`` so that
-``(n, t)`` is positively oriented; overlap ``h = R_i + R_j - |r_j - r_i|``.
-Reference: da Cruz, Emam, Prochnow, Roux and Chevoir, Phys. Rev. E 72,
-021309 (2005), section II.
+All functions are inlined into their callers (numba IR inlining: they are compiled with the caller's
+float options). The time step (``granrheo.dem.step``) applies the law through ``pair_force``, which
+also advances the tangential history; the observers (``granrheo.dem.observers``) evaluate the same
+``pair_law`` on a stored state without advancing it. The kernels are branch-free (``min``/``max``
+and masks, so LLVM emits selects); the feature switches (``FRICTION``, ``CLIP``, ``UPDATE``) are
+compile-time constants in the step and plain booleans in the observers.
+
+Grains i, j; ``n`` the unit vector from i to j, ``t = (-n_y, n_x)`` so that ``(n, t)`` is positively
+oriented; overlap ``h = R_i + R_j - |r_j - r_i|``; the force is the one exerted by i on j.
+Reference: da Cruz, Emam, Prochnow, Roux and Chevoir, Phys. Rev. E 72, 021309 (2005), section II.
 """
 
 from __future__ import annotations
+
+import math
 
 from ._jit import inline
 
@@ -20,13 +26,17 @@ def contact_mask(h):
 
 
 @inline
-def normal_force(h, hdot, kn, zeta, mask, clip_attractive):
-    """``N = (k_n h + zeta dh/dt) * mask``, optionally clipped at zero.
+def damping_coefficient(zf, inv_mi, inv_mj):
+    """``zeta = zeta_factor sqrt(k_n m_ij)`` with ``m_ij = 1 / (1/m_i + 1/m_j)``; ``zf`` is
+    ``zeta_factor sqrt(k_n)`` (``granrheo.units.damping_factor(e)``: restitution ``e`` in every binary
+    collision). A wall grain has ``1/m = 0``."""
+    return zf * math.sqrt(1.0 / (inv_mi + inv_mj))
 
-    ``zeta = zeta_factor * sqrt(m_ij k_n)`` with ``zeta_factor`` from
-    ``granrheo.units.damping_factor(e)`` gives restitution ``e`` in every
-    binary collision. Returns ``(N, N_e)``, the total and the elastic part.
-    """
+
+@inline
+def normal_force(h, hdot, kn, zeta, mask, clip_attractive):
+    """``N = (k_n h + zeta dh/dt) * mask``, clipped at zero with ``clip_attractive``
+    (``material.clip_attractive``). Returns ``(N, N_e)``, the total and the elastic part."""
     ne = kn * h * mask
     n = ne + zeta * hdot * mask
     if clip_attractive:
@@ -35,8 +45,14 @@ def normal_force(h, hdot, kn, zeta, mask, clip_attractive):
 
 
 @inline
+def coulomb_limit(mu, ne):
+    """The largest tangential force, ``mu N_e`` (on the elastic normal force)."""
+    return mu * ne
+
+
+@inline
 def tangential_update(delta, vt, dt, kt, mu, ne, mask):
-    """Tangential spring with Coulomb cap on the elastic normal force.
+    """Tangential spring with the Coulomb cap.
 
     ``d delta/dt = V_T`` while ``|k_t delta| < mu N_e``; when the cap is
     reached ``delta`` is held at ``+-mu N_e / k_t`` (sliding). The history is
@@ -44,12 +60,65 @@ def tangential_update(delta, vt, dt, kt, mu, ne, mask):
     ``T = k_t delta`` the tangential force exerted by i on j along ``t``.
     """
     d = (delta + vt * dt) * mask
-    dmax = mu * ne / kt
+    dmax = coulomb_limit(mu, ne) / kt
     d = min(max(d, -dmax), dmax)
     return d, kt * d
 
 
 @inline
-def min_image(dx, L, inv_L):
-    """Periodic minimum image along x (box length ``L``)."""
-    return dx - L * round(dx * inv_L)
+def sliding(tf, mu, ne):
+    """1.0 if the tangential force ``tf`` is at the Coulomb cap of ``tangential_update`` (a sliding
+    contact), else 0.0. The relative margin 1e-9 absorbs the rounding of ``N_e`` between the step,
+    which capped ``delta``, and a later evaluation of the same overlap."""
+    return 1.0 if (abs(tf) >= coulomb_limit(mu, ne) * (1.0 - 1e-9) and mu > 0.0) else 0.0
+
+
+@inline
+def pair_law(FRICTION, CLIP, UPDATE, nx, ny, h, c, dvx, dvy, wri, wrj, zeta, delta, kn, kt, mu, dt):
+    """The force exerted by i on j, from the unit normal ``(nx, ny)``, the overlap ``h`` and mask ``c``,
+    the relative velocity ``(dvx, dvy) = v_i - v_j`` and the rims' speeds ``wri = R_i omega_i``,
+    ``wrj = R_j omega_j``, the damping coefficient ``zeta`` and the tangential history ``delta``.
+
+    ``UPDATE``: advance the history over ``dt`` (the time step); otherwise ``T = k_t delta`` of the
+    stored history (an observer; ``wri``, ``wrj``, ``dt`` unused). Returns ``(fx, fy, N, N_e, delta, T)``.
+    """
+    hdot = nx * dvx + ny * dvy
+    nf, ne = normal_force(h, hdot, kn, zeta, c, CLIP)
+    fx = nf * nx
+    fy = nf * ny
+    d = delta
+    tf = 0.0
+    if FRICTION:
+        if UPDATE:
+            # V_T = t.(v_i - v_j) + R_i w_i + R_j w_j
+            vt = -ny * dvx + nx * dvy + wri + wrj
+            d, tf = tangential_update(delta, vt, dt, kt, mu, ne, c)
+        else:
+            tf = kt * delta
+        fx -= tf * ny
+        fy += tf * nx
+    return fx, fy, nf, ne, d, tf
+
+
+@inline
+def pair_force(FRICTION, CLIP, k, j, dx, dy, d2, rs, vxi, vyi, wri, vel, omega, rad, zeta_k, delta, kn, kt, mu,
+               dt):
+    """``pair_law`` for the time step: the listed pair ``k`` (partner ``j``, separation ``(dx, dy)``,
+    ``d2 = |.|^2``, ``rs = R_i + R_j``), with the owner's velocity ``(vxi, vyi)`` and ``wri = R_i omega_i``;
+    writes the advanced tangential history to ``delta[k]``. Returns the force on ``j`` ``(fx, fy)``, the
+    tangential force ``tf``, the overlap ``h``, the contact mask ``c``, ``n_y`` and ``zeta``."""
+    dist = math.sqrt(d2)
+    inv_d = 1.0 / dist
+    nx = dx * inv_d
+    ny = dy * inv_d
+    h = rs - dist
+    c = contact_mask(h)  # 0 when the pair does not touch (or rounding gives dist = rs)
+    zeta = zeta_k[k]
+    wrj = 0.0
+    if FRICTION:
+        wrj = rad[j] * omega[j]
+    fx, fy, nf, ne, d, tf = pair_law(FRICTION, CLIP, True, nx, ny, h, c, vxi - vel[j, 0], vyi - vel[j, 1], wri,
+                                     wrj, zeta, delta[k], kn, kt, mu, dt)
+    if FRICTION:
+        delta[k] = d
+    return fx, fy, tf, h, c, ny, zeta

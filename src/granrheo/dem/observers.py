@@ -18,8 +18,15 @@ over the contacts fill:
 
 Stress convention (MODEL.md): compressive positive, ``Sigma = (1/A) sum l (x) F``
 with ``l`` the branch vector from i to j and ``F`` the force exerted by i on
-j; ``S = -Sigma_xy``. Contact forces are re-evaluated from the stored state
-(overlaps, full-step velocities, tangential history).
+j; ``S = -Sigma_xy``. The contact forces are those of the step's law
+(``granrheo.dem.contact.pair_law``, with the attractive-force clipping of
+``material.clip_attractive``) evaluated on the stored state: overlaps, the
+velocities passed in, and the tangential history as the step left it. Given the
+velocities the step used (``System.vp``, ``System.wp``: Verlet's predicted
+full-step velocities) they are the forces the step applied, to rounding
+(tests/dem/test_observers.py); the run samples the synchronised velocities
+``vel``, ``omega`` of the same instant, which differ from those in the damping
+force by ``dt / 2`` times the change of acceleration over the last step.
 """
 
 from __future__ import annotations
@@ -28,7 +35,10 @@ import math
 
 import numpy as np
 
+from . import step as K
 from ._jit import cold
+from .cells import min_image
+from .contact import contact_mask, damping_coefficient, pair_law, sliding
 
 # per-slab fields
 (F_AREA, F_COUNT, F_M, F_MVX, F_MVY, F_W, F_KXX, F_KYY, F_KXY, F_DW2,
@@ -65,9 +75,7 @@ def _interp(ref, y, y0, bw, nb):
 @cold
 def _branch(pos, i, j, L, inv_L):
     """Branch vector from grain i to grain j (minimum image along x)."""
-    dx = pos[j, 0] - pos[i, 0]
-    dx -= L * round(dx * inv_L)
-    return dx, pos[j, 1] - pos[i, 1]
+    return min_image(pos[j, 0] - pos[i, 0], L, inv_L), pos[j, 1] - pos[i, 1]
 
 
 @cold
@@ -81,8 +89,13 @@ def _branch_fraction(yi, yj, a, b):
 
 @cold
 def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt, zf, mu,
-           friction, y0, bw, nb, ya, yb, u_ref, w_ref, nphi, prof, cen, fab):
-    """Fill ``prof (nb, NF)``, ``cen (NC,)``, ``fab (nphi, 3)`` (zeroed here) for the current state."""
+           friction, y0, bw, nb, ya, yb, u_ref, w_ref, nphi, prof, cen, fab, clip=False):
+    """Fill ``prof (nb, NF)``, ``cen (NC,)``, ``fab (nphi, 3)`` (zeroed here) for the current state.
+
+    ``friction``, ``clip``: the scene's ``Features.friction`` and ``Features.clip``
+    (``material.clip_attractive``), the switches of the step's contact law. ``observe`` passes
+    them from a ``System``.
+    """
     prof[:, :] = 0.0
     cen[:] = 0.0
     fab[:, :] = 0.0
@@ -136,17 +149,10 @@ def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt
                 continue
             nx = dx / dist
             ny = dy / dist
-            hdot = nx * (vel[i, 0] - vel[j, 0]) + ny * (vel[i, 1] - vel[j, 1])
-            ne = kn * h
-            nf = ne + zf * math.sqrt(1.0 / (inv_m[i] + inv_m[j])) * hdot
-            tf = 0.0
-            sliding = 0.0
-            if friction:
-                tf = kt * delta[k]
-                if abs(tf) >= mu * ne * (1.0 - 1e-9) and mu > 0.0:
-                    sliding = 1.0
-            fx = nf * nx - tf * ny
-            fy = nf * ny + tf * nx
+            zeta = damping_coefficient(zf, inv_m[i], inv_m[j])
+            fx, fy, nf, ne, _, tf = pair_law(friction, clip, False, nx, ny, h, contact_mask(h), vel[i, 0] - vel[j, 0],
+                                             vel[i, 1] - vel[j, 1], 0.0, 0.0, zeta, delta[k], kn, kt, mu, 0.0)
+            slide = sliding(tf, mu, ne) if friction else 0.0
             cxx = dx * fx
             cyy = dy * fy
             cxy = dx * fy
@@ -176,10 +182,10 @@ def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt
                     bg = int(math.floor((yg - y0) / bw))
                     if bg >= 0 and bg < nb:
                         prof[bg, F_Z] += 1.0
-                        prof[bg, F_ZS] += sliding
+                        prof[bg, F_ZS] += slide
                     if yg >= ya and yg < yb:
                         cen[C_Z] += 1.0
-                        cen[C_ZS] += sliding
+                        cen[C_ZS] += slide
             ym = 0.5 * (yi + yj)
             if ym >= ya and ym < yb:
                 phi = math.atan2(ny, nx)
@@ -230,3 +236,14 @@ def contact_pairs(pos, rad, start, nbr, n, L):
 
 def empty_buffers(nb: int, nphi: int):
     return np.zeros((nb, NF)), np.zeros(NC), np.zeros((nphi, 3))
+
+
+def observe(s, y0, bw, nb, ya, yb, u_ref, w_ref, nphi):
+    """``sample`` of the current state of the ``granrheo.dem.system.System`` ``s`` with its own contact
+    law switches (friction, clipping); returns ``(prof, cen, fab)``."""
+    prof, cen, fab = empty_buffers(nb, nphi)
+    p = s.prm
+    sample(s.pos, s.vel, s.omega, s.rad, s.mass, s.inv_m, s.start, s.nbr, s.delta, s.n, s.N, p[K.P_L], p[K.P_KN],
+           p[K.P_KT], p[K.P_ZF], p[K.P_MU], s.features.friction, y0, bw, nb, ya, yb, u_ref, w_ref, nphi, prof, cen,
+           fab, bool(s.features.clip))
+    return prof, cen, fab

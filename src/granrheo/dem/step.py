@@ -49,8 +49,8 @@ from numba.extending import overload
 from numba import njit
 
 from ._jit import FASTMATH, exact, exact_parallel, hot, hot_parallel, inline
-from .cells import affine_profile, build_half_list, carry_history
-from .contact import contact_mask, min_image, normal_force, tangential_update
+from .cells import affine_profile, build_half_list, carry_history, into_box, min_image
+from .contact import damping_coefficient, pair_force
 
 # integrators and wall modes (compile-time flags)
 VERLET = 0
@@ -89,36 +89,6 @@ G0, G1, G3 = 1.0 / 6.0, 5.0 / 6.0, 1.0 / 3.0
 
 
 @inline
-def _contact(FRICTION, CLIP, k, j, dx, dy, d2, rs, vxi, vyi, wri, vel, omega, rad, zeta_k, delta, kn, kt, mu, dt):
-    """The contact law of the listed pair ``k`` (partner ``j``, separation ``(dx, dy)``, ``d2 = |.|^2``,
-    ``rs = R_i + R_j``), with the owner's velocity ``(vxi, vyi)`` and ``wri = R_i omega_i``; updates the
-    tangential history. Returns the force on ``j`` ``(fx, fy)``, the tangential force ``tf``, the
-    overlap ``h``, the contact mask ``c``, ``n_y`` and the damping coefficient ``zeta``."""
-    dist = math.sqrt(d2)
-    inv_d = 1.0 / dist
-    nx = dx * inv_d
-    ny = dy * inv_d
-    h = rs - dist
-    c = contact_mask(h)  # 0 when the pair does not touch (or rounding gives dist = rs)
-    dvx = vxi - vel[j, 0]
-    dvy = vyi - vel[j, 1]
-    hdot = nx * dvx + ny * dvy
-    zeta = zeta_k[k]
-    nf, ne = normal_force(h, hdot, kn, zeta, c, CLIP)
-    fx = nf * nx
-    fy = nf * ny
-    tf = 0.0
-    if FRICTION:
-        # tangent t = (-ny, nx); V_T = t.(v_i - v_j) + R_i w_i + R_j w_j
-        vt = -ny * dvx + nx * dvy + wri + rad[j] * omega[j]
-        d, tf = tangential_update(delta[k], vt, dt, kt, mu, ne, c)
-        delta[k] = d
-        fx -= tf * ny
-        fy += tf * nx
-    return fx, fy, tf, h, c, ny, zeta
-
-
-@inline
 def _owner_forces(FRICTION, CLIP, i, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque,
                   kn, kt, mu, dt, L, inv_L, top0):
     """The pairs owned by grain ``i`` (half list): adds their forces and torques to the partners ``j > i``
@@ -148,7 +118,7 @@ def _owner_forces(FRICTION, CLIP, i, pos, vel, omega, rad, zeta_k, start, nbr, d
             if FRICTION:
                 delta[k] = 0.0
             continue
-        fx, fy, tf, h, c, ny, zeta = _contact(FRICTION, CLIP, k, j, dx, dy, d2, rs, vxi, vyi, wri, vel, omega,
+        fx, fy, tf, h, c, ny, zeta = pair_force(FRICTION, CLIP, k, j, dx, dy, d2, rs, vxi, vyi, wri, vel, omega,
                                               rad, zeta_k, delta, kn, kt, mu, dt)
         hmax = max(hmax, h)
         if FRICTION:
@@ -230,7 +200,7 @@ def _flat_forces(FRICTION, CLIP, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, st
         wri = 0.0
         if FRICTION:
             wri = ri * omega[i]
-        fx, fy, tf, h, c, ny, zeta = _contact(FRICTION, CLIP, k, j, dx, dy, dx * dx + dy * dy, rs, vel[i, 0],
+        fx, fy, tf, h, c, ny, zeta = pair_force(FRICTION, CLIP, k, j, dx, dy, dx * dx + dy * dy, rs, vel[i, 0],
                                               vel[i, 1], wri, vel, omega, rad, zeta_k, delta, kn, kt, mu, dt)
         hmax = max(hmax, h)
         if FRICTION:
@@ -331,7 +301,7 @@ def pair_damping(start, nbr, inv_m, zf, n, zeta_k, own):
     for i in range(n):
         imi = inv_m[i]
         for k in range(start[i], start[i + 1]):
-            zeta_k[k] = zf * math.sqrt(1.0 / (imi + inv_m[nbr[k]]))
+            zeta_k[k] = damping_coefficient(zf, imi, inv_m[nbr[k]])
             own[k] = i
 
 
@@ -349,7 +319,7 @@ def _total_force(force, i0, i1):
 @hot
 def compute_forces(FRICTION, CLIP, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta, force, torque,
                    prm, n, N, top0):
-    """Forces and torques of the current state (used at start-up and by observers)."""
+    """Forces and torques of the current state (start-up, after edits: ``System.refresh_forces``)."""
     FRICTION = literally(FRICTION)
     CLIP = literally(CLIP)
     for i in range(N):
@@ -389,13 +359,11 @@ def _verlet_grain(FRICTION, GRAVITY, KICK, DRIFT, i, pos, vel, acc, theta, omega
         vx += hdt * ax
         vy += hdt * ay
         x = pos[i, 0] + vx * dt
-        x -= L * math.floor(x * inv_L)
+        x = into_box(x, L, inv_L)
         y = pos[i, 1] + vy * dt
         pos[i, 0] = x
         pos[i, 1] = y
-        ddx = x - ref[i, 0]
-        ddx -= L * round(ddx * inv_L)
-        ddx -= tsb * ua[i]
+        ddx = min_image(x - ref[i, 0], L, inv_L) - tsb * ua[i]
         ddy = y - ref[i, 1]
         a2 = ddx * ddx + ddy * ddy
         vp[i, 0] = vx + hdt * ax
@@ -602,7 +570,7 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
                 for a in range(2):
                     x = pos[i, a] + dt * vel[i, a] + 0.5 * dt2 * acc[i, a] + dt2 * dt * jerk[i, a] / 6.0
                     if a == 0:
-                        x -= L * math.floor(x * inv_L)
+                        x = into_box(x, L, inv_L)
                     pos[i, a] = x
                     vel[i, a] += dt * acc[i, a] + 0.5 * dt2 * jerk[i, a]
                     acc[i, a] += dt * jerk[i, a]
@@ -622,7 +590,7 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
         if WALL != WALL_NONE:
             V = sc[S_V]
             xw = sc[S_XW] + V * dt
-            xw -= L * math.floor(xw * inv_L)
+            xw = into_box(xw, L, inv_L)
             sc[S_XW] = xw
             hd = 0.0
             if WALL == WALL_PRESSURE:
@@ -632,7 +600,7 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
             for q in range(nt):
                 i = top0 + q
                 x = wall_x0[q] + xw
-                pos[i, 0] = x - L * math.floor(x * inv_L)
+                pos[i, 0] = into_box(x, L, inv_L)
                 pos[i, 1] = yw
                 vp[i, 0] = V
                 vp[i, 1] = hd
@@ -722,7 +690,7 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
                     da = ac - acc[i, a]
                     x = pos[i, a] + G0 * 0.5 * dt2 * da
                     if a == 0:
-                        x -= L * math.floor(x * inv_L)
+                        x = into_box(x, L, inv_L)
                     pos[i, a] = x
                     vel[i, a] += G1 * 0.5 * dt * da
                     acc[i, a] = ac
