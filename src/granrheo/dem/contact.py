@@ -74,30 +74,34 @@ def sliding(tf, mu, ne):
 
 
 @inline
-def pair_law(FRICTION, CLIP, UPDATE, nx, ny, h, c, dvx, dvy, wri, wrj, zeta, delta, kn, kt, mu, dt):
-    """The force exerted by i on j, from the unit normal ``(nx, ny)``, the overlap ``h`` and mask ``c``,
-    the relative velocity ``(dvx, dvy) = v_i - v_j`` and the rims' speeds ``wri = R_i omega_i``,
-    ``wrj = R_j omega_j``, the damping coefficient ``zeta`` and the tangential history ``delta``.
+def pair_law(FRICTION, CLIP, UPDATE, k, j, nx, ny, h, c, vxi, vyi, wri, vel, omega, rad, zeta, delta, kn, kt, mu, dt):
+    """The force exerted by i on j of the pair with history ``delta[k]``, from the unit normal
+    ``(nx, ny)``, the overlap ``h`` and mask ``c``, the velocity ``(vxi, vyi)`` of i and that of j
+    (``vel[j]``), the rims' speeds ``wri = R_i omega_i`` and ``R_j omega_j`` and the damping coefficient
+    ``zeta``.
 
-    ``UPDATE``: advance the history over ``dt`` (the time step); otherwise ``T = k_t delta`` of the
-    stored history (an observer; ``wri``, ``wrj``, ``dt`` unused). Returns ``(fx, fy, N, N_e, delta, T)``.
+    ``UPDATE``: advance the history over ``dt`` and store it in ``delta[k]`` (the time step);
+    otherwise ``T = k_t delta[k]`` of the stored history (an observer: ``wri``, ``omega``, ``dt``
+    unused, ``delta`` unchanged). Returns ``(fx, fy, N, N_e, T)``.
     """
+    dvx = vxi - vel[j, 0]
+    dvy = vyi - vel[j, 1]
     hdot = nx * dvx + ny * dvy
     nf, ne = normal_force(h, hdot, kn, zeta, c, CLIP)
     fx = nf * nx
     fy = nf * ny
-    d = delta
     tf = 0.0
     if FRICTION:
         if UPDATE:
             # V_T = t.(v_i - v_j) + R_i w_i + R_j w_j
-            vt = -ny * dvx + nx * dvy + wri + wrj
-            d, tf = tangential_update(delta, vt, dt, kt, mu, ne, c)
+            vt = -ny * dvx + nx * dvy + wri + rad[j] * omega[j]
+            d, tf = tangential_update(delta[k], vt, dt, kt, mu, ne, c)
+            delta[k] = d
         else:
-            tf = kt * delta
+            tf = kt * delta[k]
         fx -= tf * ny
         fy += tf * nx
-    return fx, fy, nf, ne, d, tf
+    return fx, fy, nf, ne, tf
 
 
 @inline
@@ -105,7 +109,7 @@ def pair_force(FRICTION, CLIP, k, j, dx, dy, d2, rs, vxi, vyi, wri, vel, omega, 
                dt):
     """``pair_law`` for the time step: the listed pair ``k`` (partner ``j``, separation ``(dx, dy)``,
     ``d2 = |.|^2``, ``rs = R_i + R_j``), with the owner's velocity ``(vxi, vyi)`` and ``wri = R_i omega_i``;
-    writes the advanced tangential history to ``delta[k]``. Returns the force on ``j`` ``(fx, fy)``, the
+    advances the tangential history ``delta[k]``. Returns the force on ``j`` ``(fx, fy)``, the
     tangential force ``tf``, the overlap ``h``, the contact mask ``c``, ``n_y`` and ``zeta``."""
     dist = math.sqrt(d2)
     inv_d = 1.0 / dist
@@ -114,11 +118,6 @@ def pair_force(FRICTION, CLIP, k, j, dx, dy, d2, rs, vxi, vyi, wri, vel, omega, 
     h = rs - dist
     c = contact_mask(h)  # 0 when the pair does not touch (or rounding gives dist = rs)
     zeta = zeta_k[k]
-    wrj = 0.0
-    if FRICTION:
-        wrj = rad[j] * omega[j]
-    fx, fy, nf, ne, d, tf = pair_law(FRICTION, CLIP, True, nx, ny, h, c, vxi - vel[j, 0], vyi - vel[j, 1], wri,
-                                     wrj, zeta, delta[k], kn, kt, mu, dt)
-    if FRICTION:
-        delta[k] = d
+    fx, fy, nf, ne, tf = pair_law(FRICTION, CLIP, True, k, j, nx, ny, h, c, vxi, vyi, wri, vel, omega, rad, zeta,
+                                  delta, kn, kt, mu, dt)
     return fx, fy, tf, h, c, ny, zeta

@@ -150,8 +150,8 @@ def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt
             nx = dx / dist
             ny = dy / dist
             zeta = damping_coefficient(zf, inv_m[i], inv_m[j])
-            fx, fy, nf, ne, _, tf = pair_law(friction, clip, False, nx, ny, h, contact_mask(h), vel[i, 0] - vel[j, 0],
-                                             vel[i, 1] - vel[j, 1], 0.0, 0.0, zeta, delta[k], kn, kt, mu, 0.0)
+            fx, fy, nf, ne, tf = pair_law(friction, clip, False, k, j, nx, ny, h, contact_mask(h), vel[i, 0],
+                                          vel[i, 1], 0.0, vel, omega, rad, zeta, delta, kn, kt, mu, 0.0)
             slide = sliding(tf, mu, ne) if friction else 0.0
             cxx = dx * fx
             cyy = dy * fy
