@@ -147,6 +147,8 @@ def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt
             h = rad[i] + rad[j] - dist
             if h <= 0.0:
                 continue
+            # the geometry of contact.pair_force, with IEEE division where the step multiplies by 1/|l|
+            # (the same unit normal to rounding)
             nx = dx / dist
             ny = dy / dist
             zeta = damping_coefficient(zf, inv_m[i], inv_m[j])
