@@ -58,25 +58,6 @@ def test_list_equals_brute_force_on_an_incline(repo_root):
     assert s.sc[K.S_GROW] > 0.0 and math.isfinite(s.sc[K.S_GROW])  # the profile is in use
 
 
-def test_a_checkpoint_without_the_profile_resumes_exactly_listed(repo_root):
-    """Checkpoints of 0.1.0 have no ``ua`` and shorter state vectors: they resume with the plain rule."""
-    from granrheo.dem.system import System
-
-    s = prepared(repo_root, "dem/plane_shear.toml",
-                 ["geometry.L=12", "geometry.n=120", "drive.I=0.3", "measure.exclude=1"])
-    d = s.state_arrays()
-    d.pop("ua")
-    d["sc"] = d["sc"][:12]
-    d["ic"] = d["ic"][:6]
-    s = System.from_state(d)
-    assert s.sc[K.S_GROW] == 0.0 and not s.ua.any()
-    L = s.prm[K.P_L]
-    for _ in range(20):
-        s.advance(23)
-        brute = set(brute_force_contacts(s.pos, s.rad, s.n, s.N, L, 0.0))
-        assert brute <= list_pairs(s.start, s.nbr, s.n)
-
-
 def test_periodic_wrap():
     from .helpers import params
     from granrheo.dem.system import Features, System

@@ -398,11 +398,7 @@ class Simulation:
         s, sc, st = self.sys, self.scene, self.state
         y0, bw, nb = st.bins
         ya, yb = self._central_slab()
-        prof, cen, fab = O.empty_buffers(nb, sc.measure.fabric_bins)
-        O.sample(s.pos, s.vel, s.omega, s.rad, s.mass, s.inv_m, s.start, s.nbr, s.delta, s.n, s.N,
-                 s.prm[K.P_L], s.prm[K.P_KN], s.prm[K.P_KT], s.prm[K.P_ZF], s.prm[K.P_MU],
-                 s.features.friction, y0, bw, nb, ya, yb, st.u_ref, st.w_ref,
-                 sc.measure.fabric_bins, prof, cen, fab)
+        prof, cen, fab = O.observe(s, y0, bw, nb, ya, yb, st.u_ref, st.w_ref, sc.measure.fabric_bins)
         return prof, cen, fab, (ya, yb)
 
     def _record_ts(self, wall: dict):
