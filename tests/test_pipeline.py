@@ -1,9 +1,12 @@
 """`granrheo pipeline`: the stages run in order, the report holds what they produced, a rerun resumes.
 
 A tiny preset (cells of 10 d, short runs) replaces the shipped ones so that the whole chain takes about
-a minute; its numbers are not physics, the orchestration is what is tested: every stage's output
-exists, the report lists the fitted law, the solved cases and one comparison row per flow, and a
-second run reuses the finished DEM runs (no point and no flow is run again).
+a minute; its numbers are not physics, the orchestration is what is tested: the tiny preset runs clean
+(exit status 0, no problem reported), every stage's output exists, the report lists the fitted law, the
+solved cases and one comparison row per flow, and a second run reuses the finished DEM runs (no point
+and no flow is run again). A stage that fails (here the fit, given a single sweep point) is reported as
+a problem, in pipeline.json and report.md, with exit status 1, and the stages that need its output are
+skipped.
 """
 
 import json
@@ -33,8 +36,8 @@ def test_pipeline_runs_every_stage_and_resumes(tiny, tmp_path, capsys):
     out = tmp_path / "p"
     rc = cli.main(["pipeline", "--preset", "tiny", "--out", str(out), "--workers", "2", "--quiet"])
     st = json.loads((out / "pipeline.json").read_text())
-    assert rc in (0, 1)  # 1 when a stage reported a problem (listed in the report)
-    assert (rc == 1) == bool(st["problems"])
+    assert st["problems"] == [] and rc == 0, st["problems"]
+    assert "## Problems" not in (out / "report.md").read_text()
     # every stage left its files
     sweep = json.loads((out / "sweep" / "sweep.json").read_text())
     assert [round(s["I_target"], 3) for s in sweep] == [0.02, 0.05, 0.1, 0.2]
@@ -51,10 +54,26 @@ def test_pipeline_runs_every_stage_and_resumes(tiny, tmp_path, capsys):
     t_first = st["times_s"]["sweep"] + st["times_s"]["flows"]
     rc2 = cli.main(["pipeline", "--preset", "tiny", "--out", str(out), "--quiet"])
     st2 = json.loads((out / "pipeline.json").read_text())
-    assert rc2 == rc
+    assert st2["problems"] == [] and rc2 == 0, st2["problems"]
     assert sorted(st2["sweep"]["skipped"]) == sorted(s["run_dir"] for s in sweep)
     assert st2["flows"]["inclined_plane"]["how"] == "done"
     assert st2["times_s"]["sweep"] + st2["times_s"]["flows"] < 0.5 * t_first
+
+
+def test_a_failed_stage_is_reported_as_a_failure(monkeypatch, tmp_path, capsys):
+    one = Preset("one", "plane_shear.toml", sweep_sets=TINY.sweep_sets, I=(0.05,), flows={},
+                 fit_include_unsteady=True, description="one sweep point: too few for the fit")
+    monkeypatch.setitem(presets.PRESETS, "one", one)
+    out = tmp_path / "one"
+    rc = cli.main(["pipeline", "--preset", "one", "--out", str(out), "--workers", "1", "--quiet"])
+    st = json.loads((out / "pipeline.json").read_text())
+    assert rc == 1
+    assert len(st["problems"]) == 1 and st["problems"][0].startswith("fit:"), st["problems"]
+    assert "at least 3" in st["problems"][0]
+    assert st["sweep"]["finished"] == 1 and st["law"] is None
+    assert st["solves"] == {} and st["comparisons"] == {}  # the stages that need a law were skipped
+    report = (out / "report.md").read_text()
+    assert "## Problems" in report and st["problems"][0] in report
 
 
 def test_bad_preset_scene_fails_before_any_run(monkeypatch, tmp_path, capsys):
