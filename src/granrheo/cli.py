@@ -1,9 +1,10 @@
-"""The ``granrheo`` command: parse, call, report. Thin by design.
+"""The ``granrheo`` command: route to a subcommand, turn user errors into one line.
 
-Each subcommand module exposes ``add_parser(subparsers)`` (registering its
-options and setting ``func``) so that the stages stay independent; this file
-only routes and turns user errors into one-line messages (``--debug`` shows
-the traceback).
+The subcommands live in :mod:`granrheo.commands`, one module each (``add_parser`` + ``run``);
+this file builds the parser from :data:`granrheo.commands.COMMANDS`, calls the chosen command
+and prints a :class:`~granrheo.config.ConfigError` as ``granrheo COMMAND: error: ...`` with exit
+code 2 (``--debug`` shows the traceback). Parsing loads no library module, so ``granrheo --help``
+is fast.
 """
 
 from __future__ import annotations
@@ -13,17 +14,7 @@ import importlib
 import sys
 
 from . import __version__
-from .config import ConfigError
-
-#: subcommand -> module providing ``add_parser(subparsers)``
-COMMANDS = {
-    "run": "granrheo.dem.command",
-    "sweep": "granrheo.sweep_command",
-    "fit": "granrheo.fit.command",
-    "solve": "granrheo.continuum.command",
-    "compare": "granrheo.compare_command",
-    "pipeline": "granrheo.pipeline",
-}
+from .commands import COMMANDS
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -33,14 +24,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"granrheo {__version__}")
     parser.add_argument("--debug", action="store_true", help="show full tracebacks for errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, modname in COMMANDS.items():
-        try:
-            mod = importlib.import_module(modname)
-        except ModuleNotFoundError as exc:
-            if exc.name != modname:
-                raise
-            continue  # stage not installed in this build
-        mod.add_parser(sub)
+    for modname in COMMANDS.values():
+        importlib.import_module(modname).add_parser(sub)
     return parser
 
 
@@ -50,6 +35,8 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    from .config import ConfigError
+
     try:
         rc = args.func(args)
     except ConfigError as exc:

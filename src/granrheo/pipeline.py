@@ -11,35 +11,30 @@
 6. **report**: ``OUT/report.md`` (laws, figures, comparison table, timings) and ``OUT/pipeline.json``.
 
 Rerunning the same command resumes: finished sweep points and flows are kept, the cheap stages are
-redone. A stage that fails for one item (a flow that stops, a case with no steady flow for the fitted
-law) is reported in the report and does not stop the others; the exit code is then 1.
+redone. A stage that fails for one item (a sweep point or a flow that stops, a fit without enough
+usable points, a case with no steady flow for the fitted law) is a *problem*: it is listed in
+``state["problems"]`` and under "Problems" in the report, and does not stop the others (``granrheo
+pipeline`` then exits with 1). A result that ran but may be wrong (a continuum solve outside the law's
+well-posed or calibrated I range, a large regularisation error, a DEM flow that did not reach a steady
+state) is a *warning*: listed in ``state["warnings"]``, under "Warnings" in the report and in the
+tables beside the result it concerns.
+
+The command is ``granrheo.commands.pipeline``; this module is the library function ``run_pipeline``
+and the report.
 """
 
 from __future__ import annotations
 
-import math
-import sys
 import time
 from pathlib import Path
 
+from . import presets as PR
 from .config import ConfigError, load_json
 from .io import atomic_write_bytes, write_json
-from . import presets as PR
+from .report import extrapolation, fit_table, percent, solution_warnings, value_with_error
 
 #: shipped continuum cases solved in step 3 (the 2D cases are verified by their own tests)
 LAYER_CASES = ("plane_shear", "shear_gravity", "inclined_plane", "vertical_chute")
-
-
-def add_parser(sub):
-    p = sub.add_parser("pipeline", help="the main job: sweep, fit, solve, DEM flows, compare, report",
-                       description=__doc__.split("\n\n")[0] + " Writes OUT/report.md.")
-    p.add_argument("--preset", default="quick", help=f"one of {', '.join(PR.PRESETS)} (default quick)")
-    p.add_argument("--out", help="output folder (default runs/pipeline-PRESET)")
-    p.add_argument("--workers", type=int, help="processes for the sweep (default: all cores)")
-    p.add_argument("--dask", help="run the sweep on this Dask scheduler instead")
-    p.add_argument("--quiet", action="store_true", help="no progress display")
-    p.set_defaults(func=pipeline_command)
-    return p
 
 
 def _say(quiet, msg):
@@ -54,9 +49,9 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
     out = Path(out) if out else Path("runs") / f"pipeline-{pr.name}"
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
-    times, problems = {}, []
+    times, problems, warnings = {}, [], []
     state = {"preset": pr.name, "description": pr.description, "out": str(out), "times_s": times,
-             "problems": problems}
+             "problems": problems, "warnings": warnings}
 
     # bad input fails here, before any run: every scene of the preset is loaded and validated
     from .dem.scene import load_scene
@@ -78,7 +73,6 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
     t0 = time.perf_counter()
     _say(quiet, "[2/5] fit")
     from .fit.calibrate import calibrate
-    from .fit.command import _table
 
     law_path = None
     state.update(law=None, fit_table=[], fit_notes=[], figures=[])
@@ -89,7 +83,7 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
     else:
         law_path = Path(fit["path"])
         state["law"] = str(law_path)
-        state["fit_table"] = _table(fit["result"])
+        state["fit_table"] = fit_table(fit["result"])
         state["fit_notes"] = list(fit["notes"])
         state["figures"] = [str(Path(f).relative_to(out)) for f in fit["figures"] if str(f).endswith(".png")]
         c = fit["result"].comparison
@@ -108,11 +102,13 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
         case = PR.resource_dir("continuum") / f"{name}.toml"
         try:
             sol = solve_case(case, law_path, (), out / "solve" / name)
-            solves[name] = {"ok": True, "iterations": sol["iterations"], "wall_time_s": sol["wall_time_s"],
-                            "error": sol.get("error", {}), "u_max": sol["u_max"]}
         except (ConfigError, RuntimeError) as exc:
             solves[name] = {"ok": False, "reason": str(exc).splitlines()[0]}
             problems.append(f"solve {name}: {solves[name]['reason']}")
+            continue
+        solves[name] = {"ok": True, "iterations": sol["iterations"], "wall_time_s": sol["wall_time_s"],
+                        "error": sol.get("error", {}), "u_max": sol["u_max"], **solution_flags(sol)}
+        warnings.extend(f"solve {name}: {w}" for w in solves[name]["warnings"])
     times["solve"] = time.perf_counter() - t0
     state["solves"] = solves
 
@@ -129,6 +125,9 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
             s = status[1]
             flows[name] = {"ok": True, "how": status[2], "steady": s["steady"], "n": s["n"],
                            "wall_time_s": s["wall_time_s"], "run_s": time.perf_counter() - t1}
+            if not s["steady"]:
+                warnings.append(f"flow {name}: no steady state detected; its averages and the comparison "
+                                "include a transient")
         else:
             flows[name] = {"ok": False, "reason": status[1]}
             problems.append(f"flow {name}: {status[1]}")
@@ -148,12 +147,15 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
             continue
         try:
             r = predict_and_compare(out / "flows" / name, law_path, out / "compare" / name)
-            comps[name] = {"ok": True, "errors": r["errors"], "errors_no_slip": r["errors_no_slip"],
-                           "geometry": r["geometry"], "zones": r["zones"]["local_y"],
-                           "dem_u_error_scale": r["dem_u_error_scale"]}
         except (ConfigError, RuntimeError) as exc:
             comps[name] = {"ok": False, "reason": str(exc).splitlines()[0]}
             problems.append(f"compare {name}: {comps[name]['reason']}")
+            continue
+        sol = load_json(Path(r["continuum_run"]) / "solution.json")
+        comps[name] = {"ok": True, "errors": r["errors"], "errors_no_slip": r["errors_no_slip"],
+                       "geometry": r["geometry"], "zones": r["zones"]["local_y"],
+                       "dem_u_error_scale": r["dem_u_error_scale"], **solution_flags(sol)}
+        warnings.extend(f"compare {name} (continuum): {w}" for w in comps[name]["warnings"])
     times["compare"] = time.perf_counter() - t0
     state["comparisons"] = comps
     times["total"] = time.perf_counter() - t_all
@@ -163,20 +165,51 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
     return state
 
 
+def solution_flags(sol: dict) -> dict:
+    """What the report shows of a continuum solution's trust: its warnings and extrapolation fractions.
+
+    ``{"warnings": [...], "extrapolation": {"ill_posed_fraction", "outside_I_range_fraction",
+    "ill_posed_everywhere"}}`` (the fractions are None when solution.json does not record them).
+    """
+    ext = extrapolation(sol)
+    return {"warnings": solution_warnings(sol),
+            "extrapolation": {k: ext.get(k) for k in ("ill_posed_fraction", "outside_I_range_fraction",
+                                                      "ill_posed_everywhere")}}
+
+
 # --------------------------------------------------------------------------- report
-def _fmt(v, e=None, digits=4):
-    """``v ± e`` as `granrheo fit` prints it; ``n/a`` for a missing value."""
-    from .fit.command import _fmt as value_with_error
-
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+def _extrapolation_cell(rec: dict) -> str:
+    """The report's extrapolation column: ``ill-posed 12.0 %, outside I range 3.1 %``, ``ill-posed
+    everywhere``, ``none`` (both fractions zero) or ``n/a`` (solution.json records neither)."""
+    ext = rec.get("extrapolation") or {}
+    if ext.get("ill_posed_everywhere"):
+        return "ill-posed everywhere"
+    ill, out = ext.get("ill_posed_fraction"), ext.get("outside_I_range_fraction")
+    if ill is None and out is None:
         return "n/a"
-    if e is None:
-        return f"{v:.{digits}g}"
-    return value_with_error(v, e)
+    parts = []
+    if ill:
+        parts.append(f"ill-posed {percent(ill)}")
+    if out:
+        parts.append(f"outside I range {percent(out)}")
+    return ", ".join(parts) or "none"
 
 
-def _pct(x):
-    return "n/a" if x is None else f"{100 * x:.1f} %"
+def _warning_cell(rec: dict) -> str:
+    return "; ".join(rec.get("warnings") or ()) or "none"
+
+
+def _outcome(st: dict) -> str:
+    n_p, n_w = len(st["problems"]), len(st.get("warnings", []))
+    if n_p:
+        return f"{n_p} problem(s), {n_w} warning(s)"
+    return "every stage ran clean" + (f", {n_w} warning(s)" if n_w else ", no warnings")
+
+
+def _section(title: str, items: list[str], intro: str = "") -> list[str]:
+    if not items:
+        return []
+    return [f"## {title}", ""] + ([intro, ""] if intro else []) + [f"- {p}" for p in items] + [""]
 
 
 def render_report(st: dict) -> str:
@@ -186,8 +219,11 @@ def render_report(st: dict) -> str:
          f"Total wall time **{st['times_s']['total']:.0f} s** (sweep {st['times_s']['sweep']:.0f} s, fit "
          f"{st['times_s']['fit']:.0f} s, solves {st['times_s']['solve']:.1f} s, DEM flows "
          f"{st['times_s']['flows']:.0f} s, comparisons {st['times_s']['compare']:.1f} s).", ""]
-    if st["problems"]:
-        L += ["## Problems", ""] + [f"- {p}" for p in st["problems"]] + [""]
+    L += [f"Outcome: **{_outcome(st)}**.", ""]
+    L += _section("Problems", st["problems"], "A stage could not produce its result for these items "
+                  "(`granrheo pipeline` exits with 1):")
+    L += _section("Warnings", st.get("warnings", []), "These results were produced but may be wrong; "
+                  "each is also shown beside its result below:")
     # laws
     if not law:
         L += ["## Laws fitted to the plane-shear sweep", "", "No law: the fit failed (see Problems); the "
@@ -205,7 +241,8 @@ def render_report(st: dict) -> str:
         d = law.get(key)
         if not d:
             continue
-        params = ", ".join(f"{n} = {_fmt(d.get(n), d.get(n + '_err'))}" for n in names if n in d)
+        params = ", ".join(f"{n} = {value_with_error(d.get(n), d.get(n + '_err'), digits=4)}"
+                           for n in names if n in d)
         rng = d.get("I_range") or [None, None]
         rng_s = " – ".join("∞" if v is None else f"{v:.3g}" for v in rng)
         L.append(f"| {key} | {form} | {params} | {rng_s} |")
@@ -219,14 +256,17 @@ def render_report(st: dict) -> str:
         L += ["### Figures", ""] + [f"![{Path(f).stem}]({f})" for f in st["figures"]] + [""]
     # solves
     L += ["## Shipped continuum cases with the fitted law", "",
-          "| case | outcome | Newton iterations | wall time | max error of u vs exact |", "| --- | --- | --- | --- | --- |"]
+          "*Extrapolation* is the fraction of the layer outside the law's well-posed range and outside the "
+          "I range it was calibrated on (solution.json, `extrapolation`).", "",
+          "| case | outcome | Newton iterations | wall time | max error of u vs exact | extrapolation | warnings |",
+          "| --- | --- | --- | --- | --- | --- | --- |"]
     for name, s in st["solves"].items():
         if s["ok"]:
             err = s["error"].get("u_max_rel")
             L.append(f"| {name} | converged | {s['iterations']} | {s['wall_time_s']:.3f} s | "
-                     f"{'n/a' if err is None else f'{err:.2g}'} |")
+                     f"{'n/a' if err is None else f'{err:.2g}'} | {_extrapolation_cell(s)} | {_warning_cell(s)} |")
         else:
-            L.append(f"| {name} | {s['reason']} | | | |")
+            L.append(f"| {name} | {s['reason']} | | | | | |")
     L.append("")
     # comparisons
     L += ["## DEM flows with gravity against the continuum prediction", "",
@@ -236,25 +276,30 @@ def render_report(st: dict) -> str:
           "the zone where the fitted local law should apply (mu_s < S/P < mu_2, I in the fitted range, "
           "away from walls and the surface), *nonlocal* the rest of the layer.", "",
           "| flow | steady | DEM wall time | u local L2 / max | u nonlocal L2 / max | u local no-slip L2 | "
-          "nu local L2 | nu nonlocal L2 | DEM u error (median) |",
-          "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+          "nu local L2 | nu nonlocal L2 | DEM u error (median) | continuum extrapolation |",
+          "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for name, f in st["flows"].items():
         c = st["comparisons"].get(name)
         if not f["ok"]:
-            L.append(f"| {name} | failed: {f['reason']} | | | | | | | |")
+            L.append(f"| {name} | failed: {f['reason']} | | | | | | | | |")
             continue
         if not c or not c["ok"]:
             L.append(f"| {name} | {f['steady']} | {f['wall_time_s']:.0f} s | "
-                     f"{'comparison failed: ' + c['reason'] if c else ''} | | | | | |")
+                     f"{'comparison failed: ' + c['reason'] if c else ''} | | | | | | |")
             continue
         e = c["errors"]
         L.append(f"| [{name}](compare/{name}/comparison.png) | {f['steady']} | {f['wall_time_s']:.0f} s | "
-                 f"{_pct(e['u']['local']['l2_rel'])} / {_pct(e['u']['local']['max_rel'])} | "
-                 f"{_pct(e['u']['nonlocal']['l2_rel'])} / {_pct(e['u']['nonlocal']['max_rel'])} | "
-                 f"{_pct(c['errors_no_slip']['u']['local']['l2_rel'])} | "
-                 f"{_fmt(e['nu']['local']['l2_rel'], digits=2)} | {_fmt(e['nu']['nonlocal']['l2_rel'], digits=2)} | "
-                 f"{_pct(c['dem_u_error_scale'])} |")
+                 f"{percent(e['u']['local']['l2_rel'])} / {percent(e['u']['local']['max_rel'])} | "
+                 f"{percent(e['u']['nonlocal']['l2_rel'])} / {percent(e['u']['nonlocal']['max_rel'])} | "
+                 f"{percent(c['errors_no_slip']['u']['local']['l2_rel'])} | "
+                 f"{value_with_error(e['nu']['local']['l2_rel'], digits=2)} | "
+                 f"{value_with_error(e['nu']['nonlocal']['l2_rel'], digits=2)} | "
+                 f"{percent(c['dem_u_error_scale'])} | {_extrapolation_cell(c)} |")
     L.append("")
+    flagged = [(name, c["warnings"]) for name, c in st["comparisons"].items() if c.get("ok") and c["warnings"]]
+    if flagged:
+        L += ["Warnings of the continuum solves of these comparisons:", ""]
+        L += [f"- {name}: {w}" for name, ws in flagged for w in ws] + [""]
     for name, c in st["comparisons"].items():
         if c.get("ok"):
             L += [f"![{name}](compare/{name}/comparison.png)", ""]
@@ -269,28 +314,3 @@ def _flows_only(st: dict) -> str:
         else:
             L.append(f"| {name} | {f['reason']} | | |")
     return "\n".join(L) + "\n"
-
-
-def pipeline_command(args) -> int:
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError(f"--workers {args.workers}: must be at least 1")
-    from .sweep import SweepInterrupted
-
-    quiet = args.quiet
-    try:
-        st = run_pipeline(args.preset, args.out, workers=args.workers, dask=args.dask, quiet=quiet)
-    except (KeyboardInterrupt, SweepInterrupted) as exc:
-        detail = f" ({exc})" if isinstance(exc, SweepInterrupted) else ""
-        print(f"granrheo pipeline: interrupted{detail}; rerun the same command to resume", file=sys.stderr)
-        return 130
-    out = Path(st["out"])
-    if not quiet:
-        for name, c in st["comparisons"].items():
-            if c.get("ok"):
-                e = c["errors"]["u"]["local"]
-                print(f"{name}: u error in the local zone L2 {_pct(e['l2_rel'])}, max {_pct(e['max_rel'])}")
-        for p in st["problems"]:
-            print(f"problem: {p}")
-        print(f"total {st['times_s']['total']:.0f} s")
-    print(f"wrote {out / 'report.md'}")
-    return 1 if st["problems"] else 0

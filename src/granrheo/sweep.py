@@ -45,7 +45,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .config import ConfigError, apply_overrides, first_difference, from_table, load_json, load_toml, parse_value
+from .config import ConfigError, apply_overrides, first_difference, from_table, load_json, load_toml
 from .io import write_json
 
 #: summary keys that measure the machine, not the physics (they differ between identical runs)
@@ -70,62 +70,6 @@ class SweepInterrupted(RuntimeError):
 
 
 # --------------------------------------------------------------------------- points
-def split_list(text: str) -> list[str]:
-    """Split ``a,b,[c,d],"e,f"`` at the top-level commas."""
-    items, cur, depth, quote = [], [], 0, None
-    for ch in text:
-        if quote:
-            cur.append(ch)
-            if ch == quote:
-                quote = None
-            continue
-        if ch in "\"'":
-            quote = ch
-        elif ch in "[{":
-            depth += 1
-        elif ch in "]}":
-            depth -= 1
-        elif ch == "," and depth == 0:
-            items.append("".join(cur).strip())
-            cur = []
-            continue
-        cur.append(ch)
-    items.append("".join(cur).strip())
-    return items
-
-
-def parse_I(text: str) -> list[float]:
-    """``--I 0.01,0.02``: a list of numbers (one-line ConfigError otherwise)."""
-    items = split_list(text or "")
-    if not any(items):
-        raise ConfigError("--I: no values given, e.g. --I 0.01,0.02,0.05")
-    out = []
-    for it in items:
-        if not it:
-            raise ConfigError(f"--I {text!r}: empty value")
-        v = parse_value(it)
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ConfigError(f"--I: {it!r} is not a number")
-        out.append(float(v))
-    return out
-
-
-def parse_over(item: str) -> tuple[str, list]:
-    """``--over KEY=v1,v2``: the dotted key and its values (TOML syntax, as ``--set``)."""
-    if "=" not in item:
-        raise ConfigError(f"--over {item!r}: expected KEY=v1,v2,..., e.g. --over material.mu=0,0.4")
-    key, text = item.split("=", 1)
-    key = key.strip()
-    if not key or not all(key.split(".")):
-        raise ConfigError(f"--over {item!r}: malformed key {key!r}")
-    values = split_list(text)
-    if not any(values):
-        raise ConfigError(f"--over {key}: no values given")
-    if not all(values):
-        raise ConfigError(f"--over {key}={text}: empty value")
-    return key, [parse_value(v) for v in values]
-
-
 def sweep_points(I=None, over=None) -> list[dict]:
     """The cartesian product of the ``over`` lists and of ``I`` (which sets ``drive.I``).
 
@@ -454,10 +398,19 @@ def _watch_parent(parent_pid: int):
             return
 
 
-def _init_worker(parent_pid: int):
+def _init_worker(parent_pid: int, report):
+    """Worker start: our signal handlers, the parent watchdog, then the pid reported to the sweep.
+
+    The pid is sent after the handlers are installed, so that a stop signal the sweep sends to a
+    reported worker always reaches ``_worker_signal`` (never Python's default SIGINT handler).
+    ``report`` is the write end of a pipe shared by the workers; a message this small is written
+    in one ``write``, which the OS keeps whole.
+    """
     signal.signal(signal.SIGINT, _worker_signal)
     signal.signal(signal.SIGTERM, _worker_signal)
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+    report.send(os.getpid())
+    report.close()
 
 
 def _pool_task(scene_dict: dict, folder: str) -> tuple:
@@ -528,7 +481,14 @@ def _dask_task(scene_dict: dict, folder: str, var_name: str, stale_s: float = 60
 
 # --------------------------------------------------------------------------- backends
 class _PoolRunner:
-    """Points in spawn-started worker processes, at most ``workers`` at a time."""
+    """Points in spawn-started worker processes, at most ``workers`` at a time.
+
+    The workers are known from their own reports: each one's initializer sends its pid through a
+    pipe (:func:`_init_worker`). The parent keeps the ``multiprocessing.Process`` object of every
+    child it has seen (``multiprocessing.active_children()``), so that a dead worker's exit code
+    (the signal that killed it) can still be read after the pool has reaped it, and so that a stop
+    signal goes only to live workers of this pool.
+    """
 
     def __init__(self, workers: int):
         import multiprocessing
@@ -536,14 +496,26 @@ class _PoolRunner:
         self.workers = workers
         self.ctx = multiprocessing.get_context("spawn")
         self.ex = None
-        self.running = {}     # future -> Point
-        self.procs = {}       # pid -> multiprocessing.Process (exit codes of dead workers)
+        self.running = {}       # future -> Point
+        self.children = {}      # pid -> multiprocessing.Process of every child seen (exit codes, liveness)
+        self.worker_pids = []   # pids reported by the workers, in order
+        self.signalled = {}     # pid -> the last signal sent to it
+        self.reports, self.report_end = self.ctx.Pipe(duplex=False)
 
     def free(self) -> int:
         return self.workers - len(self.running)
 
     def busy(self) -> bool:
         return bool(self.running)
+
+    def _track(self):
+        """Read the workers' pid reports; remember the Process object of every live child."""
+        import multiprocessing
+
+        while self.reports.poll():
+            self.worker_pids.append(self.reports.recv())
+        for proc in multiprocessing.active_children():
+            self.children.setdefault(proc.pid, proc)
 
     def submit(self, point: Point):
         from concurrent.futures import ProcessPoolExecutor
@@ -553,7 +525,7 @@ class _PoolRunner:
         for _ in range(2):
             if self.ex is None:
                 self.ex = ProcessPoolExecutor(self.workers, mp_context=self.ctx, initializer=_init_worker,
-                                              initargs=(os.getpid(),))
+                                              initargs=(os.getpid(), self.report_end))
             try:
                 fut = self.ex.submit(_pool_task, point.scene_dict, str(point.folder.resolve()))
             except BrokenProcessPool:
@@ -563,8 +535,7 @@ class _PoolRunner:
                 self.ex = None
                 continue
             self.running[fut] = point
-            # pid -> Process of the workers (private attribute, stable since 3.3): exit codes, signals
-            self.procs.update(getattr(self.ex, "_processes", None) or {})
+            self._track()
             return True
         raise RuntimeError("cannot start the worker processes")
 
@@ -575,7 +546,7 @@ class _PoolRunner:
         if not self.running:
             time.sleep(timeout)
             return []
-        self.procs.update(getattr(self.ex, "_processes", None) or {})
+        self._track()
         done, _ = wait(list(self.running), timeout=timeout, return_when=FIRST_COMPLETED)
         results, broken = [], []
         for fut in done:
@@ -604,7 +575,7 @@ class _PoolRunner:
         except (OSError, ValueError, IndexError):
             return ("lost", "the worker pool broke while this point ran")
         marker.unlink(missing_ok=True)
-        proc = self.procs.get(pid)
+        proc = self.children.get(pid)
         code = proc.exitcode if proc is not None else None
         how = ""
         if code is not None and code < 0:
@@ -616,24 +587,31 @@ class _PoolRunner:
             how = f" (exit code {code})"
         return ("died", f"the worker process died{how}; rerun to continue from the last checkpoint")
 
-    def interrupt(self):
-        for pid in list((getattr(self.ex, "_processes", None) or {}).keys()) if self.ex else []:
+    def _signal_workers(self, signum: int):
+        """Send ``signum`` once to every live reported worker (call again to reach workers reported since)."""
+        self._track()
+        for pid in self.worker_pids:
+            proc = self.children.get(pid)
+            if proc is None or proc.exitcode is not None or self.signalled.get(pid) == signum:
+                continue
             try:
-                os.kill(pid, signal.SIGINT)
+                os.kill(pid, signum)
             except OSError:
                 pass
+            self.signalled[pid] = signum
+
+    def interrupt(self):
+        self._signal_workers(signal.SIGINT)
 
     def kill(self):
-        for pid in list((getattr(self.ex, "_processes", None) or {}).keys()) if self.ex else []:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except OSError:
-                pass
+        self._signal_workers(signal.SIGKILL)
 
     def close(self):
         if self.ex is not None:
             self.ex.shutdown(wait=True, cancel_futures=True)
             self.ex = None
+        self.reports.close()
+        self.report_end.close()
 
 
 class _DaskRunner:
@@ -695,11 +673,13 @@ class _DaskRunner:
         return results
 
     def interrupt(self):
-        self.stopped = True
-        self.var.set("stop")
+        if not self.stopped:
+            self.stopped = True
+            self.var.set("stop")
 
     def kill(self):
-        self.client.cancel(list(self.running))
+        if self.running:
+            self.client.cancel(list(self.running))
 
     def close(self):
         try:
@@ -831,17 +811,16 @@ def _drive(runner, todo, plan, summaries, failures, res, progress, stop):
         bar.set_postfix_str("failed 0", refresh=True)
     pending = deque(todo)
     lost = {}
-    forwarded = killed = False
+    killed = False
     try:
         while pending or runner.busy():
             if stop["sig"] is not None:
                 res.interrupted = True
                 res.unfinished.extend(p.name for p in pending)
                 pending.clear()
-                if not forwarded:
-                    runner.interrupt()   # the running points checkpoint and stop
-                    forwarded = True
-                if stop["count"] > 1 and not killed:
+                # each call reaches the workers not reached yet (one still starting when the signal came)
+                runner.interrupt()       # the running points checkpoint and stop
+                if stop["count"] > 1:
                     runner.kill()        # a second signal: do not wait (lose at most one checkpoint interval)
                     killed = res.forced = True
             while pending and runner.free() > 0:

@@ -126,3 +126,28 @@ def test_layer_profiles_for_dem_comparison(tmp_path, kind):
         assert prof["S"][0] > 0 and prof["S"][-1] < 0 and prof["gamma_dot"][-1] < 0
     else:
         assert np.all(prof["S"][:-1] > 0) and np.all(prof["gamma_dot"][:-1] >= -1e-5 * prof["gamma_dot"].max())
+
+
+def test_cli_prints_every_warning_of_the_solution(tmp_path, capsys, monkeypatch):
+    """`granrheo solve` prints on stderr each warning recorded in solution.json's `extrapolation` (and
+    none for a solution that records none), after the one line of results."""
+    import granrheo.continuum.solve as solve_mod
+
+    real = solve_mod.solve_case
+    extra = {"warnings": ["I exceeds the calibrated range on 40 % of the layer"], "ill_posed_fraction": 0.0,
+             "outside_I_range_fraction": 0.4, "ill_posed_everywhere": False}
+
+    def flagged(*args, **kwargs):
+        sol = real(*args, **kwargs)
+        sol.setdefault("extrapolation", extra)
+        return sol
+
+    argv = ["solve", str(CASES / "inclined_plane.toml"), "--law", str(REFERENCE_LAW), "--set", "mesh.n=16"]
+    assert main(argv + ["--out", str(tmp_path / "plain")]) == 0
+    plain = capsys.readouterr().err
+    monkeypatch.setattr(solve_mod, "solve_case", flagged)
+    assert main(argv + ["--out", str(tmp_path / "flagged"), "--quiet"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    recorded = [f"granrheo solve: warning: {w}" for w in extra["warnings"]]
+    assert err[-len(recorded):] == recorded
+    assert all(line not in plain for line in recorded)

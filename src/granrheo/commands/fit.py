@@ -1,12 +1,11 @@
-"""``granrheo fit SWEEPDIR``: fit the laws of a sweep, write LAW.json and the figures."""
+"""``granrheo fit SWEEPDIR``: fit the laws of a sweep, write LAW.json and the figures.
+
+Library: :func:`granrheo.calibrate` (``granrheo.fit.calibrate``; docs/fitting.md).
+"""
 
 from __future__ import annotations
 
 import argparse
-import math
-from pathlib import Path
-
-from .calibrate import LAW_CHOICES, calibrate
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -18,7 +17,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                      "Z(I) and the fluctuation exponents; compare the friction forms (chi2/dof, AIC, BIC). "
                      "Writes LAW.json and SWEEPDIR/figures/ (PNG and PDF)."))
     p.add_argument("sweepdir", metavar="SWEEPDIR", help="sweep folder holding sweep.json")
-    p.add_argument("--law", choices=LAW_CHOICES, default="all",
+    p.add_argument("--law", type=_friction_form, default="all", metavar="{linear,saturating,all}",
                    help="friction form written to LAW.json: linear, saturating, or all (default: fit both, "
                         "compare them, write the saturating law and keep the linear one as friction_linear)")
     p.add_argument("--out", metavar="LAW.json", default=None, help="output file (default: SWEEPDIR/LAW.json)")
@@ -30,26 +29,22 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _fmt(v: float, e: float) -> str:
-    if not (math.isfinite(e) and e > 0):
-        return f"{v:.5g}"
-    digits = max(0, 1 - int(math.floor(math.log10(e))))
-    return f"{v:.{digits}f} ± {e:.{digits}f}"
+def _friction_form(text: str) -> str:
+    """``--law``: one of the library's ``LAW_CHOICES`` (read when the option is given, not for --help)."""
+    from ..fit.calibrate import LAW_CHOICES
 
-
-def _table(result) -> list[str]:
-    rows = []
-    for name, fit in result.fits.items():
-        if name == "friction_linear_full_range":
-            continue
-        label = {"exponent": fit.extra.get("exponent_name", "exponent")}
-        params = ", ".join(f"{label.get(n, n)} = {_fmt(fit[n], fit.err(n))}" for n in fit.names)
-        lo, hi = fit.I_range
-        rows.append(f"  {name:<22} {params}   [chi2/dof = {fit.reduced_chi2:.2f}, I in {lo:.3g}..{hi:.3g}]")
-    return rows
+    if text not in LAW_CHOICES:
+        raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from {', '.join(LAW_CHOICES)})")
+    return text
 
 
 def run(args) -> int:
+    import math
+    from pathlib import Path
+
+    from ..fit.calibrate import calibrate
+    from ..report import fit_table, value_with_error
+
     out = calibrate(args.sweepdir, law=args.law, out=args.out, figures=not args.no_figures,
                     include_unsteady=args.include_unsteady)
     result = out["result"]
@@ -57,12 +52,12 @@ def run(args) -> int:
         n_used = int(result.used.sum())
         print(f"granrheo fit: {n_used} point(s) used of {len(result.points) + len(result.failed)} "
               f"(errors: sqrt(max(1, chi2/dof)) x covariance)")
-        for line in _table(result):
+        for line in fit_table(result):
             print(line)
         bag = out["law"].get("bagnold") or out["law"].get("bagnold_linear")
         if bag:
             err = bag.get("nu_star_err", math.nan)
-            print(f"  {'bagnold':<22} nu* = nu_max + a mu_min / b = {_fmt(bag['nu_star'], err)}")
+            print(f"  {'bagnold':<22} nu* = nu_max + a mu_min / b = {value_with_error(bag['nu_star'], err)}")
         c = result.comparison
         if c:
             print(f"  friction forms: {c['preferred']} preferred (delta BIC = {c['delta_bic']:.1f}, "

@@ -1,10 +1,13 @@
-"""``granrheo solve CASE.toml --law LAW.json [--set KEY=VALUE ...] [--out DIR] [--quiet]``."""
+"""``granrheo solve CASE.toml --law LAW.json [--set KEY=VALUE ...] [--out DIR] [--quiet]``.
+
+Library: :func:`granrheo.solve_case` (``granrheo.continuum.solve``; docs/continuum.md). The command
+prints on stderr the warnings of the solution (:func:`granrheo.report.solution_warnings`): a
+regularisation error above ``WARN_REGULARISATION``, and the extrapolations recorded in solution.json.
+"""
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from ..config import ConfigError
+import sys
 
 
 def add_parser(subparsers):
@@ -22,27 +25,13 @@ def add_parser(subparsers):
     return p
 
 
-#: a solve whose a posteriori regularisation error (creep of rigid zones, or the change of u with delta)
-#: exceeds this relative to max |u| is reported with a warning
-WARN_REGULARISATION = 1e-4
-
-
-def regularisation_warning(sol: dict) -> str:
-    """The warning for a solve whose regularisation error estimate is above WARN_REGULARISATION, or ''."""
-    est = max(sol.get("creep_rel") or 0.0, sol.get("regularisation_error") or 0.0)
-    if est <= WARN_REGULARISATION:
-        return ""
-    delta = sol.get("case", {}).get("solver", {}).get("delta")
-    if (sol.get("creep_rel") or 0.0) > 0.5:
-        return (f"the layer is rigid: its velocity (max |u| = {sol.get('u_max', 0.0):.2g}) is the creep of the "
-                f"regularisation (solver.delta = {delta:g}), not a flow")
-    return (f"the regularisation (solver.delta = {delta:g}) changes u by about {est:.1e} of its maximum "
-            "(a rigid zone close to yielding creeps, or the flow is close to mu_s); lower solver.delta")
-
-
 def run(args) -> int:
-    from .law import SolverError
-    from .solve import solve_case
+    from pathlib import Path
+
+    from ..config import ConfigError
+    from ..continuum.law import SolverError
+    from ..continuum.solve import solve_case
+    from ..report import solution_warnings
 
     out = Path(args.out) if args.out else Path("runs") / f"solve-{Path(args.case).stem}"
     if out.exists() and not out.is_dir():
@@ -53,10 +42,7 @@ def run(args) -> int:
         raise ConfigError(f"{args.case}: the solver stopped: {exc}") from None
     except OSError as exc:  # the output folder cannot be written
         raise ConfigError(f"--out {out}: cannot write the results ({exc.strerror or exc})") from None
-    warn = regularisation_warning(sol)
-    if warn:
-        import sys
-
+    for warn in solution_warnings(sol):
         print(f"granrheo solve: warning: {warn}", file=sys.stderr)
     if not args.quiet:
         err = sol.get("error", {})

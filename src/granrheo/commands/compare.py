@@ -1,10 +1,10 @@
-"""``granrheo compare DEMRUN [CONTINUUMRUN] [--law LAW.json] [--out DIR]``."""
+"""``granrheo compare DEMRUN [CONTINUUMRUN] [--law LAW.json] [--out DIR]``.
+
+Library: :func:`granrheo.compare_runs` (with a continuum solve) and :func:`granrheo.predict_and_compare`
+(sets up and solves the continuum case of the DEM run first); ``granrheo.compare``.
+"""
 
 from __future__ import annotations
-
-from pathlib import Path
-
-from .config import ConfigError
 
 
 def add_parser(sub):
@@ -21,12 +21,15 @@ def add_parser(sub):
     p.add_argument("--wall-zone", type=float, default=3.0,
                    help="distance (d) from walls and free surface counted as outside the local zone")
     p.add_argument("--quiet", action="store_true", help="print only where the results went")
-    p.set_defaults(func=compare_command)
+    p.set_defaults(func=run)
     return p
 
 
-def compare_command(args) -> int:
-    from .compare import compare_runs, predict_and_compare
+def run(args) -> int:
+    from pathlib import Path
+
+    from ..compare import compare_runs, predict_and_compare
+    from ..config import ConfigError
 
     out = Path(args.out) if args.out else Path(args.dem_run) / "compare"
     if args.wall_zone < 0:

@@ -1,11 +1,14 @@
 """``granrheo sweep SCENE.toml --I ... --out DIR``: a scene at several points, in parallel, resumable.
 
-A thin wrapper around :func:`granrheo.sweep.run_sweep` (docs/sweep.md).
+Library: :func:`granrheo.run_sweep` with the points of :func:`granrheo.sweep_points` (docs/sweep.md).
+This module turns ``--I 0.01,0.02`` and ``--over KEY=v1,v2`` into those points.
 """
 
 from __future__ import annotations
 
 import sys
+
+from . import add_run_options, scene_overrides
 
 
 def add_parser(sub):
@@ -21,41 +24,95 @@ def add_parser(sub):
     p.add_argument("--I", dest="I", metavar="I1,I2,...", help="inertial numbers (sets drive.I), e.g. 0.01,0.02,0.05")
     p.add_argument("--over", action="append", default=[], metavar="KEY=v1,v2,...",
                    help="also sweep a scene key (dotted; repeatable), e.g. --over material.mu=0,0.4,0.8")
-    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scene key for every point, e.g. --set geometry.n=2000")
+    add_run_options(p)
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", type=int, metavar="N", help="worker processes (default: the number of CPUs)")
     g.add_argument("--dask", metavar="ADDRESS",
                    help="run the points on a dask.distributed scheduler, e.g. tcp://host:8786 "
                         "(pip install granrheo[dask]; DIR must be visible to the workers)")
     p.add_argument("--out", required=True, metavar="DIR", help="sweep folder")
-    p.add_argument("--strain", type=float, help="averaged strain of every point (run.strain)")
-    p.add_argument("--seed", type=int, help="random seed of every point (run.seed)")
     p.add_argument("--quiet", action="store_true", help="no progress display and no report line")
-    p.set_defaults(func=sweep_command)
+    p.set_defaults(func=run)
     return p
 
 
-def sweep_command(args) -> int:
-    from .dem.command import scene_overrides
-    from .sweep import SweepInterrupted, parse_I, parse_over, run_sweep, sweep_points
+# --------------------------------------------------------------------------- parse
+def split_list(text: str) -> list[str]:
+    """Split ``a,b,[c,d],"e,f"`` at the top-level commas."""
+    items, cur, depth, quote = [], [], 0, None
+    for ch in text:
+        if quote:
+            cur.append(ch)
+            if ch == quote:
+                quote = None
+            continue
+        if ch in "\"'":
+            quote = ch
+        elif ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            items.append("".join(cur).strip())
+            cur = []
+            continue
+        cur.append(ch)
+    items.append("".join(cur).strip())
+    return items
+
+
+def parse_I(text: str) -> list[float]:
+    """``--I 0.01,0.02``: a list of numbers (one-line ConfigError otherwise)."""
+    from ..config import ConfigError, parse_value
+
+    items = split_list(text or "")
+    if not any(items):
+        raise ConfigError("--I: no values given, e.g. --I 0.01,0.02,0.05")
+    out = []
+    for it in items:
+        if not it:
+            raise ConfigError(f"--I {text!r}: empty value")
+        v = parse_value(it)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ConfigError(f"--I: {it!r} is not a number")
+        out.append(float(v))
+    return out
+
+
+def parse_over(item: str) -> tuple[str, list]:
+    """``--over KEY=v1,v2``: the dotted key and its values (TOML syntax, as ``--set``)."""
+    from ..config import ConfigError, parse_value
+
+    if "=" not in item:
+        raise ConfigError(f"--over {item!r}: expected KEY=v1,v2,..., e.g. --over material.mu=0,0.4")
+    key, text = item.split("=", 1)
+    key = key.strip()
+    if not key or not all(key.split(".")):
+        raise ConfigError(f"--over {item!r}: malformed key {key!r}")
+    values = split_list(text)
+    if not any(values):
+        raise ConfigError(f"--over {key}: no values given")
+    if not all(values):
+        raise ConfigError(f"--over {key}={text}: empty value")
+    return key, [parse_value(v) for v in values]
+
+
+# --------------------------------------------------------------------------- call, report
+def run(args) -> int:
+    from ..sweep import SweepInterrupted, run_sweep, sweep_points
 
     I = parse_I(args.I) if args.I is not None else None
-    over = [parse_over(item) for item in args.over]
-    points = sweep_points(I=I, over=over)
-    sets = scene_overrides(args)
+    points = sweep_points(I=I, over=[parse_over(item) for item in args.over])
     try:
         res = run_sweep(args.scene, points, args.out, workers=args.workers, dask=args.dask, quiet=args.quiet,
-                        sets=sets)
+                        sets=scene_overrides(args))
     except SweepInterrupted as exc:
-        res = exc.result
-        _report_failures(res)
+        _report_failures(exc.result)
         print(f"granrheo sweep: {exc}; rerun the same command to resume", file=sys.stderr)
-        print(f"wrote {res.out / 'sweep.json'}")
+        print(f"wrote {exc.result.out / 'sweep.json'}")
         return 130
     if not args.quiet:
-        n = len(res.points)
-        parts = [f"{len(res.summaries)}/{n} points finished"]
+        parts = [f"{len(res.summaries)}/{len(res.points)} points finished"]
         if res.skipped:
             parts.append(f"{len(res.skipped)} already done")
         if res.resumed:
