@@ -71,19 +71,21 @@ def test_import_and_parsing_load_no_numerical_library(code):
     assert heavy == [], heavy
 
 
-def test_help_of_every_command_and_the_fit_forms():
+def test_help_of_every_command_and_the_fit_forms(capsys):
     from granrheo import cli
     from granrheo.commands import COMMANDS
     from granrheo.fit.calibrate import LAW_CHOICES
 
     parser = cli.build_parser()
+    helps = {}
     for name in COMMANDS:
         with pytest.raises(SystemExit) as exc:
             parser.parse_args([name, "--help"])
         assert exc.value.code == 0
+        helps[name] = capsys.readouterr().out
+        assert helps[name].startswith(f"usage: granrheo {name}")
     # the --law metavar of `granrheo fit` names the library's choices, and the parser accepts exactly them
-    fit_help = parser._subparsers._group_actions[0].choices["fit"].format_help()
-    assert "{" + ",".join(LAW_CHOICES) + "}" in fit_help
+    assert "{" + ",".join(LAW_CHOICES) + "}" in helps["fit"]
     for form in LAW_CHOICES:
         assert parser.parse_args(["fit", "S", "--law", form]).law == form
     with pytest.raises(SystemExit) as exc:
@@ -165,3 +167,27 @@ def test_pipeline_exit_code_and_problems_on_stderr(monkeypatch, capsys):
             assert "1 stage problem(s)" in cap.err and "exit code 1" in cap.err
         else:
             assert cap.err == ""
+
+
+# --------------------------------------------------------------------------- io: the public writers other modules use
+def test_atomic_write_via_and_jsonable(tmp_path):
+    import numpy as np
+
+    from granrheo.io import FILE_MODE, atomic_write_via, jsonable
+
+    target = tmp_path / "field.vtu"
+    seen = []
+
+    def writer(name):
+        seen.append(name)
+        with open(name, "w") as fh:
+            fh.write("data")
+
+    atomic_write_via(target, writer)
+    assert target.read_text() == "data" and seen[0].endswith(".vtu")   # the writer sees the real suffix
+    assert target.stat().st_mode & 0o777 == FILE_MODE
+    with pytest.raises(RuntimeError):
+        atomic_write_via(target, lambda name: (writer(name), (_ for _ in ()).throw(RuntimeError("disk full"))))
+    assert target.read_text() == "data" and sorted(p.name for p in tmp_path.iterdir()) == ["field.vtu"]
+    assert jsonable({"a": np.float64("nan"), "b": np.arange(2), "c": (np.int32(3), float("inf"))}) == \
+        {"a": None, "b": [0, 1], "c": [3, None]}

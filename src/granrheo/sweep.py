@@ -373,7 +373,7 @@ def run_point(scene_dict: dict, folder: str, register=None, stopped=None) -> tup
 
 
 # process-pool workers: signal handling and the parent watchdog
-_W = {"stop": None, "sim": None, "busy": False}
+_W = {"stop": None, "sim": None, "busy": False, "wakeup": None}
 
 
 def _worker_signal(signum, frame):
@@ -408,9 +408,32 @@ def _init_worker(parent_pid: int, report):
     """
     signal.signal(signal.SIGINT, _worker_signal)
     signal.signal(signal.SIGTERM, _worker_signal)
+    r, w = os.pipe()
+    os.set_blocking(r, False)
+    os.set_blocking(w, False)
+    signal.set_wakeup_fd(w)
+    _W["wakeup"] = r
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
     report.send(os.getpid())
     report.close()
+
+
+def _signals_received() -> set:
+    """The signals delivered to this worker since the last call, whichever Python handler ran.
+
+    During a point the Simulation's own handlers replace ours; ``signal.set_wakeup_fd`` (set in
+    :func:`_init_worker`) writes every delivered signal's number to a pipe regardless.
+    """
+    got = set()
+    while True:
+        try:
+            data = os.read(_W["wakeup"], 512)
+        except BlockingIOError:
+            break
+        if not data:
+            break
+        got.update(data)
+    return got
 
 
 def _pool_task(scene_dict: dict, folder: str) -> tuple:
@@ -424,9 +447,9 @@ def _pool_task(scene_dict: dict, folder: str) -> tuple:
     try:
         return run_point(scene_dict, folder, register, lambda: _W["stop"] is not None)
     finally:
-        sim, _W["sim"] = _W["sim"], None
+        _W["sim"] = None
         _W["busy"] = False
-        if sim is not None and sim._interrupt == signal.SIGTERM:  # caught by the Simulation's own handler
+        if signal.SIGTERM in _signals_received():  # perhaps caught by the Simulation's own handler
             _W["stop"] = signal.SIGTERM
         if _W["stop"] == signal.SIGTERM:
             # terminated (the pool broke, or the sweep is gone): the checkpoint is written; nobody
