@@ -5,6 +5,7 @@ root, so that the documented calls and their asserted outcomes (a dense sheared 
 incline profile to 1e-5) stay true.
 """
 
+import importlib
 import os
 import re
 import subprocess
@@ -45,7 +46,7 @@ def test_every_documented_name_resolves(repo_root):
     with pytest.raises(AttributeError, match="no_such_name"):
         granrheo.no_such_name
     # the function, even once its submodule of the same name is imported (docs/fitting.md)
-    import granrheo.fit.calibrate  # noqa: F401
+    importlib.import_module("granrheo.fit.calibrate")
     from granrheo.fit import calibrate
 
     assert callable(calibrate) and calibrate is granrheo.calibrate
