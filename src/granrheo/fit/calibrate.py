@@ -59,7 +59,6 @@ LAW.json (written through :class:`granrheo.laws.Law` and
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -70,6 +69,7 @@ from scipy import optimize, stats
 
 from .. import __version__
 from ..config import ConfigError, load_json
+from ..io import jsonable
 from ..laws import Bagnold, LinearDilatancy, LinearFriction, Law, SaturatingFriction, law_from_dict, save_law
 from ..units import INERTIAL_NUMBER_DEFINITION, grain_density
 
@@ -923,16 +923,10 @@ def fit_sweep(summaries: list[dict], include_unsteady: bool = False, law: str = 
                        include_unsteady=include_unsteady)
     result.law.extra["fit_report"] = result.report()
     try:  # LAW.json must read back through granrheo.laws.load_law
-        law_from_dict(_jsonable(result.law.to_dict()), source="fitted law")
+        law_from_dict(jsonable(result.law.to_dict()), source="fitted law")
     except ConfigError as exc:
         raise inadmissible(exc) from None
     return result
-
-
-def _jsonable(obj):
-    from ..io import _clean, _json_default
-
-    return json.loads(json.dumps(_clean(obj), default=_json_default))
 
 
 def load_sweep(sweep_dir: str | Path) -> list[dict]:
@@ -977,4 +971,4 @@ def calibrate(sweep_dir: str | Path, law: str = "all", out: str | Path | None = 
                                                  else str(p) for p in figs]
         lawobj.extra["fit_report"]["notes"] = notes
     path = save_law(lawobj, out)
-    return {"path": path, "law": _jsonable(lawobj.to_dict()), "figures": figs, "notes": notes, "result": result}
+    return {"path": path, "law": jsonable(lawobj.to_dict()), "figures": figs, "notes": notes, "result": result}

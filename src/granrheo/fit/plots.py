@@ -32,6 +32,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from ..report import value_with_error
+
 FIG_DIR = "figures"
 _BLUE, _RED, _GREEN, _GREY = "#1f77b4", "#d62728", "#2ca02c", "0.4"
 
@@ -95,10 +97,7 @@ def _xlims(I):
 
 
 def _fmt(v, e):
-    if not np.isfinite(e) or e <= 0:
-        return f"{v:.4g}"
-    digits = max(0, 1 - int(math.floor(math.log10(e))))
-    return f"{v:.{digits}f} ± {e:.{digits}f}"
+    return value_with_error(v, e, digits=4)
 
 
 def _fig_dilatancy_friction(result, points, used):
