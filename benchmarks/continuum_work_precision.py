@@ -91,7 +91,7 @@ def main(argv=None):
             pts = prob.mesh.p
             sel = np.isclose(pts[0], 0.5 * fl.L)
             o = np.argsort(pts[1, sel])
-            return pts[1, sel][o], pf["ux"][sel][o]
+            return pts[1, sel][o], pf["u"][sel][o]
 
         ref_n = 12 if args.quick else 24
         prob, x, wref = S.solve_bump(bl, fl, ref_n, 2 * ref_n, deltas=deltas)

@@ -137,35 +137,37 @@ def test_budget_exhausted_is_a_clear_error():
               solver={"max_total": 5})
 
 
-def test_regularisation_error_is_estimated_and_reported(tmp_path, capsys):
-    """Close to mu_s the default delta = 1e-9 is too large (shear rates ~ 1e-6): the error (1e-3) is not
-    silent: the a posteriori estimate (the change of u with delta) bounds it and the command warns."""
+def test_regularisation_error_is_estimated_and_delta_tightened(tmp_path, capsys):
+    """Close to mu_s the default delta = 1e-9 is too large (shear rates ~ 1e-6; the error was 1e-3 at
+    delta = 1e-9): the solver lowers delta itself until the a posteriori estimate is below 1e-4, and the
+    estimate is the real error (within 5 %: it is the velocity of the discrete stress under the law)."""
     from pathlib import Path
 
     from granrheo.cli import main
-    from granrheo.continuum.command import regularisation_warning
-    from granrheo.continuum.solve import solve_case
+    from granrheo.continuum.solve import regularisation_warning, solve_case
 
     law = Path(__file__).resolve().parents[2] / "continuum" / "laws" / "reference_law.json"
     case = {"flow": incline(deg(0.25 * (1 + 1e-5))), "mesh": {"n": 64}, "density": {"mode": "constant", "nu": 0.8}}
     sol = solve_case(case, law)
     err = sol["error"]["u_max_rel"]
-    assert 1e-4 < err < 1e-2 and err <= sol["regularisation_error"] <= 30 * err
-    assert "lower solver.delta" in regularisation_warning(sol)
-    sol = solve_case(case, law, overrides=["solver.delta=1e-12"])
-    assert sol["error"]["u_max_rel"] < 1e-6 and regularisation_warning(sol) == ""
-    # a rigid zone close to yielding everywhere (P nearly uniform): the creep, O(delta L / sqrt(1 - S/mu_s P))
+    assert sol["delta"] < 1e-10 and err < 1e-6 and regularisation_warning(sol) == ""
+    # the one warning left is physics: I = 2e-6 is below the well-posed range of the law
+    assert len(sol["warnings"]) == 1 and "ill posed" in sol["warnings"][0]
+    assert sol["error_estimate"]["u_max_rel"] == pytest.approx(err, rel=0.05)
+    # a rigid zone close to yielding everywhere (P nearly uniform): the creep, O(delta L / sqrt(1 - S/mu_s P)),
+    # was 1e-3 of u at delta = 1e-7
     flow = dict(kind="shear_gravity", H=2.73, V=0.005, P_wall=42.0, gravity=0.0022)
     tight = {"flow": flow, "mesh": {"n": 64}, "density": {"mode": "constant", "nu": 0.75},
              "solver": {"delta": 1e-7}}
     s2 = solve_case(tight, law_of(mu_s=0.2297, mu_2=0.2320, I_0=0.65))
-    e2 = s2["error"]["u_max_rel"]
-    assert 1e-3 < e2 and s2["creep_rel"] == pytest.approx(e2, rel=0.05)
+    assert s2["delta"] < 1e-8 and s2["error"]["u_max_rel"] < 1e-4
+    assert not any("a posteriori" in w for w in s2["warnings"]), s2["warnings"]
     path = tmp_path / "case.toml"
     path.write_text('[flow]\nkind = "inclined_plane"\nangle_deg = %r\n[density]\nnu = 0.8\n[mesh]\nn = 64\n'
                     % deg(0.25 * (1 + 1e-5)))
-    assert main(["solve", str(path), "--law", str(law), "--out", str(tmp_path / "o"), "--quiet"]) == 0
-    assert "warning" in capsys.readouterr().err
+    assert main(["solve", str(path), "--law", str(law), "--out", str(tmp_path / "o")]) == 0
+    err_lines = capsys.readouterr().err.strip().splitlines()
+    assert len(err_lines) == 1 and "warning" in err_lines[0] and "ill posed" in err_lines[0], err_lines
 
 
 def test_shear_zone_with_the_wall_friction_at_the_edge_of_mu_2():

@@ -29,6 +29,10 @@ Constant density: closed forms (linear friction and saturating friction in the
 chute and on the incline) or adaptive quadrature split at the yield point
 (shear with gravity). Density from the dilatancy law: the ODEs for the
 stresses and the velocity integrated with DOP853 at ``rtol = 1e-13``.
+The one scalar of the stress (the wall stress of the chute, the uniform ``S`` of
+shear with gravity) is the root that the solver uses too
+(:mod:`granrheo.continuum.layer_stress`): one computation of a layer's stress,
+with the dense-flow bound ``nu >= DENSE_FRACTION nu(0)`` of the dilatancy law.
 The laws are used without the solver's regularisation (``delta = 0``).
 """
 
@@ -41,9 +45,9 @@ from typing import Callable
 import numpy as np
 from scipy.integrate import IntegrationWarning, solve_ivp
 from scipy.integrate import quad as _quad
-from scipy.optimize import brentq
 
-from .law import NoSteadyFlow, SolverLaw
+from .layer_stress import chute_wall_stress, shear_gravity_stress
+from .law import SolverLaw
 
 
 def quad(*args, **kwargs):
@@ -82,14 +86,6 @@ def _complete(law: SolverLaw, y, u, gd, P, S, nu):
 
 def _I_of_mu(law: SolverLaw, mu):
     return np.asarray(law.I_of_mu(np.asarray(mu, dtype=float)), dtype=float)
-
-
-def _nu_const(law: SolverLaw, density: str, nu: float | None, I=None):
-    if density == "constant":
-        if nu is None:
-            raise ValueError("constant density needs nu")
-        return float(nu)
-    return None
 
 
 # --------------------------------------------------------------- plane shear
@@ -138,8 +134,8 @@ def _chute_const(law: SolverLaw, W, P_wall, gravity, nu_val):
     rho = law.grain_density * nu_val
     h = 0.5 * W
     k = rho * gravity  # |dS/dy|
-    mu_w = k * h / P_wall  # friction at the walls
-    law.I_of_mu(mu_w)  # raises NoSteadyFlow if mu_w >= mu_2
+    S_w, _ = chute_wall_stress(law, W, P_wall, gravity, nu_val)  # NoSteadyFlow if S_w >= mu_2 P_wall
+    mu_w = S_w / P_wall  # friction at the walls
     y_plug = max(h - law.mu_s * P_wall / k, 0.0) if law.mu_s > 0 else 0.0  # shear-zone width
     fr = law.friction
     sP = math.sqrt(P_wall)
@@ -185,23 +181,9 @@ def _chute_dilatancy(law: SolverLaw, W, P_wall, gravity):
         nu = law.nu(I)
         return nu
 
-    # wall stress S_w from int_0^{S_w} dS / (rho_s g nu(S)) = h  (S = 0 at the centre)
-    def width(Sw):
-        return quad(lambda S: 1.0 / (rs * gravity * nu_of_S(S)), 0.0, Sw, epsabs=1e-13, epsrel=1e-12,
-                    points=[law.mu_s * P_wall] if 0 < law.mu_s * P_wall < Sw else None, limit=200)[0] - h
-
-    S_max = law.mu_2 * P_wall
-    if not math.isfinite(S_max):
-        S_max = 1e6 * P_wall
-    hi = S_max * (1 - 1e-15)
-    if width(hi * (1 - 1e-12)) <= 0:
-        raise NoSteadyFlow(f"no steady flow in the chute: gravity needs a wall friction >= mu_2 = {law.mu_2:.6g}")
-    lo = 0.0
-    if width(min(law.mu_s * P_wall, hi * 0.5)) >= 0:
-        # the whole chute is a plug (wall friction below mu_s)
-        Sw = brentq(width, 0.0, min(law.mu_s * P_wall, hi * 0.5), xtol=1e-15, rtol=1e-14)
-    else:
-        Sw = brentq(width, lo, hi * (1 - 1e-12), xtol=1e-15, rtol=1e-14)
+    # the wall stress of the statically admissible stress (layer_stress: the solver's own, with the
+    # dense-flow bound on nu(I)); the velocity by integrating from the wall
+    Sw, _ = chute_wall_stress(law, W, P_wall, gravity, None)
     law.I_of_mu(Sw / P_wall)
 
     def rhs(y, z):
@@ -256,8 +238,6 @@ def shear_gravity(law: SolverLaw, H: float, V: float, P_wall: float, gravity: fl
         ps = plane_shear(law, H, V, P_wall, density, nu)
         return LayerExact("shear_gravity", H, ps._profiles, {"S": ps.info["S"], "yield_points": [],
                                                               "mu_top": ps.info["mu"]})
-    mu2 = law.mu_2 if math.isfinite(law.mu_2) else 1e6
-    S_lo, S_hi = law.mu_s * P_wall, mu2 * P_wall  # no flow at S <= mu_s P_wall; S < mu_2 P_wall
 
     if density == "constant":
         nu_val = float(nu)
@@ -275,18 +255,7 @@ def shear_gravity(law: SolverLaw, H: float, V: float, P_wall: float, gravity: fl
                 return 0.0
             return float(np.clip(H - (S / law.mu_s - P_wall) / k, 0.0, H))
 
-        def flux(S):
-            yc = y_yield(S)
-            return quad(lambda y: float(gd_of(y, S)), yc, H, epsabs=1e-13, epsrel=1e-12, limit=400)[0]
-
-        def solve_S():
-            f = lambda S: flux(S) - V  # noqa: E731
-            top = S_hi * (1 - 1e-13)
-            if f(top) < 0:
-                raise NoSteadyFlow("no steady flow: the wall velocity needs a friction >= mu_2 at the top wall")
-            return brentq(f, S_lo, top, xtol=1e-15 * P_wall, rtol=1e-15)
-
-        S = solve_S()
+        S, _ = shear_gravity_stress(law, H, V, P_wall, gravity, nu_val)  # the solver's stress
         yc = y_yield(S)
 
         def prof(y):
@@ -328,25 +297,7 @@ def shear_gravity(law: SolverLaw, H: float, V: float, P_wall: float, gravity: fl
             return u_c, yc, pieces, (P_c, u_c)
         return sol1.y[1, -1], 0.0, pieces, None
 
-    f = lambda S: shoot(S)[0]  # noqa: E731  u at the bottom (or at the yield point), must be 0
-    # the largest S: mu_2 P_wall, or where the dilatancy law leaves no dense material at the top wall
-    I_cap = law.I_dense_max()
-    mu_cap = float(law.mu(I_cap)) if math.isfinite(I_cap) else math.inf
-    S_top = min(S_hi, mu_cap * P_wall)
-    top = None
-    for kexp in range(1, 16):  # approach S_top until the flux exceeds V
-        cand = S_top - (S_top - S_lo) * 10.0**-kexp
-        try:
-            if f(cand) < 0:
-                top = cand
-                break
-        except NoSteadyFlow:
-            break
-    if top is None:
-        if mu_cap * P_wall < S_hi:
-            law.check_dense(I_cap * 1.001, " at the top wall")
-        raise NoSteadyFlow("no steady flow: the wall velocity needs a friction >= mu_2 at the top wall")
-    S = brentq(f, S_lo * (1 + 1e-14), top, xtol=1e-15 * P_wall, rtol=1e-15)
+    S, _ = shear_gravity_stress(law, H, V, P_wall, gravity, None)  # the solver's stress (dense-flow bound)
     _, yc, pieces, rigid = shoot(S, dense=True)
     nu_max = float(law.nu(0.0))
 

@@ -46,9 +46,18 @@ from .layer_fem import LayerFEM, LayerResult, LayerSetup
 from .layer_mesh import layer_nodes
 from .layer_newton import LayerSolver
 from .layer_stress import chute_wall_stress, predicted_yield_points, shear_gravity_stress
-from .law import NoSteadyFlow, SolverLaw
+from .law import NoSteadyFlow, SolverError, SolverLaw
 
-__all__ = ["LayerSetup", "LayerResult", "LayerFEM", "LayerSolver", "layer_setup", "layer_nodes",
+#: the relative error of u and of its flux a layer solve aims at (a posteriori estimates,
+#: :meth:`LayerResult.equilibrium_error`): the solver lowers delta until the regularisation part is below it,
+#: and warns when it cannot or when the discretisation part is above it
+ERROR_TARGET = 1e-4
+#: at most this many reductions of delta (each by 10 to 1000)
+MAX_TIGHTENING = 6
+#: delta is not lowered below this fraction of the flow's shear-rate scale
+DELTA_FLOOR_REL = 1e-12
+
+__all__ = ["ERROR_TARGET", "LayerSetup", "LayerResult", "LayerFEM", "LayerSolver", "layer_setup", "layer_nodes",
            "solve_layer", "chute_wall_stress", "shear_gravity_stress", "predicted_yield_points"]
 
 
@@ -72,7 +81,7 @@ def layer_setup(case, slaw: SolverLaw) -> LayerSetup:
         if case.density.mode == "constant":
             I_w = float(slaw.I_of_mu(mu_w))
         else:
-            S_w, _ = chute_wall_stress(slaw, fl.W, fl.P_wall, fl.gravity, case.density)  # NoSteadyFlow if none
+            S_w, _ = chute_wall_stress(slaw, fl.W, fl.P_wall, fl.gravity, None)  # NoSteadyFlow if none
             I_w = float(slaw.I_of_mu(S_w / fl.P_wall))
         return LayerSetup(k, fl.W, 0.0, 0.0, fl.P_wall, fl.gravity, False, 0.3 * math.sqrt(fl.P_wall), "zero",
                           max(1e6, 100.0 * I_w))
@@ -175,11 +184,70 @@ def solve_layer(case, slaw: SolverLaw) -> LayerResult:
                                f"mu_2 = {slaw.mu_2:.6g} (the loading asks for more than the law can sustain"
                                + (f"; the stress could not be located before solving: {prediction_failed})"
                                   if prediction_failed else ")"))
-    reg_err = lay.regularisation_error(out["u"], out["nu_q"])
-    res = LayerResult(nodes=lay.nodes, order=m.order, u_dofs=out["u"], doflocs=lay.basis.doflocs[0],
-                       element_dofs=lay.basis.element_dofs, slaw=slaw, setup=setup, iterations=total,
-                       residual=out["residual"], correction=out["correction"], continuation=cont,
-                       nu_q=out["nu_q"], P_nodes=out["P_nodes"], tau_nodes=out["tau_nodes"], yield_points=yp,
-                       wall_time_s=time.perf_counter() - t0, xq=lay.basis.quadrature[0][0], wq=lay.wq,
-                       regularisation_error=reg_err)
+    dil = case.density.mode == "dilatancy"
+
+    def result(lay, out):
+        return LayerResult(nodes=lay.nodes, order=m.order, u_dofs=out["u"], doflocs=lay.basis.doflocs[0],
+                           element_dofs=lay.basis.element_dofs, slaw=slaw, setup=setup, iterations=total,
+                           residual=out["residual"], correction=out["correction"], continuation=cont,
+                           nu_q=out["nu_q"], P_nodes=out["P_nodes"], tau_nodes=out["tau_nodes"], yield_points=yp,
+                           wall_time_s=time.perf_counter() - t0, xq=lay.basis.quadrature[0][0], wq=lay.wq,
+                           regularisation_error=lay.regularisation_error(out["u"], out["nu_q"]),
+                           delta=lay.delta_final)
+
+    res = result(lay, out)
+    est = res.equilibrium_error()
+    why_not = ""
+    floor = DELTA_FLOOR_REL * setup.gd_scale
+    stalled = False  # a smaller delta did not lower the estimate: the discretisation error dominates
+    for _ in range(MAX_TIGHTENING):
+        total_err = max(est["u_max_rel"], est["flux_rel"])
+        if est["at_rest"] or total_err <= ERROR_TARGET:
+            break
+        # the delta-extrapolated estimate sets the step when it explains the error (the creep is then
+        # linear in delta); otherwise (delta above the shear rates: no asymptotic regime yet) a factor 1e-3
+        reg = res.regularisation_error
+        factor = 0.1 * ERROR_TARGET / reg if reg is not None and reg >= 0.3 * total_err else 1e-3
+        d_old = lay.delta_final
+        d_new = max(floor, d_old * min(0.1, max(1e-3, factor)))
+        if d_old <= floor * (1 + 1e-9):
+            why_not = (f"delta is at its floor {floor:.2g} (1e-12 of the shear-rate scale of the flow: the tangent "
+                       "of the rigid zones is then too stiff for double precision)")
+            break
+        lay.delta_final = d_new
+        try:
+            new = lay.solve(u0=out["u"], nu0=out["nu_q"] if dil else None, d_from=d_old * o.delta_factor)
+        except SolverError as exc:
+            lay.delta_final = d_old
+            why_not = f"the solve at delta = {d_new:.2g} stopped ({exc})"
+            break
+        out = new
+        total += out["iterations"]
+        cont += [dict(d, tightened=True) for d in out["log"]]
+        res = result(lay, out)
+        est = res.equilibrium_error()
+        if max(est["u_max_rel"], est["flux_rel"]) > 0.5 * total_err:
+            stalled = True
+            break
+    res.warnings.extend(_error_warnings(res, est, why_not, stalled))
+    res.error_estimate = est
+    res.wall_time_s = time.perf_counter() - t0
     return res
+
+
+def _error_warnings(res, est: dict, why_not: str, stalled: bool) -> list[str]:
+    """One line for each way the a posteriori estimates say the solution may be wrong (above ERROR_TARGET)."""
+    d = res.delta
+    if est["at_rest"]:
+        u_max = float(np.max(np.abs(res.u_dofs)))
+        return [f"the layer is at rest (|S| <= mu_s P everywhere): its velocity (max |u| = {u_max:.2g}) is the "
+                f"creep of the regularisation (delta = {d:.2g}), not a flow"] if u_max > 0 else []
+    e_u, e_q = est["u_max_rel"], est["flux_rel"]
+    if max(e_u, e_q) <= ERROR_TARGET:
+        return []
+    what = f"the a posteriori error estimate of u is {e_u:.1e} of its maximum and of the flux {e_q:.1e}"
+    if not stalled:
+        return [f"{what}, from the regularisation (delta = {d:.2g}), which cannot be lowered further: "
+                f"{why_not or 'the number of reductions of delta is exhausted'}"]
+    return [f"{what}, above {ERROR_TARGET:g}: the mesh does not resolve the shear rate (steep near a wall at a "
+            f"friction close to mu_2, or a thin shear zone); raise mesh.n"]

@@ -94,7 +94,10 @@ class LayerResult:
     yield_points: list
     wall_time_s: float
     log: list = field(default_factory=list)
-    regularisation_error: float | None = None  # a posteriori estimate (_Layer.regularisation_error)
+    regularisation_error: float | None = None  # a posteriori estimate (LayerSolver.regularisation_error)
+    delta: float | None = None  # the last delta of the continuation (solver.delta or tightened)
+    warnings: list = field(default_factory=list)  # one line each: what may be wrong with this solution
+    error_estimate: dict | None = None  # equilibrium_error() of the returned solution
     xq: np.ndarray | None = None  # reference quadrature points of nu_q on [0, 1]
     wq: np.ndarray | None = None  # and their weights
 
@@ -155,36 +158,122 @@ class LayerResult:
         G0 = self._G(np.array([0.0]))[0]
         return self.tau_nodes[0] - s.along_gravity * (G0 - G)
 
+    def recovered_shear_rate(self, y, tau_base: float | None = None):
+        """The shear rate of the statically admissible stress: ``sign(S) sqrt(P) I(|S| / P)`` (0 where rigid,
+        ``|S| <= mu_s P``, and where ``P <= 0``), the law without regularisation; ``tau_base``: ``S(0)``
+        (default: the discrete one, :meth:`shear_stress`)."""
+        slaw = self.slaw
+        P = self.pressure(y)
+        S = self.shear_stress(y)
+        if tau_base is not None:
+            S = S - self.tau_nodes[0] + tau_base
+        Pp = np.where(P > 0, P, 1.0)
+        m = np.abs(S) / Pp
+        if math.isfinite(slaw.mu_2):
+            m = np.minimum(m, np.nextafter(slaw.mu_2, 0.0))
+        I = np.asarray(slaw.I_of_mu(m), dtype=float)
+        return np.where(P > 0, np.sign(S) * np.sqrt(Pp) * I, 0.0)
+
+    def equilibrium_error(self, n_sub: int = 4) -> dict:
+        """A posteriori estimate of the whole error of ``u`` (regularisation and discretisation) and of the flux.
+
+        In a layer flow the discrete stress is statically admissible (:meth:`shear_stress`), so the law gives
+        the shear rate pointwise (:meth:`recovered_shear_rate`; with a moving top wall ``S(0)`` is chosen so
+        that this velocity reaches the wall's, as in the exact solution) and the velocity it implies,
+        ``u*(y) = int_0^y gamma_dot*`` (8-point Gauss-Legendre on ``n_sub`` pieces of each element; on the
+        piece at a free surface ``y = L - (L - a)(1 - s)^2`` takes out the ``(L - y)^{1/2}`` singularity),
+        and the flux ``Q* = int_0^L (L - t) gamma_dot*(t) dt``. Returns ``u_max_rel =
+        max |u_h - u*| / max |u*|`` (on the piece ends), ``flux_rel = |Q_h - Q*| / |Q*|`` and ``at_rest``
+        (``gamma_dot* = 0`` everywhere: the exact layer does not move, ``u_h`` is the creep of the
+        regularisation).
+        """
+        L = self.setup.L
+        xg, wg = np.polynomial.legendre.leggauss(8)
+        xg, wg = 0.5 * (xg + 1.0), 0.5 * wg
+        t = np.linspace(0.0, 1.0, n_sub + 1)[:-1]
+        a, h = self.nodes[:-1], np.diff(self.nodes)
+        edges = np.concatenate([(a[:, None] + h[:, None] * t[None, :]).ravel(), [self.nodes[-1]]])
+        lo, width = edges[:-1, None], np.diff(edges)[:, None]
+        Y = lo + width * xg[None, :]
+        Wt = width * wg[None, :] * np.ones_like(Y)
+        if self.setup.free_surface:  # the last piece: y = lo + width (1 - (1 - s)^2)
+            Y[-1] = lo[-1] + width[-1] * (1.0 - (1.0 - xg) ** 2)
+            Wt[-1] = width[-1] * wg * 2.0 * (1.0 - xg)
+        V = self.setup.top_value
+        tau0 = None
+        if V:  # a moving top wall: S(0) is the root of u*(L) = V (monotone in S(0)), as in the exact solution
+            from scipy.optimize import brentq
+
+            def top(c):
+                return float((Wt * self.recovered_shear_rate(Y.ravel(), c).reshape(Y.shape)).sum()) - V
+
+            # bracket the root outwards from the discrete S(0), between the yield stress and mu_2 P at the top
+            shift = self.tau_nodes[0] - self.shear_stress(np.array([L]))[0]  # S(0) - S(L)
+            P_top = float(self.pressure(np.array([L]))[0])
+            lo_lim = self.slaw.mu_s * P_top + shift
+            hi_lim = self.slaw.mu_2 * P_top + shift if math.isfinite(self.slaw.mu_2) else math.inf
+            c0 = float(np.clip(self.tau_nodes[0], lo_lim, hi_lim))
+            step = 1e-9 * max(abs(c0), 1e-300)
+            lo, hi = max(lo_lim, c0 - step), min(hi_lim, c0 + step)
+            for _ in range(60):
+                f_lo, f_hi = top(lo), top(hi)
+                if f_lo <= 0 <= f_hi:
+                    break
+                step *= 8.0
+                lo = max(lo_lim, c0 - step) if f_lo > 0 else lo
+                hi = min(hi_lim, c0 + step) if f_hi < 0 else hi
+            tau0 = brentq(top, lo, hi, xtol=1e-300, rtol=1e-15) if f_lo < 0 < f_hi else None
+        G = self.recovered_shear_rate(Y.ravel(), tau0).reshape(Y.shape)
+        u_star = np.concatenate([[0.0], np.cumsum((Wt * G).sum(axis=1))])
+        q_star = float(((L - Y) * Wt * G).sum())
+        u_h, _ = self.evaluate(edges)
+        q_h = float((Wt * self.evaluate(Y.ravel())[0].reshape(Y.shape)).sum())  # exact for the P1/P2 pieces
+        scale = float(np.max(np.abs(u_star)))
+        at_rest = not float(np.max(np.abs(G))) > 0
+        if at_rest:
+            return {"u_max_rel": math.inf if np.any(u_h) else 0.0, "flux_rel": math.inf if q_h else 0.0,
+                    "at_rest": True}
+        return {"u_max_rel": float(np.max(np.abs(u_h - u_star))) / scale,
+                "flux_rel": abs(q_h - q_star) / max(abs(q_star), 1e-300), "at_rest": False}
+
     def profiles(self, y=None) -> dict:
         """Profiles with the DEM names and sign conventions (docs/continuum.md, "Profiles").
 
-        ``y`` (0 at the base / bottom wall; default: the mesh nodes and the P2 midpoints), ``u``,
-        ``gamma_dot = du/dy`` (signed, as the DEM's slope of u), ``I = |gamma_dot| / sqrt(P_e)``,
-        ``S`` (the shear stress, positive where u increases with y), ``sigma_xy = -S`` (DEM stresses are
-        compressive positive), ``P``, ``sigma_yy = sigma_xx = P`` (the incompressible mu(I) model has
-        isotropic normal stresses), ``mu = S / P`` (signed, as the DEM's ``-sigma_xy / P``; NaN where
-        ``P = 0``), ``nu`` (constant, or ``nu(I)`` of the law at the solver's regularised I).
+        ``y`` (0 at the base / bottom wall; default: the mesh nodes and the P2 midpoints), ``u`` (the FE
+        velocity), ``S`` (the statically admissible shear stress, positive where u increases with y),
+        ``sigma_xy = -S`` (DEM stresses are compressive positive), ``P``, ``sigma_yy = sigma_xx = P`` (the
+        incompressible mu(I) model has isotropic normal stresses), ``mu = S / P`` (signed, as the DEM's
+        ``-sigma_xy / P``; at a free surface, where ``S = P = 0``, its limit, ``S / P`` just below),
+        ``I = I(|S| / P)`` and ``gamma_dot = sign(S) sqrt(P) I`` (the law at the solution's stress:
+        0 where rigid, and no artefact of the discrete shear rate where ``P -> 0``; the FE derivative of
+        u differs from it by the regularisation and discretisation errors, :meth:`equilibrium_error`),
+        ``nu`` (constant, or ``nu(I)`` down to the dense-flow bound, as the solver uses it), and
+        ``v = 0``, ``mu_norm = |mu|``, ``gamma_dot_norm = |gamma_dot|`` (the names of the 2D profiles).
         """
         if y is None:
             y = np.unique(np.concatenate([self.nodes, np.sort(self.doflocs)]))
         y = np.asarray(y, dtype=float)
-        u, du = self.evaluate(y)
-        # at element boundaries take the mean of the two one-sided derivatives
-        _, du_left = self.evaluate(np.clip(y - 1e-12 * self.setup.L, 0, None))
-        gd = 0.5 * (du + du_left)
+        u, _ = self.evaluate(y)
         P = self.pressure(y)
         S = self.shear_stress(y)
-        Pe, _ = self.slaw.P_eff(P)
-        I = np.abs(gd) / np.sqrt(Pe)
+        surface = ~(P > 0)
+        if np.any(surface):  # S = P = 0: the limit of S / P, taken inside the last element
+            y_in = self.nodes[-1] - 1e-3 * (self.nodes[-1] - self.nodes[-2])
+            ratio = float(self.shear_stress(np.array([y_in]))[0] / self.pressure(np.array([y_in]))[0])
         with np.errstate(divide="ignore", invalid="ignore"):
-            mu = np.where(P > 0, S / np.where(P > 0, P, 1.0), np.nan)
+            mu = np.where(surface, ratio if np.any(surface) else np.nan, S / np.where(surface, 1.0, P))
+        gd = self.recovered_shear_rate(y)
+        m = np.abs(mu)
+        if math.isfinite(self.slaw.mu_2):
+            m = np.minimum(m, np.nextafter(self.slaw.mu_2, 0.0))
+        I = np.asarray(self.slaw.I_of_mu(np.where(np.isfinite(m), m, 0.0)), dtype=float)
         if self.nu_q is not None and np.ndim(self.nu_q) == 2:
-            I_reg = np.sqrt(gd * gd + self.slaw.delta**2) / np.sqrt(Pe)
-            nu = np.clip(self.slaw.nu(I_reg), self.slaw.DENSE_FRACTION * float(self.slaw.nu(0.0)), None)
+            nu = np.clip(self.slaw.nu(I), self.slaw.DENSE_FRACTION * float(self.slaw.nu(0.0)), None)
         else:
             nu = np.full_like(y, float(self.nu_q))
-        return {"y": y, "u": u, "gamma_dot": gd, "P": P, "sigma_yy": P, "sigma_xx": P.copy(), "S": S,
-                "sigma_xy": -S, "mu": mu, "I": I, "nu": nu}
+        return {"y": y, "u": u, "v": np.zeros_like(y), "gamma_dot": gd, "gamma_dot_norm": np.abs(gd), "P": P,
+                "sigma_yy": P, "sigma_xx": P.copy(), "S": S, "sigma_xy": -S, "mu": mu, "mu_norm": np.abs(mu),
+                "I": I, "nu": nu}
 
 
 class LayerFEM:
@@ -259,6 +348,10 @@ class LayerFEM:
 
     def value(self, u):
         return np.einsum("ie,ieq->eq", u[self.edofs], self.phi)
+
+    def flux(self, u) -> float:
+        """The mass flux (per unit bulk density) ``Q = int_0^L u dy``."""
+        return float(np.sum(self.value(u) * self.dxq))
 
     def assemble_residual(self, tau, f):
         loc = np.einsum("eq,ieq->ie", tau * self.dxq, self.dphi) - np.einsum("eq,ieq->ie", f * self.dxq, self.phi)

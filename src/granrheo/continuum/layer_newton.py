@@ -20,7 +20,15 @@ from .law import NoSteadyFlow, SolverError
 
 
 class LayerSolver(LayerFEM):
-    """:class:`LayerFEM` with Newton, the continuation in ``delta`` and the density fixed point."""
+    """:class:`LayerFEM` with Newton, the continuation in ``delta`` and the density fixed point.
+
+    ``delta_final``: the last ``delta`` of the continuation (``solver.delta``, or smaller when the driver
+    tightens it to meet the regularisation error target).
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.delta_final = self.opts.delta
 
     def newton(self, u, P_q, f_q, slaw, rtol, max_iter, budget):
         """Newton + backtracking line search; returns (u, iterations, |R|, |du|/|u|)."""
@@ -74,21 +82,43 @@ class LayerSolver(LayerFEM):
             down = 0.8 * a + 4.0 * slaw.delta
             with np.errstate(divide="ignore", invalid="ignore"):
                 smax = np.where(d > up, up / d, np.where(-d > down, down / -d, 1.0))
-            step = float(min(1.0, np.min(smax)))
+            step0 = step = float(min(1.0, np.min(smax)))
+            accepted = False
+            e_floor = 1e-13 * (abs(E0) + 1.0)  # energy differences below this are round-off
             for _ in range(40):
                 un = u + step * du
                 En = energy(un)
                 if np.isfinite(En) and En <= E0 + 1e-4 * step * g0:
+                    # a decrease at round-off after many reductions is no evidence: the residual decides
+                    accepted = step > 1e-3 * step0 or E0 - En > e_floor
                     break
-                if np.isfinite(En) and abs(En - E0) <= 1e-14 * (abs(E0) + 1.0) and step == 1.0:
-                    break  # full step at round-off level: E can no longer discriminate
+                if np.isfinite(En) and abs(En - E0) <= 1e-14 * (abs(E0) + 1.0) and step == step0:
+                    accepted = True
+                    break  # first step at round-off level: E can no longer discriminate
                 if np.isfinite(En) and g0 < 0:
                     s_q = -g0 * step**2 / (2.0 * (En - E0 - g0 * step))
                     step = min(max(s_q, 0.1 * step), 0.5 * step)
                 else:
                     step *= 0.25
-            rn, dtn = residual(un)
-            nn = np.linalg.norm(rn[free])
+            if accepted:
+                rn, dtn = residual(un)
+                nn = np.linalg.norm(rn[free])
+            else:
+                # the energy changes are at round-off (at I >> 1 the stress saturates: the tangent ~ mu'(I)
+                # vanishes and E is flat to 1e-13 of itself): the residual norm decides the step
+                step = step0
+                for _ in range(30):
+                    un = u + step * du
+                    rn, dtn = residual(un)
+                    nn = np.linalg.norm(rn[free])
+                    if np.isfinite(nn) and nn < res_norm:
+                        break
+                    step *= 0.5
+                else:  # no step lowers |R|: converged if it is at its round-off floor
+                    if rel_full <= 10 * math.sqrt(rtol) and res_norm <= 1e-10 * r_scale:
+                        return u, it + 1, float(res_norm), rel_full
+                    raise SolverError(f"Newton: no step lowers the energy or the residual at delta = "
+                                      f"{slaw.delta:.3g} (|du|/|u| = {rel_full:.3g}, |R| = {res_norm:.3g})")
             if not np.isfinite(nn):
                 raise SolverError(f"Newton: non-finite residual at delta = {slaw.delta:.3g}")
             u, r, dtau, res_norm = un, rn, dtn, nn
@@ -122,7 +152,8 @@ class LayerSolver(LayerFEM):
         nu_q = (np.full_like(self.yq, float(slaw.nu(0.0))) if nu0 is None else nu0) if dilat else self.density.nu
         u = self.initial() if u0 is None else u0.copy()
         u[self.D] = self.Dvalue
-        d_to = o.delta if d_to is None else max(d_to, o.delta)
+        d_fin = self.delta_final
+        d_to = d_fin if d_to is None else max(d_to, d_fin)
         if d_from is None:
             d_from = o.delta_start if o.delta_start > 0 else s.gd_scale
         deltas = []
@@ -136,7 +167,7 @@ class LayerSolver(LayerFEM):
         P_q, P_nodes, f_q, F_nodes = self.fields(nu_q)
         for i, d in enumerate(deltas):
             sl = slaw.with_delta(d)
-            last = i == len(deltas) - 1 and d_to == o.delta
+            last = i == len(deltas) - 1 and d_to == d_fin
             u, it, rn, rel = self.newton(u, P_q, f_q, sl, o.rtol if last else max(o.rtol, 1e-6),
                                          o.max_newton, o.max_total - total)
             total += it
@@ -157,11 +188,11 @@ class LayerSolver(LayerFEM):
                 change = max(float(np.max(np.abs(P_nodes - old_P))) / max(float(np.max(np.abs(P_nodes))), 1e-300),
                              float(np.max(np.abs(F_nodes - old_F))) / max(float(np.max(np.abs(F_nodes))), 1e-300)
                              if np.any(F_nodes) else 0.0)
-                u, it, rn, rel = self.newton(u, P_q, f_q, sl, o.rtol if d_to == o.delta else max(o.rtol, 1e-8),
+                u, it, rn, rel = self.newton(u, P_q, f_q, sl, o.rtol if d_to == d_fin else max(o.rtol, 1e-8),
                                              o.max_newton, o.max_total - total)
                 total += it
                 log.append({"density_update": k + 1, "change": float(change), "iterations": it})
-                if change < (1e-12 if d_to == o.delta else 1e-8):
+                if change < (1e-12 if d_to == d_fin else 1e-8):
                     break
             else:
                 raise SolverError(f"density fixed point (nu(I)) did not converge in 100 updates (last relative "
@@ -170,16 +201,20 @@ class LayerSolver(LayerFEM):
             loaded = P_q > 1e-6 * max(float(np.max(P_q)), 1e-300)
             slaw.check_dense(I_q[loaded] if np.any(loaded) else 0.0)
         # the statically admissible stress
-        tau_nodes = self.tau_at_base(u, P_q, f_q, F_nodes, slaw) - F_nodes
+        tau_nodes = self.tau_at_base(u, P_q, f_q, F_nodes, slaw.with_delta(deltas[-1])) - F_nodes
         return dict(u=u, iterations=total, residual=float(rn), correction=float(rel), log=log, nu_q=nu_q,
                     P_nodes=P_nodes, tau_nodes=tau_nodes)
 
     def regularisation_error(self, u, nu_q) -> float | None:
-        """A posteriori estimate of the error of the regularisation: the same problem (same density) solved
-        at ``delta / delta_factor`` from ``u``; the error ~ delta extrapolates the change to delta -> 0:
-        ``|u(delta) - u(delta_up)| delta / (delta_up - delta)``, relative to max |u|. None if that solve fails."""
+        """A posteriori estimate of the error of the regularisation, velocity and mass flux.
+
+        The same problem (same density) solved at ``delta_up = delta / delta_factor`` from ``u``: the creep of
+        the rigid zones (``gamma_dot ~ delta r / sqrt(1 - r^2)``, ``r = |S| / (mu_s P)``) is linear in
+        ``delta``, so the change extrapolates to ``delta -> 0``: ``u_0 = u - (u(delta_up) - u) delta /
+        (delta_up - delta)``; the estimate is ``max |u - u_0| / max |u_0|`` or the same for the flux
+        ``Q = int u dy`` relative to ``|Q_0|``, the larger. None if that solve fails."""
         o = self.opts
-        d = self.slaw.delta
+        d = self.delta_final
         d_up = d / o.delta_factor
         P_q, _, f_q, _ = self.fields(nu_q)
         try:
@@ -187,7 +222,11 @@ class LayerSolver(LayerFEM):
                                         o.max_newton, o.max_newton)
         except (SolverError, NoSteadyFlow):
             return None
-        scale = float(np.max(np.abs(u)))
+        k = d / (d_up - d)
+        u0 = u - k * (u_up - u)  # extrapolated to delta = 0
+        q, q_up = self.flux(u), self.flux(u_up)
+        q0 = q - k * (q_up - q)
+        scale = float(np.max(np.abs(u0)))
         if not scale > 0:
             return 0.0
-        return float(np.max(np.abs(u_up - u))) / scale * d / (d_up - d)
+        return max(float(np.max(np.abs(u - u0))) / scale, abs(q - q0) / max(abs(q0), 1e-300))

@@ -50,7 +50,7 @@ def _graded_gauss(a: float, b: float, eps: float):
     return x.ravel(), np.broadcast_to(wt, x.shape).ravel()
 
 
-def chute_wall_stress(slaw: SolverLaw, W: float, P_wall: float, gravity: float, density):
+def chute_wall_stress(slaw: SolverLaw, W: float, P_wall: float, gravity: float, nu: float | None = None):
     """Wall shear stress of the vertical chute and the stress profile, before solving.
 
     By symmetry ``S(W/2) = 0`` and ``dS/dy = -rho_s nu g`` with ``nu`` constant or ``nu(I(S/P_wall))``, so the
@@ -63,8 +63,8 @@ def chute_wall_stress(slaw: SolverLaw, W: float, P_wall: float, gravity: float, 
     half = 0.5 * W
     P = P_wall
     mu2 = slaw.mu_2
-    if density.mode == "constant":
-        k = rs * float(density.nu) * gravity
+    if nu is not None:  # constant solid fraction
+        k = rs * float(nu) * gravity
         S_w = k * half
         slaw.I_of_mu(S_w / P)  # NoSteadyFlow at and above mu_2
         return S_w, (lambda S: half - np.asarray(S, dtype=float) / k)
@@ -104,7 +104,7 @@ def chute_wall_stress(slaw: SolverLaw, W: float, P_wall: float, gravity: float, 
 
 
 def shear_gravity_stress(slaw: SolverLaw, H: float, V: float, P_wall: float, gravity: float,
-                         density, with_nu: bool = False):
+                         nu: float | None = None, with_nu: bool = False):
     """The uniform shear stress ``S`` of plane shear with gravity and its yield point, before solving.
 
     The stresses are statically admissible up to ``S``: with the pressure ``P`` as the variable,
@@ -117,8 +117,8 @@ def shear_gravity_stress(slaw: SolverLaw, H: float, V: float, P_wall: float, gra
     """
     rs = slaw.grain_density
     mu2 = slaw.mu_2
-    dil = density.mode == "dilatancy"
-    nu_c = None if dil else float(density.nu)
+    dil = nu is None
+    nu_c = None if dil else float(nu)
 
     def nu_of(P, S):
         return nu_c if not dil else slaw.nu(_I(S / P))
@@ -217,8 +217,9 @@ def predicted_yield_points(kind: str, case, slaw: SolverLaw):
         return None
     fl = case.flow
     dil = case.density.mode == "dilatancy"
+    nu = None if dil else case.density.nu
     if kind == "vertical_chute":
-        S_w, y_of_S = chute_wall_stress(slaw, fl.W, fl.P_wall, fl.gravity, case.density)
+        S_w, y_of_S = chute_wall_stress(slaw, fl.W, fl.P_wall, fl.gravity, nu)
         half = 0.5 * fl.W
         S_y = slaw.mu_s * fl.P_wall
         # S on a grid clustered at the wall stress (where I is largest); distance from the wall, decreasing in S
@@ -244,8 +245,8 @@ def predicted_yield_points(kind: str, case, slaw: SolverLaw):
         d = half - float(y_of_S(S_y))
         return [half - d, half + d], (lambda y: abs(y - half) < d), nu_init, shear_rate
     if kind == "shear_gravity" and fl.gravity > 0:
-        S, y_c, nu_init, shear_rate = shear_gravity_stress(slaw, fl.H, fl.V, fl.P_wall, fl.gravity,
-                                                           case.density, with_nu=True)
+        S, y_c, nu_init, shear_rate = shear_gravity_stress(slaw, fl.H, fl.V, fl.P_wall, fl.gravity, nu,
+                                                           with_nu=True)
         if y_c is None:
             return [], (lambda y: False), nu_init, shear_rate
         return [y_c], (lambda y: y < y_c), nu_init, shear_rate

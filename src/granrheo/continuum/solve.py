@@ -3,16 +3,21 @@
 What a solve writes in ``out_dir`` (CONTRACT.md, "What a continuum solve writes"):
 
 * ``solution.json``: the resolved case, the law and its well-posed ``I`` range,
-  the mesh, Newton iterations, final residual and correction, wall time and,
-  where an exact solution exists, the errors against it;
-* ``profiles.npz``: ``y, u, nu, S, sigma_xy (= -S), sigma_yy (= P), sigma_xx (= P),
-  P, mu (= S/P), I, gamma_dot (= du/dy)`` with the DEM names and sign conventions
-  (docs/continuum.md, "Profiles for comparison with DEM"), at the mesh nodes and
-  the P2 midpoints; ``y = 0`` at the base (bottom wall); for 2D flows the same names
-  on a vertical line (``x = 0`` for the strips, ``x = L/2`` for the bump);
-* ``field.vtu`` (meshio, opens in ParaView): velocity, pressure, shear rate,
-  ``I`` and ``mu`` as point data;
+  the mesh, Newton iterations, final residual and correction, wall time, the
+  a posteriori error estimates, ``extrapolation`` (where the law is used outside its
+  well-posed or calibrated ``I`` range), ``warnings`` and, where an exact solution
+  exists, the errors against it (the keys of 1D and 2D solves: docs/continuum.md,
+  "solution.json");
+* ``profiles.npz``: ``y, u, v, nu, S, sigma_xy (= -S), sigma_yy, sigma_xx, P,
+  mu (= S/P), mu_norm, I, gamma_dot (= du/dy), gamma_dot_norm`` with the DEM names and
+  sign conventions (docs/continuum.md, "Profiles"), at the mesh nodes and the P2
+  midpoints; ``y = 0`` at the base (bottom wall); for 2D flows the same names on a
+  vertical line (``x = 0`` for the strips, ``x = L/2`` for the bump);
+* ``field.vtu`` (meshio, opens in ParaView): the same names as point data, and ``velocity``;
 * ``profile.png``: a figure of the profiles (with the exact solution if any).
+
+All four go through one writer (:mod:`granrheo.continuum.output`). Each warning is also
+printed as one line on stderr unless ``quiet``.
 """
 
 from __future__ import annotations
@@ -23,11 +28,34 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..io import save_npz, write_json
 from .cases import LAYER_KINDS, load_case
 from .law import SolverLaw, check_law_for_case, load_solver_law
 
-PROFILE_KEYS = ("y", "u", "nu", "S", "sigma_xy", "sigma_yy", "sigma_xx", "P", "mu", "I", "gamma_dot")
+#: the profiles of 1D and 2D solves (profiles.npz; field.vtu point data), docs/continuum.md "Profiles"
+PROFILE_KEYS = ("y", "u", "v", "nu", "S", "sigma_xy", "sigma_yy", "sigma_xx", "P", "mu", "mu_norm", "I",
+                "gamma_dot", "gamma_dot_norm")
+
+#: a solve whose a posteriori regularisation error (creep of rigid zones, or the change of u with delta)
+#: exceeds this relative to max |u| is reported with a warning (the layer solver's target, ERROR_TARGET)
+WARN_REGULARISATION = 1e-4
+
+
+def regularisation_warning(sol: dict) -> str:
+    """The warning for a solve whose a posteriori error estimates exceed WARN_REGULARISATION, or ''.
+
+    A layer that does not move in the exact solution (``error_estimate.at_rest``: ``|S| <= mu_s P``
+    everywhere, which a moving wall excludes) is "at rest"; otherwise the estimate of u and its flux is
+    quoted (the solver has already lowered delta as far as it could, and says why in ``warnings``)."""
+    est = sol.get("error_estimate") or {}
+    if est.get("at_rest"):
+        return next((w for w in sol.get("warnings", []) if w.startswith("the layer is at rest")), "")
+    vals = [sol.get("creep_rel") or 0.0, sol.get("regularisation_error") or 0.0]
+    vals += [est.get("u_max_rel") or 0.0, est.get("flux_rel") or 0.0]
+    big = max(vals)
+    if big <= WARN_REGULARISATION:
+        return ""
+    return (f"the a posteriori error estimate of u or of its flux is {big:.1e} (solver.delta = "
+            f"{sol.get('delta', 0.0):.2g}): see the warnings of solution.json")
 
 
 def make_solver_law(law, case) -> SolverLaw:
@@ -109,23 +137,20 @@ def creep_estimate(res) -> float:
     return total / scale if scale > 0 else 0.0
 
 
-def _field_vtu_1d(path: Path, prof: dict):
-    import meshio
-
+def _vtu_1d(prof: dict):
     y = prof["y"]
     pts = np.column_stack([np.zeros_like(y), y, np.zeros_like(y)])
     cells = [("line", np.column_stack([np.arange(y.size - 1), np.arange(1, y.size)]))]
     data = {k: np.asarray(prof[k], dtype=float) for k in PROFILE_KEYS if k != "y"}
     data["velocity"] = np.column_stack([prof["u"], np.zeros_like(y), np.zeros_like(y)])
-    meshio.write(str(path), meshio.Mesh(pts, cells, point_data=data))
+    data["p"] = data["P"]  # the 2D name of the pressure field before P (CONTRACT.md)
+    return pts, cells, data
 
 
-def _figure_1d(path: Path, prof: dict, exact_prof: dict | None, title: str):
-    import matplotlib
+def _figure_1d(prof: dict, exact_prof: dict | None, title: str, warnings: list):
+    from .output import figure_backend
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = figure_backend()
     fig, ax = plt.subplots(1, 3, figsize=(11, 4), sharey=True)
     y = prof["y"]
     ax[0].plot(prof["u"], y, "-", lw=2, label="FEM")
@@ -140,11 +165,19 @@ def _figure_1d(path: Path, prof: dict, exact_prof: dict | None, title: str):
     ax[2].set_xlabel("nu")
     ax[0].set_ylabel("y (d)")
     ax[0].legend()
-    fig.suptitle(title)
+    fig.suptitle(title + (f"\nwarning: {len(warnings)} (solution.json)" if warnings else ""))
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
+
+
+def report_warnings(sol: dict, quiet: bool) -> None:
+    """Each warning of a solve as one line on stderr (unless ``quiet``)."""
+    if quiet:
+        return
+    import sys
+
+    for w in sol.get("warnings", []):
+        print(f"granrheo solve: warning: {w}", file=sys.stderr)
 
 
 def solve_case(case, law, overrides=(), out_dir=None, quiet: bool = True) -> dict:
@@ -166,14 +199,17 @@ def solve_case(case, law, overrides=(), out_dir=None, quiet: bool = True) -> dic
     out_dir : str or Path, optional
         Where to write ``solution.json``, ``profiles.npz``, ``field.vtu`` and ``profile.png``.
     quiet : bool
-        Unused by the solver (the command prints).
+        Do not print the warnings (each is one line on stderr otherwise; they are in solution.json
+        ``warnings`` either way).
 
     Returns the content of ``solution.json``: ``case`` (resolved), ``flow`` (the flow parameters used,
     the grain density and the density mode, and the derived quantities of the flow, e.g. ``I`` and
     ``mu`` of an incline, ``S`` and ``mu_top`` of a shear with gravity, ``mu_wall`` of a chute),
     ``law`` (and ``law_path``, the resolved LAW.json path when one was given), ``mesh``,
     ``iterations``, ``residual``, ``wall_time_s``, ``error`` (against the exact solution where one
-    exists), ``yield_points``, ``creep_rel`` and ``regularisation_error`` (a posteriori estimates). Raises :class:`~granrheo.config.ConfigError` on bad
+    exists), ``yield_points``, ``delta`` (the last delta of the continuation), ``creep_rel``,
+    ``regularisation_error`` and ``error_estimate`` (a posteriori estimates), ``extrapolation`` and
+    ``warnings`` (docs/continuum.md, "solution.json"). Raises :class:`~granrheo.config.ConfigError` on bad
     input (one line naming the file and the key; ``NoSteadyFlow`` included) and
     :class:`~granrheo.continuum.law.SolverError` when the solver stops without converging.
     """
@@ -183,26 +219,31 @@ def solve_case(case, law, overrides=(), out_dir=None, quiet: bool = True) -> dic
     law_path = str(Path(law).resolve()) if isinstance(law, (str, Path)) else None
     if c.kind in LAYER_KINDS:
         from .exact import exact_for
+        from .extrapolation import layer_extrapolation
         from .flows1d import solve_layer
 
         res = solve_layer(c, slaw)
         ex = exact_for(c.kind, slaw, c.flow, c.density)
         prof = res.profiles()
-        prof["y"] = prof["y"] - res.nodes[0]  # 0 at the base / bottom wall (it is already)
+        extra = layer_extrapolation(res, c.density.mode)
         sol = {
             "case": c.to_table(), "kind": c.kind, "dimension": 1,
             "flow": flow_record(c, slaw, ex),
             "law": slaw.describe(),
-            "mesh": {"elements": int(res.nodes.size - 1), "order": res.order, "grading": c.mesh.grading,
-                     "L": float(res.setup.L),
+            "mesh": {"elements": int(res.nodes.size - 1), "element": f"P{res.order} Lagrange", "order": res.order,
+                     "grading": c.mesh.grading, "L": float(res.setup.L),
                      "dofs": int(res.u_dofs.size), "h_min": float(np.diff(res.nodes).min()),
                      "h_max": float(np.diff(res.nodes).max())},
             "iterations": res.iterations, "residual": res.residual, "correction": res.correction,
             "continuation": res.continuation, "yield_points": res.yield_points,
             "wall_time_s": res.wall_time_s,
             "u_max": float(np.max(np.abs(prof["u"]))),
+            "delta": res.delta,
             "creep_rel": creep_estimate(res),
             "regularisation_error": res.regularisation_error,
+            "error_estimate": res.error_estimate,
+            "extrapolation": extra,
+            "warnings": list(res.warnings) + list(extra["warnings"]),
         }
         exact_prof = None
         if ex is not None:
@@ -212,15 +253,12 @@ def solve_case(case, law, overrides=(), out_dir=None, quiet: bool = True) -> dic
         sol["version"] = __version__
         if law_path is not None:
             sol["law_path"] = law_path
+        report_warnings(sol, quiet)
         if out_dir is not None:
-            out = Path(out_dir)
-            out.mkdir(parents=True, exist_ok=True)
-            save_npz(out / "profiles.npz", **{k: np.asarray(prof[k], dtype=float) for k in PROFILE_KEYS})
-            _field_vtu_1d(out / "field.vtu", prof)
-            _figure_1d(out / "profile.png", prof, exact_prof, f"{c.name}: {c.kind}")
-            sol["files"] = ["solution.json", "profiles.npz", "field.vtu", "profile.png"]
-            sol["total_time_s"] = time.perf_counter() - t0
-            write_json(out / "solution.json", sol)
+            from .output import write_outputs
+
+            write_outputs(out_dir, sol, {k: prof[k] for k in PROFILE_KEYS}, _vtu_1d(prof),
+                          lambda: _figure_1d(prof, exact_prof, f"{c.name}: {c.kind}", sol["warnings"]), t0)
         return sol
     from .stokes2d import solve_case_2d
 

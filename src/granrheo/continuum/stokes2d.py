@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
@@ -45,7 +44,6 @@ from skfem import (Basis, BilinearForm, ElementTriP1, ElementTriP2, ElementVecto
 from skfem.helpers import ddot, div, dot, sym_grad
 
 from .. import __version__
-from ..io import save_npz, write_json
 from .law import SolverError, SolverLaw
 
 
@@ -566,8 +564,10 @@ def solve_case_2d(c, slaw: SolverLaw, out_dir=None, quiet=True, t0=None, law_pat
             ex = plane_shear(slaw, H, fl.V, fl.P_wall, "constant", nd)
         ue = ex.u(y)
         pe = ex.profiles(yp)["P"]
+        p_err = float(np.max(np.abs(pp - pe)) / max(np.max(np.abs(pe)), 1e-300))
         sol["error"] = {"u_max_rel": float(np.max(np.abs(ux - ue)) / np.max(np.abs(ue))),
-                        "p_max_rel": float(np.max(np.abs(pp - pe)) / max(np.max(np.abs(pe)), 1e-300))}
+                        "P_max_rel": p_err, "p_max_rel": p_err}  # (p_max_rel: the name before P_max_rel)
+        sol["exact"] = {k: v for k, v in ex.info.items()}
         ex_prof = ex.profiles(np.linspace(0, H, 300))
     elif c.kind == "shear_bump":
         prob, x, wall = solve_bump(slaw, fl, c.mesh.n, c.mesh.n_x, nu=nd, deltas=deltas,
@@ -575,22 +575,35 @@ def solve_case_2d(c, slaw: SolverLaw, out_dir=None, quiet=True, t0=None, law_pat
         ex_prof = None
     else:
         raise ValueError(f"unknown 2D kind {c.kind}")
-    sol.update({"mesh": {"triangles": int(prob.mesh.t.shape[1]), "elements": "P2/P1 Taylor-Hood",
+    from .extrapolation import extrapolation_record
+
+    pf = _point_fields(prob, x)
+    area = np.zeros(prob.mesh.p.shape[1])
+    pt = prob.mesh.p[:, prob.mesh.t]  # (2, 3, n_tri)
+    tri_area = 0.5 * np.abs((pt[0, 1] - pt[0, 0]) * (pt[1, 2] - pt[1, 0]) - (pt[0, 2] - pt[0, 0]) * (pt[1, 1] - pt[1, 0]))
+    np.add.at(area, prob.mesh.t.ravel(), np.repeat(tri_area[None, :], 3, axis=0).ravel())
+    area /= 3.0
+    flowing = (pf["mu_norm"] > slaw.mu_s) & (pf["P"] > 0)
+    extra = extrapolation_record(slaw, pf["I"], flowing, area, c.density.mode, "area")
+    n_tri = int(prob.mesh.t.shape[1])
+    sol.update({"mesh": {"elements": n_tri, "triangles": n_tri, "element": "P2/P1 Taylor-Hood",
                          "dofs": int(prob.N)},
                 "iterations": prob.iterations, "continuation": prob.log, "residual": prob.log[-1]["residual"],
-                "correction": prob.log[-1]["correction"], "wall_time_s": wall, "version": __version__})
+                "correction": prob.log[-1]["correction"], "wall_time_s": wall,
+                "u_max": float(np.max(np.hypot(pf["u"], pf["v"]))), "delta": float(deltas[-1]),
+                "yield_points": None, "creep_rel": None, "regularisation_error": None, "error_estimate": None,
+                "extrapolation": extra, "warnings": list(extra["warnings"]), "version": __version__})
     if law_path is not None:
         sol["law_path"] = law_path
+    from .solve import report_warnings
+
+    report_warnings(sol, quiet)
     if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        prof = _profiles_2d(prob, x, c)
-        save_npz(out / "profiles.npz", **prof)
-        _write_vtu_2d(out / "field.vtu", prob, x)
-        _figure_2d(out / "profile.png", prob, x, prof, ex_prof, f"{c.name}: {c.kind}")
-        sol["files"] = ["solution.json", "profiles.npz", "field.vtu", "profile.png"]
-        sol["total_time_s"] = time.perf_counter() - t0
-        write_json(out / "solution.json", sol)
+        from .output import write_outputs
+
+        prof = _profiles_2d(prob, pf, c)
+        write_outputs(out_dir, sol, prof, _vtu_2d(prob, pf),
+                      lambda: _figure_2d(prob, pf, prof, ex_prof, f"{c.name}: {c.kind}"), t0)
     return sol
 
 
@@ -634,18 +647,18 @@ def _point_fields(prob: Stokes2D, x):
     tau_yy = project(2.0 * eta * np.asarray(D[1][1]))
     dudy = project(G[0, 1])
     with np.errstate(divide="ignore", invalid="ignore"):
-        mu_mag = np.sqrt(tau_xy**2 + 0.25 * (tau_xx - tau_yy) ** 2) / pv
-    return dict(ux=ux, uy=uy, p=pv, gamma_dot=gv, I=I, tau_xy=tau_xy, tau_xx=tau_xx, tau_yy=tau_yy, dudy=dudy,
-                mu=mu_mag)
+        mu_norm = np.sqrt(tau_xy**2 + 0.25 * (tau_xx - tau_yy) ** 2) / pv
+        mu = np.where(pv > 0, tau_xy / np.where(pv > 0, pv, 1.0), np.nan)
+    return dict(u=ux, v=uy, P=pv, gamma_dot=dudy, gamma_dot_norm=gv, I=I, S=tau_xy, tau_xx=tau_xx, tau_yy=tau_yy,
+                mu=mu, mu_norm=mu_norm)
 
 
-def _profiles_2d(prob, x, c):
-    """The DEM profile names on the line x = 0 (strip) or x = L/2 (bump), DEM sign conventions
-    (compressive positive): ``sigma_xy = -2 eta D_xy``, ``S = -sigma_xy``, ``sigma_xx = p - 2 eta D_xx``,
-    ``sigma_yy = p - 2 eta D_yy``, ``P = p = (sigma_xx + sigma_yy) / 2``, ``mu = S / P``,
-    ``gamma_dot = du_x/dy`` (signed), ``gamma_dot_norm = sqrt(2 D:D)``, ``I = gamma_dot_norm / sqrt(P_e)``,
-    ``mu_norm`` the stress ratio (deviatoric stress norm over p)."""
-    pf = _point_fields(prob, x)
+def _profiles_2d(prob, pf, c):
+    """The profile names of docs/continuum.md ("Profiles") on the line x = 0 (strip) or x = L/2 (bump),
+    DEM sign conventions (compressive positive): ``S = 2 eta D_xy``, ``sigma_xy = -S``,
+    ``sigma_xx = P - 2 eta D_xx``, ``sigma_yy = P - 2 eta D_yy``, ``P = p = (sigma_xx + sigma_yy) / 2``,
+    ``mu = S / P``, ``gamma_dot = du_x/dy`` (signed), ``gamma_dot_norm = sqrt(2 D:D)``,
+    ``I = gamma_dot_norm / sqrt(P_e)``, ``mu_norm`` the stress ratio (deviatoric stress norm over P)."""
     pts = prob.mesh.p
     xs = np.unique(np.round(pts[0], 10))
     x_line = xs[np.argmin(np.abs(xs - (0.5 * (xs.min() + xs.max()) if c.kind == "shear_bump" else 0.0)))]
@@ -656,40 +669,35 @@ def _profiles_2d(prob, x, c):
         return np.asarray(a)[sel][o]
 
     y = on(pts[1])
-    P = on(pf["p"])
-    S = on(pf["tau_xy"])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mu = np.where(P > 0, S / np.where(P > 0, P, 1.0), np.nan)
-    prof = {"y": y, "u": on(pf["ux"]), "v": on(pf["uy"]), "P": P,
+    P = on(pf["P"])
+    S = on(pf["S"])
+    prof = {"y": y, "u": on(pf["u"]), "v": on(pf["v"]), "P": P,
             "sigma_xx": P - on(pf["tau_xx"]), "sigma_yy": P - on(pf["tau_yy"]), "S": S, "sigma_xy": -S,
-            "mu": mu, "mu_norm": on(pf["mu"]), "I": on(pf["I"]), "gamma_dot": on(pf["dudy"]),
-            "gamma_dot_norm": on(pf["gamma_dot"]), "nu": np.full_like(y, c.density.nu), "x_line": np.array(x_line),
-            "y_wall": np.array(y[0])}
+            "mu": on(pf["mu"]), "mu_norm": on(pf["mu_norm"]), "I": on(pf["I"]), "gamma_dot": on(pf["gamma_dot"]),
+            "gamma_dot_norm": on(pf["gamma_dot_norm"]), "nu": np.full_like(y, c.density.nu),
+            "x_line": np.array(x_line), "y_wall": np.array(y[0])}
     return prof
 
 
-def _write_vtu_2d(path, prob, x):
-    import meshio
+def _vtu_2d(prob, pf):
+    """field.vtu of a 2D solve: the profile names as point data at the vertices, ``velocity``, and ``p``
+    (the name of the pressure before ``P``)."""
+    vel = np.column_stack([pf["u"], pf["v"], np.zeros_like(pf["u"])])
+    data = {k: pf[k] for k in ("u", "v", "P", "S", "mu", "mu_norm", "I", "gamma_dot", "gamma_dot_norm")}
+    data.update(velocity=vel, p=pf["P"], sigma_xy=-pf["S"], sigma_xx=pf["P"] - pf["tau_xx"],
+                sigma_yy=pf["P"] - pf["tau_yy"])
+    return prob.mesh.p.T, [("triangle", prob.mesh.t.T)], data
 
-    pf = _point_fields(prob, x)
-    pts = np.column_stack([prob.mesh.p.T, np.zeros(prob.mesh.p.shape[1])])
-    vel = np.column_stack([pf["ux"], pf["uy"], np.zeros_like(pf["ux"])])
-    meshio.write(str(path), meshio.Mesh(pts, [("triangle", prob.mesh.t.T)],
-                                        point_data={"velocity": vel, "p": pf["p"], "gamma_dot": pf["gamma_dot"],
-                                                    "I": pf["I"], "mu": pf["mu"]}))
 
-
-def _figure_2d(path, prob, x, prof, ex_prof, title):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def _figure_2d(prob, pf, prof, ex_prof, title):
     from matplotlib.tri import Triangulation
 
-    pf = _point_fields(prob, x)
+    from .output import figure_backend
+
+    plt = figure_backend()
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [2.2, 1]})
     tri = Triangulation(prob.mesh.p[0], prob.mesh.p[1], prob.mesh.t.T)
-    speed = np.hypot(pf["ux"], pf["uy"])
+    speed = np.hypot(pf["u"], pf["v"])
     cs = ax[0].tripcolor(tri, speed, shading="gouraud", cmap="viridis")
     fig.colorbar(cs, ax=ax[0], label="|u|")
     ax[0].set_aspect("equal")
@@ -702,8 +710,7 @@ def _figure_2d(path, prob, x, prof, ex_prof, title):
     ax[1].legend()
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 # ------------------------------------------------------------------ shear over a bump
