@@ -121,3 +121,38 @@ def test_compare_refuses_mismatched_runs(tmp_path, law):
         compare_runs(dem, sol_dir, tmp_path / "x", law=law)
     with pytest.raises(ConfigError, match="no such"):
         compare_runs(tmp_path / "nothing", sol_dir, law=law)
+
+
+def test_continuum_warnings_reach_the_comparison(tmp_path, law):
+    """A law calibrated on I in [0.01, 0.1] used on an incline at I = 0.306 (24 degrees): the continuum solve
+    records the extrapolation over the whole depth, and the comparison carries its warning into
+    comparison.json and its summary lines."""
+    from granrheo.compare import summary_lines
+
+    d = json.loads(law.read_text())
+    d["friction"]["I_range"] = [0.01, 0.1]
+    narrow = tmp_path / "LAW.json"
+    narrow.write_text(json.dumps(d))
+    th, g, depth = 24.0, 0.05, 20.0
+    cdir = tmp_path / "cont"
+    sol = solve_case({"flow": {"kind": "inclined_plane", "depth": depth, "angle_deg": th, "gravity": g},
+                      "density": {"mode": "constant", "nu": 0.8}, "mesh": {"n": 64}}, narrow, (), cdir)
+    ext = sol["extrapolation"]
+    assert ext["I_range"] == [0.01, 0.1] and ext["outside_I_range_fraction"] == pytest.approx(1.0, abs=1e-3)
+    with np.load(cdir / "profiles.npz") as z:
+        c = {k: z[k] for k in z.files}
+    y = np.linspace(-1.0, depth + 3.0, 400)
+    yc = y - 0.5
+    inside = (yc >= 0) & (yc <= depth)
+    prof = {"u": np.interp(yc, c["y"], c["u"]), "nu": np.where(inside, 0.8, 0.0),
+            "rho": np.where(inside, 0.8 * 1.2565, 0.0), "mu": np.where(inside, math.tan(math.radians(th)), 0.0),
+            "I": np.interp(yc, c["y"], c["I"]), "sigma_yy": np.interp(yc, c["y"], c["P"]),
+            "sigma_xy": -np.interp(yc, c["y"], c["S"])}
+    dem = tmp_path / "dem"
+    _fake_dem_run(dem, _scene("base", g, th), y, prof)
+    res = compare_runs(dem, cdir, tmp_path / "cmp", law=narrow, figure=False)
+    assert any("extrapolated over 100 % of the depth" in w for w in res["warnings"]), res["warnings"]
+    assert res["extrapolation"]["outside_I_range_fraction"] == ext["outside_I_range_fraction"]
+    saved = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
+    assert saved["warnings"] == res["warnings"] and saved["summary"] == summary_lines(res)
+    assert any(line.startswith("warning: the law is extrapolated") for line in saved["summary"])

@@ -234,7 +234,12 @@ def compare_runs(dem_run, continuum_run, out=None, law=None, wall_zone: float = 
                              "all": _errors(nu_cont, nu_dem, 1.0, inside)}},
            "errors_no_slip": {"u": {"local": _errors(u_cont - geo["u_base"], u_dem, scale, local),
                                     "all": _errors(u_cont - geo["u_base"], u_dem, scale, inside)}},
-           "dem_u_error_scale": float(np.nanmedian(u_err[local]) / scale) if local.any() else None}
+           "dem_u_error_scale": float(np.nanmedian(u_err[local]) / scale) if local.any() else None,
+           # what the continuum solve said about itself: the law outside its well-posed or calibrated I
+           # range (solution.json "extrapolation"), and every warning of the solve
+           "extrapolation": sol.get("extrapolation"),
+           "warnings": list(sol.get("warnings") or [])}
+    res["summary"] = summary_lines(res)
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -290,7 +295,11 @@ def _figure(path, p, c, geo, y_c, local, res):
     e = res["errors"]["u"]["local"]
     fig.suptitle(f"{geo['kind']}: DEM vs continuum (grey: zone where local μ(I) applies; "
                  f"u error there: L2 {_pct(e['l2_rel'])}, max {_pct(e['max_rel'])})", fontsize=10)
-    fig.tight_layout()
+    warns = res.get("warnings") or []
+    if warns:  # the continuum solve's own warnings, one line each, under the panels
+        fig.text(0.01, 0.01, "\n".join("continuum warning: " + w for w in warns), fontsize=6, va="bottom",
+                 wrap=True)
+    fig.tight_layout(rect=(0, 0.04 * min(len(warns), 6), 1, 1))
     fig.savefig(path, dpi=120)
     fig.savefig(path.with_suffix(".pdf"))
     plt.close(fig)
@@ -298,6 +307,20 @@ def _figure(path, p, c, geo, y_c, local, res):
 
 def _pct(x):
     return "n/a" if x is None else f"{100 * x:.1f} %"
+
+
+def summary_lines(res: dict) -> list[str]:
+    """The report of a comparison in a few lines: the u and nu errors per zone, then each warning of the
+    continuum solve (extrapolation of the law, a posteriori errors) as ``warning: ...``."""
+    out = []
+    for q in ("u", "nu"):
+        for zone in ("local", "nonlocal"):
+            e = res["errors"][q][zone]
+            if e["n_points"]:
+                out.append(f"{res['kind']} {q} {zone}: L2 {e['l2_rel']:.3g} max {e['max_rel']:.3g} "
+                           f"({e['n_points']} points)")
+    out += [f"warning: {w}" for w in res.get("warnings") or []]
+    return out
 
 
 def predict_and_compare(dem_run, law, out, wall_zone: float = 3.0, quiet: bool = True) -> dict:

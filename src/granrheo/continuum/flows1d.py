@@ -214,13 +214,18 @@ def solve_layer(case, slaw: SolverLaw) -> LayerResult:
             why_not = (f"delta is at its floor {floor:.2g} (1e-12 of the shear-rate scale of the flow: the tangent "
                        "of the rigid zones is then too stiff for double precision)")
             break
-        lay.delta_final = d_new
-        try:
-            new = lay.solve(u0=out["u"], nu0=out["nu_q"] if dil else None, d_from=d_old * o.delta_factor)
-        except SolverError as exc:
+        new = None
+        for d_try in dict.fromkeys([d_new, max(floor, 0.1 * d_old)]):  # a gentler step if the first fails
+            lay.delta_final = d_try
+            try:
+                new = lay.solve(u0=out["u"], nu0=out["nu_q"] if dil else None, d_from=d_old * o.delta_factor)
+                break
+            except SolverError as exc:
+                why_not = f"the solve at delta = {d_try:.2g} stopped ({exc})"
+        if new is None:
             lay.delta_final = d_old
-            why_not = f"the solve at delta = {d_new:.2g} stopped ({exc})"
             break
+        why_not = ""
         out = new
         total += out["iterations"]
         cont += [dict(d, tightened=True) for d in out["log"]]

@@ -155,18 +155,14 @@ class LayerResult:
         ``tau(0)`` the base reaction, or from symmetry in the chute, or from ``tau(depth) = 0`` on an incline)."""
         s = self.setup
         G = self._G(y)
+        if s.free_surface:  # tau(L) = 0: S = g_t G, without the cancellation of tau(0) - g_t (G(0) - G)
+            return s.along_gravity * G
         G0 = self._G(np.array([0.0]))[0]
         return self.tau_nodes[0] - s.along_gravity * (G0 - G)
 
-    def recovered_shear_rate(self, y, tau_base: float | None = None):
-        """The shear rate of the statically admissible stress: ``sign(S) sqrt(P) I(|S| / P)`` (0 where rigid,
-        ``|S| <= mu_s P``, and where ``P <= 0``), the law without regularisation; ``tau_base``: ``S(0)``
-        (default: the discrete one, :meth:`shear_stress`)."""
+    def _law_shear_rate(self, P, S):
+        """``sign(S) sqrt(P) I(|S| / P)``: 0 where rigid (``|S| <= mu_s P``) and where ``P <= 0``."""
         slaw = self.slaw
-        P = self.pressure(y)
-        S = self.shear_stress(y)
-        if tau_base is not None:
-            S = S - self.tau_nodes[0] + tau_base
         Pp = np.where(P > 0, P, 1.0)
         m = np.abs(S) / Pp
         if math.isfinite(slaw.mu_2):
@@ -174,12 +170,46 @@ class LayerResult:
         I = np.asarray(slaw.I_of_mu(m), dtype=float)
         return np.where(P > 0, np.sign(S) * np.sqrt(Pp) * I, 0.0)
 
+    def recovered_shear_rate(self, y):
+        """The shear rate of the statically admissible stress under the law without regularisation,
+        ``sign(S) sqrt(P) I(|S| / P)`` (0 where rigid, ``|S| <= mu_s P``, and where ``P <= 0``)."""
+        return self._law_shear_rate(self.pressure(y), self.shear_stress(y))
+
+    def _consistent_stress(self, yf):
+        """``P`` and ``S`` on the sorted points ``yf`` (``yf[0] = 0``, ``yf[-1] = L``) with the density
+        ``nu(I(|S| / P))`` of that stress itself (dilatancy mode: 4 fixed-point passes, trapezoid integration
+        of ``G = int_y^L rho_s nu`` on ``yf``), and ``S(0)`` from the same rule as the solver's (zero shear at a
+        free surface, at the centre of the chute, the discrete base reaction otherwise)."""
+        s, sl = self.setup, self.slaw
+        G = self._G(yf)
+
+        def stress(G):
+            P = s.P_top + s.normal_gravity * G
+            if s.free_surface:
+                tau0 = s.along_gravity * G[0]
+            elif s.kind == "vertical_chute":
+                tau0 = s.along_gravity * (G[0] - np.interp(0.5 * s.L, yf, G))
+            else:
+                tau0 = self.tau_nodes[0]
+            return P, tau0 - s.along_gravity * (G[0] - G)
+
+        if self.nu_q is not None and np.ndim(self.nu_q) == 2:
+            nu_min = sl.DENSE_FRACTION * float(sl.nu(0.0))
+            for _ in range(4):
+                P, S = stress(G)
+                I = np.abs(self._law_shear_rate(P, S)) / np.sqrt(np.where(P > 0, P, 1.0))
+                rho = sl.grain_density * np.clip(sl.nu(I), nu_min, None)
+                seg = 0.5 * (rho[1:] + rho[:-1]) * np.diff(yf)
+                G = np.concatenate([np.cumsum(seg[::-1])[::-1], [0.0]])
+        return stress(G)
+
     def equilibrium_error(self, n_sub: int = 4) -> dict:
         """A posteriori estimate of the whole error of ``u`` (regularisation and discretisation) and of the flux.
 
         In a layer flow the discrete stress is statically admissible (:meth:`shear_stress`), so the law gives
-        the shear rate pointwise (:meth:`recovered_shear_rate`; with a moving top wall ``S(0)`` is chosen so
-        that this velocity reaches the wall's, as in the exact solution) and the velocity it implies,
+        the shear rate pointwise (:meth:`recovered_shear_rate`; in dilatancy mode with the density of that
+        stress, :meth:`_consistent_stress`; with a moving top wall ``S(0)`` is chosen so that this velocity
+        reaches the wall's, as in the exact solution) and the velocity it implies,
         ``u*(y) = int_0^y gamma_dot*`` (8-point Gauss-Legendre on ``n_sub`` pieces of each element; on the
         piece at a free surface ``y = L - (L - a)(1 - s)^2`` takes out the ``(L - y)^{1/2}`` singularity),
         and the flux ``Q* = int_0^L (L - t) gamma_dot*(t) dt``. Returns ``u_max_rel =
@@ -199,31 +229,31 @@ class LayerResult:
         if self.setup.free_surface:  # the last piece: y = lo + width (1 - (1 - s)^2)
             Y[-1] = lo[-1] + width[-1] * (1.0 - (1.0 - xg) ** 2)
             Wt[-1] = width[-1] * wg * 2.0 * (1.0 - xg)
+        yf = np.unique(np.concatenate([edges, Y.ravel()]))
+        P_f, S_f = self._consistent_stress(yf)
+        P_Y, S_Y = np.interp(Y.ravel(), yf, P_f), np.interp(Y.ravel(), yf, S_f)
         V = self.setup.top_value
-        tau0 = None
+        shift = 0.0
         if V:  # a moving top wall: S(0) is the root of u*(L) = V (monotone in S(0)), as in the exact solution
             from scipy.optimize import brentq
 
             def top(c):
-                return float((Wt * self.recovered_shear_rate(Y.ravel(), c).reshape(Y.shape)).sum()) - V
+                return float((Wt.ravel() * self._law_shear_rate(P_Y, S_Y + c)).sum()) - V
 
             # bracket the root outwards from the discrete S(0), between the yield stress and mu_2 P at the top
-            shift = self.tau_nodes[0] - self.shear_stress(np.array([L]))[0]  # S(0) - S(L)
-            P_top = float(self.pressure(np.array([L]))[0])
-            lo_lim = self.slaw.mu_s * P_top + shift
-            hi_lim = self.slaw.mu_2 * P_top + shift if math.isfinite(self.slaw.mu_2) else math.inf
-            c0 = float(np.clip(self.tau_nodes[0], lo_lim, hi_lim))
-            step = 1e-9 * max(abs(c0), 1e-300)
-            lo, hi = max(lo_lim, c0 - step), min(hi_lim, c0 + step)
+            lo_lim = self.slaw.mu_s * P_f[-1] - S_f[-1]
+            hi_lim = self.slaw.mu_2 * P_f[-1] - S_f[-1] if math.isfinite(self.slaw.mu_2) else math.inf
+            step = 1e-9 * max(abs(S_f[0]), 1e-300)
+            lo, hi = max(lo_lim, -step), min(hi_lim, step)
             for _ in range(60):
                 f_lo, f_hi = top(lo), top(hi)
                 if f_lo <= 0 <= f_hi:
                     break
                 step *= 8.0
-                lo = max(lo_lim, c0 - step) if f_lo > 0 else lo
-                hi = min(hi_lim, c0 + step) if f_hi < 0 else hi
-            tau0 = brentq(top, lo, hi, xtol=1e-300, rtol=1e-15) if f_lo < 0 < f_hi else None
-        G = self.recovered_shear_rate(Y.ravel(), tau0).reshape(Y.shape)
+                lo = max(lo_lim, -step) if f_lo > 0 else lo
+                hi = min(hi_lim, step) if f_hi < 0 else hi
+            shift = brentq(top, lo, hi, xtol=1e-300, rtol=1e-15) if f_lo < 0 < f_hi else 0.0
+        G = self._law_shear_rate(P_Y, S_Y + shift).reshape(Y.shape)
         u_star = np.concatenate([[0.0], np.cumsum((Wt * G).sum(axis=1))])
         q_star = float(((L - Y) * Wt * G).sum())
         u_h, _ = self.evaluate(edges)

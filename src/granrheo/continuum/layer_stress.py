@@ -127,8 +127,14 @@ def shear_gravity_stress(slaw: SolverLaw, H: float, V: float, P_wall: float, gra
         return np.asarray(slaw.friction.I_of_mu(np.minimum(m, np.nextafter(mu2, 0) if math.isfinite(mu2) else m)),
                           dtype=float)
 
+    # the integrands are nearly singular just below P_wall: at P = S / mu_2 (I -> inf) and, in dilatancy
+    # mode, at P = S / mu(nu_max / a) where nu(I) reaches 0 (the nearer of the two sets the grading)
+    mu_sing = mu2
+    if dil and slaw.dilatancy.a > 0:
+        mu_sing = min(mu2, float(slaw.mu(slaw.dilatancy.nu_max / slaw.dilatancy.a)))
+
     def quad(S, P_end, what):
-        eps = (P_wall - (S / mu2 if math.isfinite(mu2) else 0.0)) / max(P_end - P_wall, 1e-300)
+        eps = (P_wall - (S / mu_sing if math.isfinite(mu_sing) else 0.0)) / max(P_end - P_wall, 1e-300)
         P, w = _graded_gauss(P_wall, P_end, eps)
         dy = w / (rs * gravity * nu_of(P, S))
         if what == "y":
