@@ -6,9 +6,10 @@ One line per case (CONTRACT.md, benchmarks)::
 
 (``time_s``: the solver's wall time, without the evaluation of the exact solution.)
 
-``converged``: the solve returned finite fields and, where an exact solution exists, its max relative error
-of u is below 1e-4, or below 3x the solver's own a posteriori estimate of the regularisation error (creep of
-rigid zones, change of u with delta; the command warns about it, ``warned=1``); ``refused``: a one-line
+``converged``: the solve returned finite fields and, where an exact solution exists, the larger of the max
+relative error of u and the relative error of its flux is below 1e-4, or below 3x the solver's own a
+posteriori estimate and the solve warned (``warned=1``: any warning of solution.json, an extrapolation of the
+law included; a layer at rest must say so); ``refused``: a one-line
 ConfigError (no steady flow, no dense flow, bad input); ``stopped``: a one-line SolverError; ``FAILED``:
 anything else (an exception, NaN, or an error above those bounds): there must be none.
 
@@ -26,12 +27,12 @@ import warnings
 from pathlib import Path
 
 from granrheo.config import ConfigError
-from granrheo.continuum.command import regularisation_warning
 from granrheo.continuum.law import SolverError
 from granrheo.continuum.solve import solve_case
 
 ROOT = Path(__file__).resolve().parents[1]
 REF = json.loads((ROOT / "continuum" / "laws" / "reference_law.json").read_text())
+DEM = json.loads((ROOT / "continuum" / "laws" / "dem_reference" / "LAW.json").read_text())
 CASES = ROOT / "continuum"
 TOL = 1e-4
 
@@ -50,12 +51,18 @@ def law(mu_s=0.25, mu_2=0.70, I_0=0.40, nu_max=0.81, a=0.30, form="saturating", 
     return d
 
 
+#: the dilatant chute law of the independent check of issue 16
+CHUTE_LAW = {"friction": {"form": "saturating", "mu_s": 0.38, "mu_2": 0.64, "I_0": 0.28},
+             "dilatancy": {"form": "linear", "nu_max": 0.80, "a": 0.25},
+             "material": {"grain_density": 1.2564863928307526}, "I_definition": "gamma_dot*sqrt(m/P)"}
+
+
 def deg(mu):
     return math.degrees(math.atan(mu))
 
 
-def incline(angle, **kw):
-    return {"kind": "inclined_plane", "depth": 30.0, "angle_deg": angle, **kw}
+def incline(angle, depth=30.0, **kw):
+    return {"kind": "inclined_plane", "depth": depth, "angle_deg": angle, **kw}
 
 
 CHUTE = {"kind": "vertical_chute", "W": 30.0, "P_wall": 10.0, "gravity": 0.3}
@@ -140,6 +147,24 @@ def cases(quick: bool):
         ("law with another I definition", case(incline(24.0)), law(I_definition="gamma_dot*d*sqrt(rho_s/P)"), []),
         ("law without grain density", case(incline(24.0)), {**law(), "material": {}}, []),
         ("iteration budget of 5", case(CHUTE, solver={"max_total": 5}), REF, []),
+        # the cases of issue 16: a wrong answer or a silent extrapolation before, each now right or warned
+        ("dilatant chute, mu_s=0.38 mu_2=0.64 (wall friction 0.451)", CASES / "vertical_chute.toml",
+         {**CHUTE_LAW}, ["density.mode='dilatancy'"]),
+        ("dilatant chute, linear friction mu_min=0.38 b=1", CASES / "vertical_chute.toml",
+         {**CHUTE_LAW, "friction": {"form": "linear", "mu_min": 0.38, "b": 1.0}}, ["density.mode='dilatancy'"]),
+        ("dilatant chute, the DEM calibration's linear friction", CASES / "vertical_chute.toml",
+         {**{k: DEM[k] for k in ("dilatancy", "material", "I_definition")}, "friction": DEM["friction_linear"]},
+         ["density.mode='dilatancy'"]),
+        ("DEM law, incline at 30 deg (I above the calibrated range)", CASES / "inclined_plane.toml", DEM,
+         ["flow.angle_deg=30"]),
+        ("law ill posed everywhere (mu_2-mu_s=0.01), incline 17 deg", CASES / "inclined_plane.toml",
+         law(mu_s=0.30, mu_2=0.31, I_0=0.30), ["density.mode='constant'", "flow.angle_deg=17"]),
+        *[(f"mu_2-mu_s=1e-4 shear_gravity V={V:g} (creeping rigid zone)", CASES / "shear_gravity.toml",
+           law(mu_s=0.30, mu_2=0.3001, I_0=0.30), [f"flow.V={V:g}"]) for V in (1e-3, 1e-6, 1e-9)],
+        ("incline at 34.991993281069504 deg (tan = mu_2 (1 - 1e-6))", CASES / "inclined_plane.toml", REF,
+         ["density.mode='constant'", "flow.angle_deg=34.991993281069504"]),
+        *[(f"tan=mu_2(1-{eps:g}) depth={depth:g}", case(incline(deg(0.70 * (1 - eps)), depth=depth)), REF, [])
+          for eps, depth in ((1e-5, 300.0), (1e-6, 1.0), (10 ** -5.5, 1000.0))],
         # 2D
         ("2D manufactured n=32 cold start", CASES / "manufactured_2d.toml", REF, ["mesh.n=32"]),
         ("2D manufactured amplitude 1 cold start", CASES / "manufactured_2d.toml", REF,
@@ -173,17 +198,26 @@ def run_one(name, table, law_d, overrides):
     else:
         err = sol.get("error", {})
         e = err.get("u_max_rel", err.get("u_L2"))
+        if e is not None and err.get("flux_rel") is not None:
+            e = max(e, err["flux_rel"])  # the larger of the errors of u and of its flux
         if e is None and "u_max_abs" in err:
             e = err["u_max_abs"]  # a layer at rest: absolute creep
-        est = max(sol.get("creep_rel") or 0.0, sol.get("regularisation_error") or 0.0)
-        warned = bool(regularisation_warning(sol))
-        bad = e is not None and (not math.isfinite(e) or e > max(TOL, 3.0 * est))
+        ee = sol.get("error_estimate") or {}
+        est = max(sol.get("creep_rel") or 0.0, sol.get("regularisation_error") or 0.0,
+                  ee.get("u_max_rel") or 0.0, ee.get("flux_rel") or 0.0)
+        if ee.get("at_rest"):
+            est = 0.0
+        warns = list(sol.get("warnings") or [])
+        warned = bool(warns)
+        bad = e is not None and (not math.isfinite(e) or (e > TOL and not (warned and e <= 3.0 * est)))
+        if ee.get("at_rest"):  # the exact layer does not move: the creep, said so in a warning
+            bad = not any(w.startswith("the layer is at rest") for w in warns)
         if sol.get("dimension") == 2:
             bad = e is not None and (not math.isfinite(e) or e > 1e-2)
         rec.update(outcome="FAILED" if bad else "converged", error=e, warned=warned,
-                   iterations=sol.get("iterations"), solve_s=sol.get("wall_time_s"))
+                   iterations=sol.get("iterations"), solve_s=sol.get("wall_time_s"), delta=sol.get("delta"))
         if warned:
-            rec["message"] = regularisation_warning(sol)
+            rec["message"] = " / ".join(warns)
         if bad:
             rec["message"] = f"error {e:.3g} above the bound (estimate {est:.3g})"
     rec["time_s"] = time.perf_counter() - t0

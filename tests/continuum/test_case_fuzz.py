@@ -347,7 +347,13 @@ def test_cli_solve_random_layer_cases(tmp_path_factory, table, data):
         sol = json.loads((out / "solution.json").read_text())
         prof = np.load(out / "profiles.npz")
         assert np.all(np.isfinite(prof["u"])) and np.all(np.isfinite(prof["P"]))
-        assert sol["iterations"] >= 0
+        # a converged solve: Newton iterated, its total is the sum of the continuation steps, the last
+        # correction met solver.rtol (or the round-off exits, which allow 10 sqrt(rtol)), the residual is finite
+        steps = sum(d.get("iterations", 0) for d in sol["continuation"])
+        assert sol["iterations"] == steps and steps >= 1
+        assert sol["correction"] <= 10 * math.sqrt(sol["case"]["solver"]["rtol"]) and math.isfinite(sol["residual"])
+        # every warning is one line, and the regularisation that was used is recorded
+        assert all("\n" not in w for w in sol["warnings"]) and 0 < sol["delta"] <= sol["case"]["solver"]["delta"]
         err = sol.get("error", {})
         mesh = sol["case"]["mesh"]
         if err.get("u_max_rel") is not None:  # a converged solve is close to the exact solution
@@ -356,9 +362,7 @@ def test_cli_solve_random_layer_cases(tmp_path_factory, table, data):
             if mesh["n"] >= 32 and mesh["order"] == 2 and mesh["grading"] == "graded":
                 assert err["u_max_rel"] < 1e-2 + 2.0 * sol["creep_rel"], err
         elif err:  # a layer at rest: u is the creep of the regularisation only, and the solve says so
-            from granrheo.continuum.command import regularisation_warning
-
-            assert sol["u_max"] == 0.0 or "rigid" in regularisation_warning(sol), sol
+            assert sol["u_max"] == 0.0 or any(w.startswith("the layer is at rest") for w in sol["warnings"]), sol
 
 
 def test_cli_solve_malformed_files(tmp_path, capsys):

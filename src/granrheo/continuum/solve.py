@@ -87,7 +87,8 @@ def flow_record(c, slaw, ex=None) -> dict:
 
 
 def layer_errors(res, ex) -> dict:
-    """Relative errors of a layer solution against the exact one (dense sampling, 8 points per element)."""
+    """Relative errors of a layer solution against the exact one (dense sampling, 8 points per element): u
+    (max and L2, relative to max |u|), the flux ``int u dy``, S, P and the yield points."""
     y = res.sample_points(8)
     uh, _ = res.evaluate(y)
     pe = ex.profiles(y)
@@ -98,6 +99,14 @@ def layer_errors(res, ex) -> dict:
     if scale > 0:  # (a layer at rest has no relative error: u_max_abs is the creep of the regularisation)
         err["u_max_rel"] = e_max / scale
         err["u_l2_rel"] = float(np.sqrt(np.mean((uh - ue) ** 2)) / scale)
+    # the mass flux int u dy (per unit bulk density), 8-point Gauss-Legendre on each element
+    xg, wg = np.polynomial.legendre.leggauss(8)
+    a, h = res.nodes[:-1, None], np.diff(res.nodes)[:, None]
+    yq = (a + 0.5 * h * (xg + 1.0)).ravel()
+    wq = (0.5 * h * wg).ravel()
+    q_h, q_e = float(wq @ res.evaluate(yq)[0]), float(wq @ ex.profiles(yq)["u"])
+    if q_e != 0:
+        err["flux_rel"] = abs(q_h - q_e) / abs(q_e)
     Sh = res.shear_stress(y)
     Se = pe["S"]
     err["S_max_rel"] = float(np.max(np.abs(Sh - Se)) / max(np.max(np.abs(Se)), 1e-300))
