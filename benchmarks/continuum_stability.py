@@ -51,7 +51,7 @@ def law(mu_s=0.25, mu_2=0.70, I_0=0.40, nu_max=0.81, a=0.30, form="saturating", 
     return d
 
 
-#: the dilatant chute law of the independent check of issue 16
+#: a dilatant chute law whose wall solid fraction (0.774) is ordinary but whose nu(I) reaches 0 at I = 3.2
 CHUTE_LAW = {"friction": {"form": "saturating", "mu_s": 0.38, "mu_2": 0.64, "I_0": 0.28},
              "dilatancy": {"form": "linear", "nu_max": 0.80, "a": 0.25},
              "material": {"grain_density": 1.2564863928307526}, "I_definition": "gamma_dot*sqrt(m/P)"}
@@ -147,7 +147,7 @@ def cases(quick: bool):
         ("law with another I definition", case(incline(24.0)), law(I_definition="gamma_dot*d*sqrt(rho_s/P)"), []),
         ("law without grain density", case(incline(24.0)), {**law(), "material": {}}, []),
         ("iteration budget of 5", case(CHUTE, solver={"max_total": 5}), REF, []),
-        # the cases of issue 16: a wrong answer or a silent extrapolation before, each now right or warned
+        # dense-flow bound, extrapolated and ill-posed laws, creeping rigid zones, I ~ 1e5-1e6
         ("dilatant chute, mu_s=0.38 mu_2=0.64 (wall friction 0.451)", CASES / "vertical_chute.toml",
          {**CHUTE_LAW}, ["density.mode='dilatancy'"]),
         ("dilatant chute, linear friction mu_min=0.38 b=1", CASES / "vertical_chute.toml",

@@ -1,5 +1,5 @@
-"""Layer flows that used to give a wrong answer or a silent extrapolation: each now gives the right answer,
-or a warning that says what is wrong, or a one-line refusal (issue 16, items 1-7).
+"""Layer flows at the edges where a wrong answer or a silent extrapolation is easy: each gives the right
+answer, a warning that says what may be wrong, or a one-line refusal.
 
 Tolerances: the solver's own target (1e-4 of u and of the flux, ``flows1d.ERROR_TARGET``) where a bound on
 the error is asserted; the a posteriori estimate is compared with the real error within 10 % (the measured
@@ -41,8 +41,8 @@ CHUTE_LAW = {"friction": {"form": "saturating", "mu_s": 0.38, "mu_2": 0.64, "I_0
 @pytest.mark.parametrize("friction", [CHUTE_LAW["friction"], {"form": "linear", "mu_min": 0.38, "b": 1.0}],
                          ids=["saturating", "linear"])
 def test_dilatant_chute_is_solved_not_refused(friction):
-    """Item 1: the exact solution integrated the wall stress through nu = 0 and refused ("gravity needs a wall
-    friction >= mu_2 = 0.64", or "= inf" for the linear law); the flow is ordinary."""
+    """An ordinary dilatant chute whose wall stress, integrated through nu = 0, would look unbounded ("gravity
+    needs a wall friction >= mu_2"): with the dense-flow bound it is solved, wall friction 0.451."""
     sol = solve_case(CASES / "vertical_chute.toml", with_friction(CHUTE_LAW, friction),
                      overrides=["density.mode='dilatancy'"])
     assert sol["error"]["u_max_rel"] < 1e-6
@@ -51,8 +51,8 @@ def test_dilatant_chute_is_solved_not_refused(friction):
 
 
 def test_dilatant_chute_self_check_with_the_dem_linear_law(tmp_path):
-    """Item 2: with the calibration's linear friction law the self-check reported a relative error of 1.00
-    and an exact wall friction of 9.7e5; solver and exact solution now share the layer's stress."""
+    """With the calibration's linear friction law, a self-check integrating through nu = 0 would find a wall
+    friction of 9.7e5 and an error of 1; solver and exact solution share the layer's stress."""
     law = {k: DEM[k] for k in ("dilatancy", "material", "I_definition")}
     law["friction"] = DEM["friction_linear"]
     sol = solve_case(CASES / "vertical_chute.toml", law, overrides=["density.mode='dilatancy'"], out_dir=tmp_path)
@@ -66,8 +66,8 @@ def test_dilatant_chute_self_check_with_the_dem_linear_law(tmp_path):
 
 
 def test_extrapolation_is_recorded_and_warned(capsys):
-    """Item 3: outside the well-posed range, outside the calibrated I range, ill posed everywhere: a fraction
-    of the depth in solution.json and one line each on stderr (unless quiet)."""
+    """Outside the well-posed range, outside the calibrated I range, ill posed everywhere: a fraction of the
+    depth in solution.json and one line each on stderr (unless quiet)."""
     # outside the calibrated range of the DEM reference law (I in [0.0072, 0.23]): an incline at 30 degrees
     sol = solve_case(CASES / "inclined_plane.toml", DEM, overrides=["flow.angle_deg=30"], quiet=False)
     ext = sol["extrapolation"]
@@ -110,10 +110,10 @@ def flux_error(case, law, overrides):
 
 @pytest.mark.parametrize("V", [1e-3, 1e-6, 1e-9])
 def test_creeping_layer_flux_is_bounded(V):
-    """Item 4: mu_2 - mu_s = 1e-4, the rigid zone close to yielding: at delta = 1e-9 the flux was 23 % off at
-    V = 1e-3 and thousands of times the exact one at V = 1e-6, unwarned; at V = 1e-9 the warning said "the
-    layer is rigid". The estimate (velocity of the discrete stress under the law) is the real error, and the
-    solver lowers delta until it meets the target."""
+    """mu_2 - mu_s = 1e-4, the rigid zone close to yielding: at the case's delta = 1e-9 its creep puts the flux
+    23 % off at V = 1e-3 and thousands of times off at V = 1e-6, and at V = 1e-9 the layer only creeps
+    although the wall moves. The estimate (velocity of the discrete stress under the law) is the real error,
+    and the solver lowers delta until it meets the target."""
     res, e_q = flux_error(CASES / "shear_gravity.toml", CREEP_LAW, [f"flow.V={V}"])
     est = res.error_estimate
     assert not est["at_rest"] and res.delta < 1e-9
@@ -145,8 +145,8 @@ def test_dilatant_shear_at_the_dense_limit_near_mu_2():
 @pytest.mark.parametrize("eps, depth", [(1e-6, 30.0), (1e-6, 1.0), (1e-5, 300.0), (10 ** -5.5, 10.0),
                                         (10 ** -5.5, 1000.0)])
 def test_incline_just_below_mu_2_converges(eps, depth):
-    """Item 5: tan theta = mu_2 (1 - eps), I ~ 1e5-1e6: the energy is flat to round-off there and the line
-    search stalled ("Newton did not converge" for 12 of 77 angle/depth pairs); the residual now decides."""
+    """tan theta = mu_2 (1 - eps), I ~ 1e5-1e6: the energy is flat to round-off there, so an energy line search
+    stalls (12 of 77 angle/depth pairs); the residual decides the step there."""
     angle = math.degrees(math.atan(0.70 * (1 - eps)))
     sol = solve_case(CASES / "inclined_plane.toml", REF,
                      overrides=["density.mode='constant'", f"flow.angle_deg={angle!r}", f"flow.depth={depth}"])
@@ -160,8 +160,8 @@ def test_the_reported_angle_converges():
 
 
 def test_free_surface_profiles_are_the_solution(tmp_path):
-    """Item 6: the last node of an incline had nu clamped to 0.01 nu_max and I of 30-1200 (the discrete shear
-    rate over a vanishing pressure); the flow is uniform: I, nu and mu are the same at every node."""
+    """The flow of an incline is uniform: I, nu and mu are the same at every node, the free-surface node
+    included (the discrete shear rate over a vanishing pressure would give I of 30-1200 there)."""
     sol = solve_case(CASES / "inclined_plane.toml", REF, out_dir=tmp_path)  # dilatancy mode
     with np.load(tmp_path / "profiles.npz") as z:
         prof = {k: z[k] for k in z.files}
@@ -173,8 +173,8 @@ def test_free_surface_profiles_are_the_solution(tmp_path):
 
 
 def test_one_vocabulary_for_1d_and_2d(tmp_path):
-    """Item 7: the same names for the same things in 1D and 2D: profiles, field.vtu point data (``P``, with
-    the 2D name ``p`` kept), signed ``mu = S / P`` and ``mu_norm``, and the solution.json keys."""
+    """The same names for the same things in 1D and 2D: profiles, field.vtu point data (``P``, with the 2D
+    name ``p`` kept), signed ``mu = S / P`` and ``mu_norm``, and the solution.json keys."""
     import meshio
 
     s1 = solve_case(CASES / "plane_shear.toml", REF, out_dir=tmp_path / "1d")

@@ -28,10 +28,12 @@ fixed point around Newton until P and the body force no longer change (1e-12).
 The pieces, one job each: :mod:`.layer_mesh` (uniform and graded nodes),
 :mod:`.layer_stress` (the statically admissible stress before solving: yield points, existence of a
 steady flow, the shear rate for the mesh grading), :mod:`.layer_fem` (basis, element kernels, density
-fields, :class:`LayerResult`), :mod:`.layer_newton` (Newton, continuation in ``delta``, the density
+fields), :mod:`.layer_result` (:class:`LayerResult`: evaluation, profiles, a posteriori error),
+:mod:`.layer_newton` (Newton, continuation in ``delta``, the density
 fixed point). This module sets a case up (:func:`layer_setup`) and drives them (:func:`solve_layer`):
 mesh fitted to the predicted yield points (or read off a discrete solution when the stress cannot be
-located before solving, ``solver.remesh_passes`` times), then the regularisation error checked.
+located before solving, ``solver.remesh_passes`` times), then the a posteriori error checked and delta
+lowered until it meets ERROR_TARGET (or a warning says why not).
 """
 
 from __future__ import annotations
@@ -42,7 +44,8 @@ import time
 import numpy as np
 
 from ..config import ConfigError
-from .layer_fem import LayerFEM, LayerResult, LayerSetup
+from .layer_fem import LayerFEM, LayerSetup
+from .layer_result import LayerResult
 from .layer_mesh import layer_nodes
 from .layer_newton import LayerSolver
 from .layer_stress import chute_wall_stress, predicted_yield_points, shear_gravity_stress
