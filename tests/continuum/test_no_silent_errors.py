@@ -122,6 +122,15 @@ def test_creeping_layer_flux_is_bounded(V):
     assert res.warnings == []
 
 
+def test_a_thin_shear_zone_at_a_moving_wall_is_not_called_rigid():
+    """V = 1e-9: the shear zone is thinner than the last element and its stress within 1e-12 of the yield
+    stress; the a posteriori fields say it flows (creep of the rigid zone 1e-11 of u, not the whole layer)."""
+    sol = solve_case(CASES / "shear_gravity.toml", CREEP_LAW, overrides=["flow.V=1e-9"])
+    assert not sol["error_estimate"]["at_rest"] and sol["creep_rel"] < 1e-6
+    assert sol["regularisation_error"] <= ERROR_TARGET and sol["error"]["flux_rel"] < ERROR_TARGET
+    assert not any("rest" in w or "rigid" in w for w in sol["warnings"])
+
+
 def test_a_layer_at_rest_is_called_at_rest():
     """An incline below mu_s does not move: the velocity is the creep of the regularisation, said so."""
     sol = solve_case(CASES / "inclined_plane.toml", REF,

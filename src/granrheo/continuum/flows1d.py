@@ -239,6 +239,10 @@ def solve_layer(case, slaw: SolverLaw) -> LayerResult:
             break
     res.warnings.extend(_error_warnings(res, est, why_not, stalled))
     res.error_estimate = est
+    if res.regularisation_error is not None and not est["at_rest"]:
+        # the regularisation part cannot exceed the whole error: outside the regime where the creep is
+        # linear in delta the extrapolation overestimates it (4.2e-4 against 8.7e-5, a 1e-16 delta)
+        res.regularisation_error = min(res.regularisation_error, max(est["u_max_rel"], est["flux_rel"]))
     res.wall_time_s = time.perf_counter() - t0
     return res
 

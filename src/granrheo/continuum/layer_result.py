@@ -155,9 +155,9 @@ class LayerResult:
         ``u*(y) = int_0^y gamma_dot*`` (8-point Gauss-Legendre on ``n_sub`` pieces of each element; on the
         piece at a free surface ``y = L - (L - a)(1 - s)^2`` takes out the ``(L - y)^{1/2}`` singularity),
         and the flux ``Q* = int_0^L (L - t) gamma_dot*(t) dt``. Returns ``u_max_rel =
-        max |u_h - u*| / max |u*|`` (on the piece ends), ``flux_rel = |Q_h - Q*| / |Q*|`` and ``at_rest``
+        max |u_h - u*| / max |u*|`` (on the piece ends), ``flux_rel = |Q_h - Q*| / |Q*|``, ``at_rest``
         (``gamma_dot* = 0`` everywhere: the exact layer does not move, ``u_h`` is the creep of the
-        regularisation).
+        regularisation) and ``S_base``, the ``S(0)`` of that stress.
         """
         L = self.setup.L
         xg, wg = np.polynomial.legendre.leggauss(8)
@@ -202,11 +202,12 @@ class LayerResult:
         q_h = float((Wt * self.evaluate(Y.ravel())[0].reshape(Y.shape)).sum())  # exact for the P1/P2 pieces
         scale = float(np.max(np.abs(u_star)))
         at_rest = not float(np.max(np.abs(G))) > 0
+        s_base = float(S_f[0] + shift)
         if at_rest:
             return {"u_max_rel": math.inf if np.any(u_h) else 0.0, "flux_rel": math.inf if q_h else 0.0,
-                    "at_rest": True}
+                    "at_rest": True, "S_base": s_base}
         return {"u_max_rel": float(np.max(np.abs(u_h - u_star))) / scale,
-                "flux_rel": abs(q_h - q_star) / max(abs(q_star), 1e-300), "at_rest": False}
+                "flux_rel": abs(q_h - q_star) / max(abs(q_star), 1e-300), "at_rest": False, "S_base": s_base}
 
     def profiles(self, y=None) -> dict:
         """Profiles with the DEM names and sign conventions (docs/continuum.md, "Profiles").

@@ -123,14 +123,19 @@ def creep_estimate(res) -> float:
 
     The exact rigid zones (``|S| < mu_s P``) do not shear; the regularised law lets them creep at
     ``gamma_dot ~ delta r / sqrt(1 - r^2)``, ``r = |S| / (mu_s P)``, so the creep grows when a rigid zone
-    is close to yielding everywhere. The change of ``u`` across each rigid zone of the discrete solution
-    is that error (a posteriori); lower ``solver.delta`` when it matters."""
+    is close to yielding everywhere. The change of ``u`` across the nodes inside each rigid zone
+    (``|S| < mu_s P``, S the stress of the a posteriori estimate: with a moving wall, the one whose
+    velocity reaches the wall's, which places a shear zone thinner than an element) is that error."""
     slaw = res.slaw
     if slaw.mu_s <= 0 or slaw.partial_regularisation:
         return 0.0
     y = res.nodes
     u, _ = res.evaluate(y)
-    rigid = np.abs(res.shear_stress(y)) <= slaw.mu_s * res.pressure(y) * (1 + 1e-9)  # (with its edges)
+    S = res.shear_stress(y)
+    est = res.error_estimate or {}
+    if est.get("S_base") is not None:  # the stress whose velocity reaches the wall's (equilibrium_error)
+        S = S - res.tau_nodes[0] + est["S_base"]
+    rigid = np.abs(S) < slaw.mu_s * res.pressure(y) * (1 - 1e-12)
     total = 0.0
     i = 0
     while i < y.size:
