@@ -40,6 +40,7 @@ import numpy as np
 
 from .config import ConfigError, load_json
 from .io import write_json
+from .report import percent
 
 #: continuum kind of the DEM scenes without a moving top wall (geometry.walls -> flow kind)
 KINDS = {"base": "inclined_plane", "chute": "vertical_chute"}
@@ -294,7 +295,7 @@ def _figure(path, p, c, geo, y_c, local, res):
     ax[2].legend(fontsize=8)
     e = res["errors"]["u"]["local"]
     fig.suptitle(f"{geo['kind']}: DEM vs continuum (grey: zone where local μ(I) applies; "
-                 f"u error there: L2 {_pct(e['l2_rel'])}, max {_pct(e['max_rel'])})", fontsize=10)
+                 f"u error there: L2 {percent(e['l2_rel'])}, max {percent(e['max_rel'])})", fontsize=10)
     warns = res.get("warnings") or []
     if warns:  # the continuum solve's own warnings, one line each, under the panels
         fig.text(0.01, 0.01, "\n".join("continuum warning: " + w for w in warns), fontsize=6, va="bottom",
@@ -305,13 +306,8 @@ def _figure(path, p, c, geo, y_c, local, res):
     plt.close(fig)
 
 
-def _pct(x):
-    return "n/a" if x is None else f"{100 * x:.1f} %"
-
-
-def summary_lines(res: dict) -> list[str]:
-    """The report of a comparison in a few lines: the u and nu errors per zone, then each warning of the
-    continuum solve (extrapolation of the law, a posteriori errors) as ``warning: ...``."""
+def error_lines(res: dict) -> list[str]:
+    """The u and nu errors of a comparison, one line per zone with points."""
     out = []
     for q in ("u", "nu"):
         for zone in ("local", "nonlocal"):
@@ -319,8 +315,13 @@ def summary_lines(res: dict) -> list[str]:
             if e["n_points"]:
                 out.append(f"{res['kind']} {q} {zone}: L2 {e['l2_rel']:.3g} max {e['max_rel']:.3g} "
                            f"({e['n_points']} points)")
-    out += [f"warning: {w}" for w in res.get("warnings") or []]
     return out
+
+
+def summary_lines(res: dict) -> list[str]:
+    """The report of a comparison in a few lines: ``error_lines``, then each warning of the continuum
+    solve (extrapolation of the law, a posteriori errors) as ``warning: ...``."""
+    return error_lines(res) + [f"warning: {w}" for w in res.get("warnings") or []]
 
 
 def predict_and_compare(dem_run, law, out, wall_zone: float = 3.0, quiet: bool = True) -> dict:

@@ -43,22 +43,27 @@ def percent(x) -> str:
     return "n/a" if x is None else f"{100 * x:.1f} %"
 
 
-#: a solve whose a posteriori regularisation error (creep of rigid zones, or the change of u with delta)
-#: exceeds this relative to max |u| is reported with a warning
+#: a solve whose a posteriori error estimate (creep of rigid zones, the change of u or of its flux with
+#: delta) exceeds this relative to max |u| is reported with a warning (the layer solver's target)
 WARN_REGULARISATION = 1e-4
 
 
 def regularisation_warning(sol: dict) -> str:
-    """The warning for a solve whose regularisation error estimate is above WARN_REGULARISATION, or ''."""
-    est = max(sol.get("creep_rel") or 0.0, sol.get("regularisation_error") or 0.0)
-    if est <= WARN_REGULARISATION:
+    """The warning for a solve whose a posteriori error estimates exceed WARN_REGULARISATION, or ''.
+
+    A layer that does not move in the exact solution (``error_estimate.at_rest``: ``|S| <= mu_s P``
+    everywhere, which a moving wall excludes) is "at rest"; otherwise the estimate of u and its flux is
+    quoted (the solver has already lowered delta as far as it could, and says why in ``warnings``)."""
+    est = sol.get("error_estimate") or {}
+    if est.get("at_rest"):
+        return next((w for w in sol.get("warnings", []) if w.startswith("the layer is at rest")), "")
+    vals = [sol.get("creep_rel") or 0.0, sol.get("regularisation_error") or 0.0]
+    vals += [est.get("u_max_rel") or 0.0, est.get("flux_rel") or 0.0]
+    big = max(vals)
+    if big <= WARN_REGULARISATION:
         return ""
-    delta = sol.get("case", {}).get("solver", {}).get("delta")
-    if (sol.get("creep_rel") or 0.0) > 0.5:
-        return (f"the layer is rigid: its velocity (max |u| = {sol.get('u_max', 0.0):.2g}) is the creep of the "
-                f"regularisation (solver.delta = {delta:g}), not a flow")
-    return (f"the regularisation (solver.delta = {delta:g}) changes u by about {est:.1e} of its maximum "
-            "(a rigid zone close to yielding creeps, or the flow is close to mu_s); lower solver.delta")
+    return (f"the a posteriori error estimate of u or of its flux is {big:.1e} (solver.delta = "
+            f"{sol.get('delta', 0.0):.2g}): see the warnings of solution.json")
 
 
 def extrapolation(sol: dict) -> dict:
@@ -75,7 +80,8 @@ def extrapolation(sol: dict) -> dict:
 
 
 def solution_warnings(sol: dict) -> list[str]:
-    """Every warning a solution carries: the regularisation one (if any), then the extrapolation ones."""
+    """Every warning a solution carries, once each: the regularisation one (if any), then its ``warnings``
+    (the extrapolation ones for a solution.json without that list)."""
     warns = [regularisation_warning(sol)]
-    warns += [str(w) for w in extrapolation(sol).get("warnings") or ()]
-    return [w for w in warns if w]
+    warns += [str(w) for w in sol.get("warnings") or extrapolation(sol).get("warnings") or ()]
+    return [w for w in dict.fromkeys(warns) if w]

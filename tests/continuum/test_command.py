@@ -129,8 +129,8 @@ def test_layer_profiles_for_dem_comparison(tmp_path, kind):
 
 
 def test_cli_prints_every_warning_of_the_solution(tmp_path, capsys, monkeypatch):
-    """`granrheo solve` prints on stderr each warning recorded in solution.json's `extrapolation` (and
-    none for a solution that records none), after the one line of results."""
+    """`granrheo solve` prints on stderr, even with --quiet, each warning recorded in solution.json (its
+    `warnings` list, which holds the `extrapolation` ones), and not those of a solution without them."""
     import granrheo.continuum.solve as solve_mod
 
     real = solve_mod.solve_case
@@ -139,7 +139,8 @@ def test_cli_prints_every_warning_of_the_solution(tmp_path, capsys, monkeypatch)
 
     def flagged(*args, **kwargs):
         sol = real(*args, **kwargs)
-        sol.setdefault("extrapolation", extra)
+        sol["extrapolation"] = extra
+        sol["warnings"] = list(sol["warnings"]) + extra["warnings"]
         return sol
 
     argv = ["solve", str(CASES / "inclined_plane.toml"), "--law", str(REFERENCE_LAW), "--set", "mesh.n=16"]

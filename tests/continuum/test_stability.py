@@ -144,7 +144,8 @@ def test_regularisation_error_is_estimated_and_delta_tightened(tmp_path, capsys)
     from pathlib import Path
 
     from granrheo.cli import main
-    from granrheo.continuum.solve import regularisation_warning, solve_case
+    from granrheo.continuum.solve import solve_case
+    from granrheo.report import regularisation_warning
 
     law = Path(__file__).resolve().parents[2] / "continuum" / "laws" / "reference_law.json"
     case = {"flow": incline(deg(0.25 * (1 + 1e-5))), "mesh": {"n": 64}, "density": {"mode": "constant", "nu": 0.8}}

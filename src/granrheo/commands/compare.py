@@ -6,6 +6,8 @@ Library: :func:`granrheo.compare_runs` (with a continuum solve) and :func:`granr
 
 from __future__ import annotations
 
+import sys
+
 
 def add_parser(sub):
     p = sub.add_parser("compare", help="DEM profiles against the continuum prediction",
@@ -28,7 +30,7 @@ def add_parser(sub):
 def run(args) -> int:
     from pathlib import Path
 
-    from ..compare import compare_runs, predict_and_compare
+    from ..compare import compare_runs, error_lines, predict_and_compare
     from ..config import ConfigError
 
     out = Path(args.out) if args.out else Path(args.dem_run) / "compare"
@@ -43,11 +45,9 @@ def run(args) -> int:
             raise ConfigError(f"--law {args.law}: no such file")
         res = predict_and_compare(args.dem_run, args.law, out, wall_zone=args.wall_zone)
     if not args.quiet:
-        for q in ("u", "nu"):
-            for zone in ("local", "nonlocal"):
-                e = res["errors"][q][zone]
-                if e["n_points"]:
-                    print(f"{res['kind']} {q} {zone}: L2 {e['l2_rel']:.3g} max {e['max_rel']:.3g} "
-                          f"({e['n_points']} points)")
+        for line in error_lines(res):
+            print(line)
+    for w in res.get("warnings") or []:
+        print(f"granrheo compare: warning: {w}", file=sys.stderr)
     print(f"wrote {out / 'comparison.json'}")
     return 0

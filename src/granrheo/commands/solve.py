@@ -37,7 +37,7 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a folder")
     try:
-        sol = solve_case(args.case, args.law, overrides=args.overrides, out_dir=out, quiet=args.quiet)
+        sol = solve_case(args.case, args.law, overrides=args.overrides, out_dir=out, quiet=True)
     except SolverError as exc:
         raise ConfigError(f"{args.case}: the solver stopped: {exc}") from None
     except OSError as exc:  # the output folder cannot be written

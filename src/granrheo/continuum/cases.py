@@ -12,8 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import ConfigError, apply_overrides, from_table, load_toml, param, to_table
-from .law import _short
+from ..config import ConfigError, apply_overrides, from_table, load_toml, param, show, to_table
 
 
 # ----------------------------------------------------------------- flows
@@ -173,10 +172,10 @@ def _section(table: dict, name: str, where: str):
     if sub is None:
         return {}
     if not isinstance(sub, dict):
-        raise ConfigError(f"{where}[{name}] must be a table, got {_short(sub)}")
+        raise ConfigError(f"{where}[{name}] must be a table, got {show(sub)}")
     bad = [k for k in sub if not isinstance(k, str)]
     if bad:
-        raise ConfigError(f"{where}[{name}] has a key that is not a name: {_short(bad[0])}")
+        raise ConfigError(f"{where}[{name}] has a key that is not a name: {show(bad[0])}")
     return sub
 
 
@@ -189,12 +188,12 @@ def build_case(table: dict, *, source: str = "", name: str = "case") -> Case:
     where = f"{source}: " if source else ""
     if not isinstance(table, dict):
         raise ConfigError(f"{where or 'case: '}expected a table ([flow], [density], [mesh], [solver]), "
-                          f"got {_short(table)}")
+                          f"got {show(table)}")
     known = {"flow", "density", "mesh", "solver", "name"}
     unknown = sorted((k for k in table if k not in known), key=str)
     if unknown:
         k = unknown[0]
-        shown = k if isinstance(k, str) and k.isprintable() and len(k) <= 40 else _short(k)
+        shown = k if isinstance(k, str) and k.isprintable() and len(k) <= 40 else show(k)
         raise ConfigError(f"{where}unknown table [{shown}] (known: {', '.join(sorted(known))})")
     if "flow" not in table:
         raise ConfigError(f"{where}[flow] is missing (flow.kind: one of {', '.join(FLOWS)})")
@@ -206,7 +205,7 @@ def build_case(table: dict, *, source: str = "", name: str = "case") -> Case:
         import difflib
 
         close = difflib.get_close_matches(kind, list(FLOWS), n=1) if isinstance(kind, str) else []
-        raise ConfigError(f"{where}flow.kind = {_short(kind)} is not allowed; choose one of "
+        raise ConfigError(f"{where}flow.kind = {show(kind)} is not allowed; choose one of "
                           + ", ".join(repr(k) for k in FLOWS) + (f" (did you mean {close[0]!r}?)" if close else ""))
     flow = from_table(FLOWS[kind], flow_t, section="flow", source=source)
     density = from_table(Density, _section(table, "density", where), section="density", source=source)
@@ -230,7 +229,7 @@ def build_case(table: dict, *, source: str = "", name: str = "case") -> Case:
                           f"solver.delta = {solver.delta:g}")
     nm = table.get("name", name)
     if not isinstance(nm, str):
-        raise ConfigError(f"{where}name must be a string, got {_short(nm)}")
+        raise ConfigError(f"{where}name must be a string, got {show(nm)}")
     return Case(flow=flow, density=density, mesh=mesh, solver=solver, name=nm)
 
 

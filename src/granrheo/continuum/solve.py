@@ -35,29 +35,6 @@ from .law import SolverLaw, check_law_for_case, load_solver_law
 PROFILE_KEYS = ("y", "u", "v", "nu", "S", "sigma_xy", "sigma_yy", "sigma_xx", "P", "mu", "mu_norm", "I",
                 "gamma_dot", "gamma_dot_norm")
 
-#: a solve whose a posteriori regularisation error (creep of rigid zones, or the change of u with delta)
-#: exceeds this relative to max |u| is reported with a warning (the layer solver's target, ERROR_TARGET)
-WARN_REGULARISATION = 1e-4
-
-
-def regularisation_warning(sol: dict) -> str:
-    """The warning for a solve whose a posteriori error estimates exceed WARN_REGULARISATION, or ''.
-
-    A layer that does not move in the exact solution (``error_estimate.at_rest``: ``|S| <= mu_s P``
-    everywhere, which a moving wall excludes) is "at rest"; otherwise the estimate of u and its flux is
-    quoted (the solver has already lowered delta as far as it could, and says why in ``warnings``)."""
-    est = sol.get("error_estimate") or {}
-    if est.get("at_rest"):
-        return next((w for w in sol.get("warnings", []) if w.startswith("the layer is at rest")), "")
-    vals = [sol.get("creep_rel") or 0.0, sol.get("regularisation_error") or 0.0]
-    vals += [est.get("u_max_rel") or 0.0, est.get("flux_rel") or 0.0]
-    big = max(vals)
-    if big <= WARN_REGULARISATION:
-        return ""
-    return (f"the a posteriori error estimate of u or of its flux is {big:.1e} (solver.delta = "
-            f"{sol.get('delta', 0.0):.2g}): see the warnings of solution.json")
-
-
 def make_solver_law(law, case) -> SolverLaw:
     """The solver's law for a case: ``law`` a SolverLaw, a Law, a LAW.json path or dict (checked against
     what the case needs: a dilatancy part for ``density.mode = "dilatancy"``)."""
