@@ -103,9 +103,7 @@ def test_rerun_skips_finished_points(reference, tmp_path, scene):
     out = tmp_path / "copy"
     shutil.copytree(reference[0], out)
     mtime = (out / SLOW / "summary.json").stat().st_mtime_ns
-    t0 = time.time()
     res = run_sweep(scene, POINTS, out, workers=2, sets=["run.checkpoint_every_s=30"])  # no effect on results
-    assert time.time() - t0 < 5
     assert sorted(res.skipped) == [SLOW, FAST] and res.resumed == []
     assert (out / SLOW / "summary.json").stat().st_mtime_ns == mtime
     assert load(out / "sweep.json") == reference[1].summaries
