@@ -8,6 +8,8 @@ function                       command                    returns
 ``run_scene(scene, out)``      ``granrheo run``           summary.json as a dict
 ``sweep_points(I=, over=)``    (``--I``, ``--over``)      the list of points of a sweep
 ``run_sweep(scene, pts, out)`` ``granrheo sweep``         :class:`granrheo.sweep.SweepResult`
+``run_replicas(sc, K, out)``   ``run --replicas K``       the combined summary.json as a dict
+``combine_replicas(sums)``     (in memory)                the combined summary (dict)
 ``calibrate(sweep_dir)``       ``granrheo fit``           ``{"path", "law", "figures", "notes", "result"}``
 ``fit_sweep(summaries)``       (in memory)                :class:`granrheo.fit.FitResult`
 ``load_law(path)``             (LAW.json)                 :class:`granrheo.laws.Law`
@@ -33,6 +35,8 @@ _API = {
     "run_scene": "granrheo.dem",
     "sweep_points": "granrheo.sweep",
     "run_sweep": "granrheo.sweep",
+    "run_replicas": "granrheo.replicas",
+    "combine_replicas": "granrheo.replicas",
     "calibrate": "granrheo.fit.calibrate",
     "fit_sweep": "granrheo.fit.calibrate",
     "load_law": "granrheo.laws",

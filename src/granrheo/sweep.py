@@ -17,6 +17,13 @@ scene, continues the interrupted ones from their ``checkpoint.npz``
 (bit-identically: ``Simulation.resume``) and retries the failed ones; a
 folder holding a run of a different scene is a one-line ConfigError.
 
+With ``replicas=K`` every point runs as K independent replicas (seeds
+``run.seed + k`` in ``out/<point>/replica-k``; the tasks of all points share
+the pool, lowest I first) and the point's ``summary.json`` is their
+combination (:mod:`granrheo.replicas`); resume and failures then work replica
+by replica. :func:`run_replicated_scene` is the same for one scene
+(``granrheo run --replicas K``).
+
 Points run in worker processes (``concurrent.futures.ProcessPoolExecutor``,
 "spawn" context) or on a dask cluster (``dask=ADDRESS``, optional extra).
 SIGINT / SIGTERM stop the sweep cleanly: the running points write a
@@ -109,6 +116,8 @@ class Point:
     scene: object           # granrheo.dem.scene.Scene
     status: str = "new"     # new | resume | done
     summary: dict | None = None
+    replica: int | None = None                     # k of a replica (seed run.seed + k), else None
+    replicas: list = field(default_factory=list)   # the replica Points of a replicated point
 
     @property
     def scene_dict(self) -> dict:
@@ -184,12 +193,14 @@ def _base_table(scene) -> tuple[dict, str, str | None]:
     raise TypeError("scene must be a path, a parsed scene table (dict) or a Scene")
 
 
-def plan_sweep(scene, points: list[dict], out, sets=()) -> list[Point]:
+def plan_sweep(scene, points: list[dict], out, sets=(), replicas: int | None = None) -> list[Point]:
     """Validate every point's scene and look at its folder; nothing is run or written.
 
-    Raises a one-line ConfigError for a bad key or value (naming it), for two
-    points with the same folder, and for a folder that holds a run of another
-    scene.
+    With ``replicas=K`` each point gets K replica Points (``.replicas``, in
+    ``folder/replica-k`` with seed ``run.seed + k``). Raises a one-line
+    ConfigError for a bad key or value (naming it), for two points with the
+    same folder, and for a folder that holds a run of another scene (or a
+    single run where replicas are asked for, and the other way round).
     """
     from .dem.scene import Scene
 
@@ -205,6 +216,9 @@ def plan_sweep(scene, points: list[dict], out, sets=()) -> list[Point]:
     clash = sorted(set(_set_keys(sets)) & set(swept))
     if clash:
         raise ConfigError(f"{clash[0]} is both swept and set with --set (or --strain / --seed); give it once")
+    _check_replicas(replicas)
+    if replicas is not None and "run.seed" in swept:
+        raise ConfigError("run.seed is swept and --replicas sets the seeds (run.seed + k); give one of them")
     table0 = apply_overrides(base, sets)
     plan, names = [], {}
     for values in points:
@@ -221,8 +235,42 @@ def plan_sweep(scene, points: list[dict], out, sets=()) -> list[Point]:
         names[name] = True
         plan.append(Point(dict(values), canon, name, out / name, sc))
     for p in plan:
-        _inspect_folder(p)
+        if replicas is None:
+            _inspect_folder(p)
+        else:
+            _plan_replicas(p, replicas, out)
     return plan
+
+
+def _check_replicas(replicas):
+    if replicas is not None and (isinstance(replicas, bool) or not isinstance(replicas, int) or replicas < 1):
+        raise ConfigError(f"--replicas {replicas!r}: must be a whole number of at least 1")
+
+
+def _plan_replicas(p: Point, K: int, root: Path):
+    """The K replica Points of ``p`` (seeds ``run.seed + k``), their folders inspected."""
+    from .dem.scene import scene_from_dict
+    from .replicas import replica_dir
+
+    summary_path = p.folder / "summary.json"
+    if summary_path.exists():
+        s = load_json(summary_path)
+        if not isinstance(s, dict) or "replicas" not in s:
+            raise ConfigError(f"{p.folder} holds a single run, not replicas; use another --out or delete "
+                              "its summary.json")
+    elif (p.folder / "checkpoint.npz").exists():
+        raise ConfigError(f"{p.folder} holds an unfinished single run, not replicas; use another --out or "
+                          "finish it without --replicas")
+    base = p.scene_dict
+    p.replicas = []
+    for k in range(K):
+        table = copy.deepcopy(base)
+        table["run"]["seed"] = int(base["run"]["seed"]) + k
+        folder = p.folder / replica_dir(k)
+        r = Point(dict(p.values), dict(p.canon), folder.relative_to(root).as_posix(), folder,
+                  scene_from_dict(table, source=str(folder)), replica=k)
+        _inspect_folder(r)
+        p.replicas.append(r)
 
 
 def _inspect_folder(p: Point):
@@ -232,12 +280,18 @@ def _inspect_folder(p: Point):
         s = load_json(summary_path)
         if not isinstance(s, dict) or not isinstance(s.get("scene"), dict):
             raise ConfigError(f"{summary_path}: not a granrheo run summary (no scene); use another --out")
+        if "replicas" in s:
+            raise ConfigError(f"{p.folder} holds {s['replicas']} replicas of the point; rerun with --replicas "
+                              f"{s['replicas']} or use another --out")
         diff = first_difference(_without(s["scene"], _IGNORED_FINISHED), _without(p.scene_dict, _IGNORED_FINISHED))
         if diff:
             key, old, new = diff
             raise ConfigError(f"{p.folder} holds a finished run of a different scene (first difference: {key} = "
                               f"{old!r} there, {new!r} now); use another --out or delete that folder")
         p.status, p.summary = "done", s
+    elif (p.folder / "replica-0").is_dir():
+        raise ConfigError(f"{p.folder} holds replicas of the point (replica-0, ...); rerun with --replicas or use "
+                          "another --out")
     elif ckpt.exists():
         saved = _checkpoint_scene(ckpt)
         if saved is not None:
@@ -674,7 +728,7 @@ class _DaskRunner:
     def submit(self, point: Point):
         self.n_submitted += 1
         fut = self.client.submit(_dask_task, point.scene_dict, str(point.folder.resolve()), self.var_name, pure=False,
-                                 priority=-self.n_submitted, key=f"granrheo-point-{point.name}-{uuid.uuid4().hex}")
+                                 priority=-self.n_submitted, key=f"granrheo-point-{point.name.replace('/', ':')}-{uuid.uuid4().hex}")
         self.running[fut] = point
         return True
 
@@ -724,6 +778,7 @@ class SweepResult:
     unfinished: list = field(default_factory=list)  # folder names left by an interruption
     interrupted: bool = False
     forced: bool = False    # a second signal killed the workers without their final checkpoint
+    replicas: int | None = None   # K when every point ran as K replicas (skipped, ... then name replicas)
 
     @property
     def ok(self) -> bool:
@@ -755,27 +810,83 @@ class _Lock:
 
 
 def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: str | None = None,
-              quiet: bool = True, sets=(), progress: bool | None = None) -> SweepResult:
+              quiet: bool = True, sets=(), progress: bool | None = None, replicas: int | None = None) -> SweepResult:
     """Run ``scene`` at every point (see the module docstring); returns a :class:`SweepResult`.
 
     ``scene`` is a scene file, a parsed scene table (dict) or a Scene;
     ``points`` is a list of ``{dotted key: value}`` (:func:`sweep_points`);
-    ``sets`` are ``KEY=VALUE`` overrides applied to every point. Bad input is a
-    ConfigError raised before anything runs. Points that fail are in
+    ``sets`` are ``KEY=VALUE`` overrides applied to every point. With
+    ``replicas=K`` every point runs as K replicas (seeds ``run.seed + k``, in
+    ``<point>/replica-k``, all in the same pool) and the point's
+    ``summary.json`` (and its ``sweep.json`` entry) is their combination
+    (:func:`granrheo.replicas.combine_replicas`). Bad input is a ConfigError
+    raised before anything runs. Points (or replicas) that fail are in
     ``.failures`` (and failures.json); an interruption raises
     :class:`SweepInterrupted` after writing sweep.json.
     """
+    out = _check_out(out, workers)
+    plan = plan_sweep(scene, points, out, sets, replicas)
+    _, _, scene_path = _base_table(scene)
+    header = {"scene": scene_path, "sets": list(sets or ()), "keys": list(plan[0].canon),
+              **({"replicas": replicas} if replicas is not None else {}),
+              "points": [{"point": p.canon, "folder": p.name, "scene": p.scene_dict} for p in plan]}
+    res = _run_plan(out, plan, replicas, workers, dask, quiet, progress, header)
+    if res.interrupted:
+        how = ("the running ones were killed: they continue from their last periodic checkpoint" if res.forced
+               else "the running ones wrote a checkpoint")
+        what = "points" if replicas is None else "points (replicas)"
+        raise SweepInterrupted(f"interrupted: {len(res.summaries)} of {len(plan)} {what} finished, "
+                               f"{len(res.unfinished)} unfinished ({how})", res)
+    return res
+
+
+def run_replicated_scene(scene, replicas: int, out=None, workers: int | None = None, dask: str | None = None,
+                         quiet: bool = True, sets=(), progress: bool | None = None) -> SweepResult:
+    """``granrheo run SCENE --replicas K``: one point, K replicas in ``out/replica-k``, combined in ``out/summary.json``.
+
+    Returns the :class:`SweepResult` (``.summaries`` is ``[combined summary]``
+    once every replica has finished); :func:`granrheo.replicas.run_replicas`
+    is the public face. Interruption raises :class:`SweepInterrupted`.
+    """
+    from .dem.scene import Scene
+
+    _check_replicas(replicas)
+    if replicas is None:
+        raise ConfigError("--replicas: give the number of replicas")
+    base, source, _ = _base_table(scene)
+    sc = from_table(Scene, apply_overrides(base, list(sets or ())), source=source)
+    out = _check_out(Path(out) if out is not None else Path("runs") / sc.name, workers)
+    point = Point({}, {}, out.name, out, sc)
+    _plan_replicas(point, replicas, out)
+    res = _run_plan(out, [point], replicas, workers, dask, quiet, progress, None)
+    if res.interrupted:
+        how = ("the running ones were killed: they continue from their last periodic checkpoint" if res.forced
+               else "the running ones wrote a checkpoint")
+        raise SweepInterrupted(f"interrupted: {replicas - len(res.unfinished) - len(res.failures)} of {replicas} "
+                               f"replicas finished, {len(res.unfinished)} unfinished ({how})", res)
+    return res
+
+
+def _check_out(out, workers) -> Path:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: not a folder")
     if workers is not None and workers < 1:
         raise ConfigError(f"--workers {workers}: must be at least 1")
-    plan = plan_sweep(scene, points, out, sets)
-    _, _, scene_path = _base_table(scene)
+    return out
+
+
+def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, progress, header) -> SweepResult:
+    """Run the tasks of a plan (its points, or their replicas) and collect the summaries.
+
+    ``header`` (the sweep_points.json object) makes this a sweep: sweep_points.json, sweep.json and
+    failures.json are written. Without it (one replicated run) only the point's summary.json is.
+    """
     if progress is None:
         progress = not quiet and sys.stderr.isatty()
     out.mkdir(parents=True, exist_ok=True)
-    res = SweepResult(out=out, points=plan)
+    res = SweepResult(out=out, points=plan, replicas=replicas)
+    tasks = plan if replicas is None else [r for p in plan for r in p.replicas]
     stop = {"sig": None, "count": 0}
 
     def on_signal(signum, frame):
@@ -788,39 +899,52 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
             handlers[sig] = signal.signal(sig, on_signal)
     try:
         with _Lock(out):
-            write_json(out / "sweep_points.json", {
-                "scene": scene_path, "sets": list(sets or ()), "keys": list(plan[0].canon),
-                "points": [{"point": p.canon, "folder": p.name, "scene": p.scene_dict} for p in plan]})
-            todo = sorted((p for p in plan if p.status != "done"), key=lambda p: p.I)  # slowest (lowest I) first
-            res.skipped = [p.name for p in plan if p.status == "done"]
-            summaries = {p.name: p.summary for p in plan if p.status == "done"}
+            if header is not None:
+                write_json(out / "sweep_points.json", header)
+            todo = sorted((t for t in tasks if t.status != "done"), key=lambda t: t.I)  # slowest (lowest I) first
+            res.skipped = [t.name for t in tasks if t.status == "done"]
+            finished = {t.name: t.summary for t in tasks if t.status == "done"}
             failures = []
             if todo and stop["sig"] is None:
                 runner = _DaskRunner(dask) if dask else _PoolRunner(min(workers or os.cpu_count() or 1, len(todo)))
                 try:
-                    _drive(runner, todo, plan, summaries, failures, res, progress, stop)
+                    _drive(runner, todo, tasks, finished, failures, res, progress, stop)
                 finally:
                     runner.close()
             if stop["sig"] is not None:
                 res.interrupted = True
-                done = set(summaries) | {f["folder"] for f in failures} | set(res.unfinished)
-                res.unfinished.extend(p.name for p in todo if p.name not in done)
+                done = set(finished) | {f["folder"] for f in failures} | set(res.unfinished)
+                res.unfinished.extend(t.name for t in todo if t.name not in done)
+            summaries = finished if replicas is None else _combine_points(plan, finished)
             # each entry is the point's summary.json plus "run_dir", its folder (relative to the sweep)
             res.summaries = [dict(summaries[p.name], run_dir=p.name)
                              for p in sorted(plan, key=lambda p: sort_key(p, plan)) if p.name in summaries]
-            order = {p.name: i for i, p in enumerate(plan)}
+            order = {t.name: i for i, t in enumerate(tasks)}
             res.failures = sorted(failures, key=lambda f: order[f["folder"]])
-            write_json(out / "sweep.json", res.summaries)
-            write_json(out / "failures.json", res.failures)
+            if header is not None:
+                write_json(out / "sweep.json", res.summaries)
+                write_json(out / "failures.json", res.failures)
+            else:
+                res.summaries = [summaries[p.name] for p in plan if p.name in summaries]
     finally:
         for sig, h in handlers.items():
             signal.signal(sig, h)
-    if res.interrupted:
-        how = ("the running ones were killed: they continue from their last periodic checkpoint" if res.forced
-               else "the running ones wrote a checkpoint")
-        raise SweepInterrupted(f"interrupted: {len(res.summaries)} of {len(plan)} points finished, "
-                               f"{len(res.unfinished)} unfinished ({how})", res)
     return res
+
+
+def _combine_points(plan: list[Point], finished: dict) -> dict:
+    """The combined summary of every point whose replicas have all finished (written to its summary.json)."""
+    from .replicas import combine_replicas, replica_dir
+
+    out = {}
+    for p in plan:
+        if not all(r.name in finished for r in p.replicas):
+            continue
+        combined = combine_replicas([finished[r.name] for r in p.replicas],
+                                    [replica_dir(r.replica) for r in p.replicas])
+        write_json(p.folder / "summary.json", combined)
+        out[p.name] = combined
+    return out
 
 
 def _drive(runner, todo, plan, summaries, failures, res, progress, stop):
@@ -867,7 +991,8 @@ def _drive(runner, todo, plan, summaries, failures, res, progress, stop):
                     reason = outcome[1]
                     if kind == "interrupted":
                         reason = f"interrupted ({reason}); rerun to continue from the checkpoint"
-                    failures.append({"point": point.canon, "folder": point.name, "reason": reason})
+                    failures.append({"point": point.canon, "folder": point.name, "reason": reason,
+                                     **({"replica": point.replica} if point.replica is not None else {})})
                 if bar is not None and point.name not in res.unfinished:
                     bar.set_postfix_str(f"failed {len(failures)}", refresh=False)
                     bar.update(1)

@@ -1,4 +1,8 @@
-"""``granrheo run SCENE.toml``: one DEM simulation (library: :func:`granrheo.run_scene`)."""
+"""``granrheo run SCENE.toml``: one DEM simulation (library: :func:`granrheo.run_scene`).
+
+With ``--replicas K``: K independent runs of the scene (seeds run.seed + k) in parallel, combined
+(library: :func:`granrheo.run_replicas`, docs/sweep.md "Replicas").
+"""
 
 from __future__ import annotations
 
@@ -21,6 +25,15 @@ def add_parser(sub):
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--keys", action="store_true", help="list every scene key with its default and range")
+    p.add_argument("--replicas", type=int, metavar="K",
+                   help="run K independent preparations (seeds run.seed + k, in OUT/replica-k) in parallel and "
+                        "write their combination (mean, between-replica spread, within-run error) to "
+                        "OUT/summary.json; a rerun skips the finished replicas")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=int, metavar="N",
+                   help="with --replicas: worker processes (default: the number of CPUs)")
+    g.add_argument("--dask", metavar="ADDRESS", help="with --replicas: run the replicas on a dask.distributed "
+                                                      "scheduler, e.g. tcp://host:8786")
     p.set_defaults(func=run)
     return p
 
@@ -39,6 +52,10 @@ def run(args) -> int:
         return 0
     if not args.scene:
         raise ConfigError("a scene file is required, e.g. granrheo run dem/plane_shear.toml")
+    if args.replicas is not None:
+        return run_replicated(args)
+    if args.workers is not None or args.dask is not None:
+        raise ConfigError("--workers and --dask go with --replicas K (a single run uses run.threads)")
     scene = load_scene(args.scene, scene_overrides(args))
     out = Path(args.out) if args.out else Path("runs") / scene.name
     try:
@@ -65,3 +82,56 @@ def summary_line(summary: dict) -> str:
     parts.append(f"wall time {summary['wall_time_s']:.1f} s")
     parts.append(f"{summary['particle_steps_per_s']:.3g} particle-steps/s")
     return ", ".join(parts)
+
+
+def run_replicated(args) -> int:
+    """``--replicas K``: run, combine, print the combined keys, the warnings and the failures."""
+    from ..replicas import ReplicasFailed, run_replicas, warnings
+    from ..sweep import SweepInterrupted
+
+    quiet = args.quiet
+    try:
+        summary = run_replicas(args.scene, args.replicas, args.out, workers=args.workers, dask=args.dask,
+                               quiet=quiet, sets=scene_overrides(args))
+    except SweepInterrupted as exc:
+        print(f"granrheo run: {exc}; rerun the same command to resume", file=sys.stderr)
+        return 130
+    except ReplicasFailed as exc:
+        for f in exc.result.failures:
+            print(f"granrheo run: {f['folder']} failed: {f['reason']}", file=sys.stderr)
+        print("granrheo run: no combined summary; rerun the same command to retry the failed replicas",
+              file=sys.stderr)
+        return 1
+    if not quiet:
+        print(replica_table(summary))
+    for line in warnings(summary):
+        print(f"warning: {line}", file=sys.stderr)
+    print(f"wrote {summary_dir(args, summary)}")
+    return 0
+
+
+def summary_dir(args, summary) -> str:
+    from pathlib import Path
+
+    return str(Path(args.out) if args.out else Path("runs") / summary["scene"]["name"])
+
+
+def replica_table(summary: dict) -> str:
+    """One line per reported key: the mean ± its error, the between-replica spread, the mean within-run error."""
+    from ..report import value_with_error
+
+    K = summary["replicas"]
+    lines = [f"{K} replicas (seeds {', '.join(str(s) for s in summary['seeds'])}), steady = {summary['steady']}"]
+    for k in REPORTED:
+        if k + "_within" not in summary:
+            continue
+        spread, p = summary.get(k + "_spread"), summary.get(k + "_consistency_p")
+        lines.append(f"  {k:7s} = {value_with_error(summary[k], summary[k + '_err'], digits=4):22s}"
+                     f" spread {_g(spread)}, within-run error {_g(summary[k + '_within'])}"
+                     f" (spread / within {_g(spread / summary[k + '_within'] if spread and summary[k + '_within'] else None, 2)}"
+                     f", chi2 p = {_g(p, 2)})")
+    return "\n".join(lines)
+
+
+def _g(v, digits: int = 3) -> str:
+    return "-" if v is None else f"{v:.{digits}g}"

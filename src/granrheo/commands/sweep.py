@@ -19,7 +19,8 @@ def add_parser(sub):
                     "DIR/sweep.json (the finished points' summaries, in order of I), DIR/failures.json and "
                     "DIR/sweep_points.json. Rerunning the same command skips the finished points, continues "
                     "the interrupted ones from their checkpoints and retries the failed ones. Exit code 1 if "
-                    "a point failed, 130 if interrupted (rerun to resume).")
+                    "a point failed, 130 if interrupted (rerun to resume). With --replicas K every point runs as K "
+                    "independent replicas whose combination is the point's summary.json.")
     p.add_argument("scene", help="scene file, e.g. dem/plane_shear.toml")
     p.add_argument("--I", dest="I", metavar="I1,I2,...", help="inertial numbers (sets drive.I), e.g. 0.01,0.02,0.05")
     p.add_argument("--over", action="append", default=[], metavar="KEY=v1,v2,...",
@@ -30,6 +31,9 @@ def add_parser(sub):
     g.add_argument("--dask", metavar="ADDRESS",
                    help="run the points on a dask.distributed scheduler, e.g. tcp://host:8786 "
                         "(pip install granrheo[dask]; DIR must be visible to the workers)")
+    p.add_argument("--replicas", type=int, metavar="K",
+                   help="run every point as K independent replicas (seeds run.seed + k, in DIR/<point>/replica-k, "
+                        "all in the same pool); the point's summary.json is their combination")
     p.add_argument("--out", required=True, metavar="DIR", help="sweep folder")
     p.add_argument("--quiet", action="store_true", help="no progress display and no report line")
     p.set_defaults(func=run)
@@ -105,21 +109,29 @@ def run(args) -> int:
     points = sweep_points(I=I, over=[parse_over(item) for item in args.over])
     try:
         res = run_sweep(args.scene, points, args.out, workers=args.workers, dask=args.dask, quiet=args.quiet,
-                        sets=scene_overrides(args))
+                        sets=scene_overrides(args), replicas=args.replicas)
     except SweepInterrupted as exc:
         _report_failures(exc.result)
         print(f"granrheo sweep: {exc}; rerun the same command to resume", file=sys.stderr)
         print(f"wrote {exc.result.out / 'sweep.json'}")
         return 130
     if not args.quiet:
-        parts = [f"{len(res.summaries)}/{len(res.points)} points finished"]
+        each = f" ({res.replicas} replicas each)" if res.replicas is not None else ""
+        parts = [f"{len(res.summaries)}/{len(res.points)} points finished{each}"]
         if res.skipped:
-            parts.append(f"{len(res.skipped)} already done")
+            noun = "replicas " if res.replicas is not None else ""
+            parts.append(f"{len(res.skipped)} {noun}already done")
         if res.resumed:
             parts.append(f"{len(res.resumed)} resumed from checkpoints ({', '.join(res.resumed)})")
         parts.append(f"{len(res.failures)} failed")
         print("sweep: " + ", ".join(parts))
     _report_failures(res)
+    if res.replicas is not None:
+        from ..replicas import warnings
+
+        for summary in res.summaries:
+            for line in warnings(summary):
+                print(f"warning: point {summary['run_dir']}: {line}", file=sys.stderr)
     print(f"wrote {res.out / 'sweep.json'}")
     return 1 if res.failures else 0
 
