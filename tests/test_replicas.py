@@ -245,3 +245,17 @@ def test_replicated_sweep_feeds_the_fit(tmp_path, repo_root):
     assert p.returncode == 0, p.stderr
     law = json.loads((out / "LAW.json").read_text())
     assert law["dilatancy"]["nu_max"] == pytest.approx(fit.law.dilatancy.nu_max)
+
+
+def test_failed_replicas_leave_no_combined_summary(tmp_path, repo_root):
+    """run.max_steps = 10000 (the least it accepts is 9080) stops both replicas: neither is steady after
+    0.5 strain, so both run their transient to run.max_transient_strain = 1 and need 13600 steps."""
+    from granrheo.replicas import ReplicasFailed
+
+    out = tmp_path / "run"
+    with pytest.raises(ReplicasFailed, match="2 of 2 replicas failed") as info:
+        run_replicas(repo_root / "tests" / "sweep_scene.toml", 2, out, workers=2, sets=[*TINY, "run.max_steps=10000"])
+    assert [f["folder"] for f in info.value.result.failures] == ["replica-0", "replica-1"]
+    assert [f["replica"] for f in info.value.result.failures] == [0, 1]
+    assert all("run.max_steps = 10000 reached" in f["reason"] for f in info.value.result.failures)
+    assert (out / "replica-1" / "error.txt").exists() and not (out / "summary.json").exists()

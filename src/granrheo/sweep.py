@@ -728,7 +728,8 @@ class _DaskRunner:
     def submit(self, point: Point):
         self.n_submitted += 1
         fut = self.client.submit(_dask_task, point.scene_dict, str(point.folder.resolve()), self.var_name, pure=False,
-                                 priority=-self.n_submitted, key=f"granrheo-point-{point.name.replace('/', ':')}-{uuid.uuid4().hex}")
+                                 priority=-self.n_submitted,
+                                 key=f"granrheo-point-{point.name.replace('/', ':')}-{uuid.uuid4().hex}")
         self.running[fut] = point
         return True
 
@@ -842,7 +843,7 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
 
 def run_replicated_scene(scene, replicas: int, out=None, workers: int | None = None, dask: str | None = None,
                          quiet: bool = True, sets=(), progress: bool | None = None) -> SweepResult:
-    """``granrheo run SCENE --replicas K``: one point, K replicas in ``out/replica-k``, combined in ``out/summary.json``.
+    """``granrheo run SCENE --replicas K``: K replicas in ``out/replica-k``, combined in ``out/summary.json``.
 
     Returns the :class:`SweepResult` (``.summaries`` is ``[combined summary]``
     once every replica has finished); :func:`granrheo.replicas.run_replicas`
@@ -953,7 +954,8 @@ def _drive(runner, todo, plan, summaries, failures, res, progress, stop):
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(plan), initial=len(plan) - len(todo), unit="point", desc="sweep", file=sys.stderr,
+        unit = "point" if res.replicas is None else "replica"
+        bar = tqdm(total=len(plan), initial=len(plan) - len(todo), unit=unit, desc="sweep", file=sys.stderr,
                    dynamic_ncols=True)
         bar.set_postfix_str("failed 0", refresh=True)
     pending = deque(todo)

@@ -125,11 +125,11 @@ def replica_table(summary: dict) -> str:
     for k in REPORTED:
         if k + "_within" not in summary:
             continue
-        spread, p = summary.get(k + "_spread"), summary.get(k + "_consistency_p")
+        spread, within, p = summary.get(k + "_spread"), summary[k + "_within"], summary.get(k + "_consistency_p")
+        ratio = spread / within if spread is not None and within > 0 else None
         lines.append(f"  {k:7s} = {value_with_error(summary[k], summary[k + '_err'], digits=4):22s}"
-                     f" spread {_g(spread)}, within-run error {_g(summary[k + '_within'])}"
-                     f" (spread / within {_g(spread / summary[k + '_within'] if spread and summary[k + '_within'] else None, 2)}"
-                     f", chi2 p = {_g(p, 2)})")
+                     f" spread {_g(spread)}, within-run error {_g(within)}"
+                     f" (spread / within {_g(ratio, 2)}, chi2 p = {_g(p, 2)})")
     return "\n".join(lines)
 
 
