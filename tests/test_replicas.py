@@ -84,8 +84,9 @@ def test_p_value_is_uniform_for_honest_errors_and_small_for_underestimated_ones(
     assert abs(np.mean(p < P_INCONSISTENT) - P_INCONSISTENT) < 0.006   # sd 0.0016
     err = np.array([c["err"] for c in honest])
     assert np.all(err >= sigma / math.sqrt(K) - 1e-12)
-    # max(s/sqrt K, sigma/sqrt K) averages to 1.2 sigma/sqrt K for K = 6 (E max(s, sigma) = 1.2 sigma)
-    assert 1.1 < np.mean(err) / (sigma / math.sqrt(K)) < 1.3
+    # max(s/sqrt K, sigma/sqrt K) averages to 1.10 sigma/sqrt K for K = 6 (E max(s, sigma) = 1.102 sigma
+    # from 2e5 samples; the mean of 4000 has a standard deviation of 0.003)
+    assert abs(np.mean(err) / (sigma / math.sqrt(K)) - 1.102) < 0.015
     # the between-replica variance estimates sigma^2 without bias (sd of the mean of s^2: 0.01)
     assert abs(np.mean([c["spread"] ** 2 for c in honest]) - sigma**2) < 0.05
 
@@ -240,6 +241,13 @@ def test_replicated_sweep_feeds_the_fit(tmp_path, repo_root):
     fit = fit_sweep(listed, include_unsteady=True, law="linear")
     used = [p for p, u in zip(fit.points, fit.used) if u]
     assert [p["nu_err"] for p in used] == [s["nu_err"] for s in sorted(listed, key=lambda s: s["I"])]
+    # the command on the finished sweep: nothing runs, the same sweep.json
+    p = subprocess.run([sys.executable, "-m", "granrheo.cli", "sweep", str(repo_root / "tests" / "sweep_scene.toml"),
+                        "--I", "0.15,0.2,0.3", "--replicas", "2", "--workers", "2", "--out", str(out),
+                        *[a for s in sets for a in ("--set", s)]], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "3/3 points finished (2 replicas each), 6 replicas already done" in p.stdout
+    assert [physics(s) for s in json.loads((out / "sweep.json").read_text())] == [physics(s) for s in listed]
     p = subprocess.run([sys.executable, "-m", "granrheo.cli", "fit", str(out), "--include-unsteady",
                         "--law", "linear", "--no-figures"], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
