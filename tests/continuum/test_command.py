@@ -24,9 +24,10 @@ def test_shipped_cases_validate():
 
 
 def test_cli_solve_writes_files(tmp_path, capsys):
+    """solution.json, profiles.npz, field.vtu, and profile.png only with --figure."""
     out = tmp_path / "run"
     rc = main(["solve", str(CASES / "inclined_plane.toml"), "--law", str(REFERENCE_LAW), "--out", str(out),
-               "--set", "mesh.n=32"])
+               "--set", "mesh.n=32", "--figure"])
     assert rc == 0
     assert str(out) in capsys.readouterr().out
     sol = json.loads((out / "solution.json").read_text())
@@ -42,7 +43,13 @@ def test_cli_solve_writes_files(tmp_path, capsys):
 
     m = meshio.read(out / "field.vtu")
     assert "u" in m.point_data and m.points.shape[0] == prof["y"].size
-    assert (out / "profile.png").stat().st_size > 1000
+    assert (out / "profile.png").stat().st_size > 1000 and "profile.png" in sol["files"]
+    bare = tmp_path / "bare"
+    assert main(["solve", str(CASES / "inclined_plane.toml"), "--law", str(REFERENCE_LAW), "--out", str(bare),
+                 "--set", "mesh.n=32"]) == 0
+    assert not (bare / "profile.png").exists()
+    assert json.loads((bare / "solution.json").read_text())["files"] == ["solution.json", "profiles.npz",
+                                                                         "field.vtu"]
 
 
 def test_dict_case_and_errors(tmp_path):

@@ -14,12 +14,15 @@ def add_parser(subparsers):
     p = subparsers.add_parser(
         "solve", help="a continuum flow with a calibrated mu(I) law (scikit-fem)",
         description="Solve a continuum case (continuum/*.toml) with a law (LAW.json). Writes solution.json, "
-                    "profiles.npz, field.vtu and profile.png in --out (default runs/solve-<case stem>).")
+                    "profiles.npz and field.vtu (and profile.png with --figure) in --out (default "
+                    "runs/solve-<case stem>).")
     p.add_argument("case", help="case file (TOML), e.g. continuum/inclined_plane.toml")
     p.add_argument("--law", required=True, help="LAW.json (from granrheo fit, or continuum/laws/reference_law.json)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a case key (dotted, TOML value), e.g. --set mesh.n=128 --set flow.angle_deg=25")
     p.add_argument("--out", default=None, help="output folder (default runs/solve-<case stem>)")
+    p.add_argument("--figure", action="store_true",
+                   help="also draw profile.png (matplotlib: about a second of start-up)")
     p.add_argument("--quiet", action="store_true", help="print only where the results went")
     p.set_defaults(func=run)
     return p
@@ -37,7 +40,8 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a folder")
     try:
-        sol = solve_case(args.case, args.law, overrides=args.overrides, out_dir=out, quiet=True)
+        sol = solve_case(args.case, args.law, overrides=args.overrides, out_dir=out, quiet=True,
+                         figure=args.figure)
     except SolverError as exc:
         raise ConfigError(f"{args.case}: the solver stopped: {exc}") from None
     except OSError as exc:  # the output folder cannot be written

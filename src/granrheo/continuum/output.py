@@ -49,14 +49,16 @@ def write_outputs(out_dir, sol: dict, profiles: dict, vtu: tuple, figure, t0: fl
     """Write the four files of a solve into ``out_dir``; returns ``sol`` with ``files`` and ``total_time_s``.
 
     ``profiles``: name -> array for profiles.npz; ``vtu``: ``(points, cells, point_data)`` for field.vtu;
-    ``figure``: a callable returning the matplotlib figure of profile.png; ``t0``: the start of the solve
+    ``figure``: a callable returning the matplotlib figure of profile.png, or None for no figure (it
+    costs the import of matplotlib, most of a small solve's time); ``t0``: the start of the solve
     (``time.perf_counter()``)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     save_npz(out / "profiles.npz", **{k: np.asarray(v, dtype=float) for k, v in profiles.items()})
     write_vtu(out / "field.vtu", *vtu)
-    save_figure(out / "profile.png", figure())
-    sol["files"] = list(FILES)
+    if figure is not None:
+        save_figure(out / "profile.png", figure())
+    sol["files"] = [f for f in FILES if figure is not None or f != "profile.png"]
     sol["total_time_s"] = time.perf_counter() - t0
     write_json(out / "solution.json", sol)
     return sol

@@ -171,7 +171,7 @@ def report_warnings(sol: dict, quiet: bool) -> None:
         print(f"granrheo solve: warning: {w}", file=sys.stderr)
 
 
-def solve_case(case, law, overrides=(), out_dir=None, quiet: bool = True) -> dict:
+def solve_case(case, law, overrides=(), out_dir=None, quiet: bool = True, figure: bool = True) -> dict:
     """Solve a continuum case with a calibrated law; write the files when ``out_dir`` is given.
 
     Parameters
@@ -188,10 +188,13 @@ def solve_case(case, law, overrides=(), out_dir=None, quiet: bool = True) -> dic
     overrides : sequence of str
         ``KEY=VALUE`` strings as for ``--set`` (``"flow.angle_deg=25"``, ``"mesh.n=128"``).
     out_dir : str or Path, optional
-        Where to write ``solution.json``, ``profiles.npz``, ``field.vtu`` and ``profile.png``.
+        Where to write ``solution.json``, ``profiles.npz``, ``field.vtu`` and (with ``figure``)
+        ``profile.png``.
     quiet : bool
         Do not print the warnings (each is one line on stderr otherwise; they are in solution.json
         ``warnings`` either way).
+    figure : bool
+        Draw ``profile.png`` (matplotlib) into ``out_dir``.
 
     Returns the content of ``solution.json``: ``case`` (resolved), ``flow`` (the flow parameters used,
     the grain density and the density mode, and the derived quantities of the flow, e.g. ``I`` and
@@ -249,9 +252,10 @@ def solve_case(case, law, overrides=(), out_dir=None, quiet: bool = True) -> dic
             from .output import write_outputs
 
             write_outputs(out_dir, sol, {k: prof[k] for k in PROFILE_KEYS}, _vtu_1d(prof),
-                          lambda: _figure_1d(prof, exact_prof, f"{c.name}: {c.kind}", sol["warnings"]), t0)
+                          (lambda: _figure_1d(prof, exact_prof, f"{c.name}: {c.kind}", sol["warnings"]))
+                          if figure else None, t0)
         return sol
     from .stokes2d import solve_case_2d
 
-    return solve_case_2d(c, slaw, out_dir=out_dir, quiet=quiet, t0=t0, law_path=law_path)
+    return solve_case_2d(c, slaw, out_dir=out_dir, quiet=quiet, t0=t0, law_path=law_path, figure=figure)
 

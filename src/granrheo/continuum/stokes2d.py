@@ -532,7 +532,7 @@ def strip_profile(prob: Stokes2D, x, L: float):
 
 
 # ------------------------------------------------------------------ case driver
-def solve_case_2d(c, slaw: SolverLaw, out_dir=None, quiet=True, t0=None, law_path=None):
+def solve_case_2d(c, slaw: SolverLaw, out_dir=None, quiet=True, t0=None, law_path=None, figure=True):
     from .exact import inclined_plane, plane_shear, shear_gravity
 
     t0 = time.perf_counter() if t0 is None else t0
@@ -603,7 +603,7 @@ def solve_case_2d(c, slaw: SolverLaw, out_dir=None, quiet=True, t0=None, law_pat
 
         prof = _profiles_2d(prob, pf, c)
         write_outputs(out_dir, sol, prof, _vtu_2d(prob, pf),
-                      lambda: _figure_2d(prob, pf, prof, ex_prof, f"{c.name}: {c.kind}"), t0)
+                      (lambda: _figure_2d(prob, pf, prof, ex_prof, f"{c.name}: {c.kind}")) if figure else None, t0)
     return sol
 
 
