@@ -50,7 +50,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import brentq
 
 from ..config import ConfigError
 from ..laws import Law, LinearFriction, SaturatingFriction, WellPosedness, law_from_dict, load_law, wellposedness_Q
@@ -129,6 +128,8 @@ class SolverLaw(WellPosedness):
             raise ConfigError("partial_regularisation: the law has no point where "
                               "sqrt(alpha / ln(A/I)) joins it smoothly (c(I) never reaches mu^2/(2 alpha))")
         i = idx[0]
+        from scipy.optimize import brentq
+
         self.I_1 = float(brentq(g, grid[i], grid[i + 1], xtol=1e-15, rtol=1e-14))
         mu1 = float(self.friction.mu(self.I_1))
         self.A = self.I_1 * math.exp(self.alpha / mu1**2)
