@@ -696,7 +696,7 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
                     acc[i, a] = ac
                     j3 = jerk[i, a] + 3.0 * G3 * da / dt
                     # flushed to zero: in free flight the jerk decays into denormals (acc + dt jerk
-                    # underflows and no longer corrects it), which made every later step ~3x slower
+                    # underflows and does not correct it), and denormal arithmetic is ~3x slower
                     jerk[i, a] = j3 if abs(j3) > 1e-280 else 0.0
                 if FRICTION:
                     ac = torque[i] * inv_I[i]
