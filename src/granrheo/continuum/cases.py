@@ -21,7 +21,7 @@ class PlaneShear:
     """Plane shear without gravity: walls at y = 0 (fixed) and y = H (moving at V), pressure P_wall."""
 
     kind: str = param("plane_shear", "flow kind", choices=["plane_shear"])
-    H: float = param(30.0, "layer thickness (wall to wall)", lo=0.0, lo_open=True, hi=1e6)
+    H: float = param(30.0, "layer thickness (wall to wall)", lo=1e-3, hi=1e6)
     V: float = param(3.0, "velocity of the top wall", lo=0.0, lo_open=True, hi=1e6)
     P_wall: float = param(1.0, "normal stress imposed on the walls", lo=0.0, lo_open=True, hi=1e12)
 
@@ -31,7 +31,7 @@ class ShearGravity:
     """Plane shear with gravity -g e_y normal to the walls: P(y) = P_wall + int_y^H rho g."""
 
     kind: str = param("shear_gravity", "flow kind", choices=["shear_gravity"])
-    H: float = param(30.0, "layer thickness (wall to wall)", lo=0.0, lo_open=True, hi=1e6)
+    H: float = param(30.0, "layer thickness (wall to wall)", lo=1e-3, hi=1e6)
     V: float = param(3.0, "velocity of the top wall", lo=0.0, lo_open=True, hi=1e6)
     P_wall: float = param(1.0, "normal stress imposed by the top wall", lo=0.0, lo_open=True, hi=1e12)
     gravity: float = param(1.0, "gravity magnitude (points to -y)", lo=0.0, hi=1e6)
@@ -42,7 +42,7 @@ class InclinedPlane:
     """Free-surface flow down a rough incline: base at y = 0, free surface at y = depth."""
 
     kind: str = param("inclined_plane", "flow kind", choices=["inclined_plane"])
-    depth: float = param(30.0, "layer depth (normal to the base)", lo=0.0, lo_open=True, hi=1e6)
+    depth: float = param(30.0, "layer depth (normal to the base)", lo=1e-3, hi=1e6)
     angle_deg: float = param(24.0, "inclination of the base, degrees", lo=0.0, hi=90.0, lo_open=True, hi_open=True)
     gravity: float = param(1.0, "gravity magnitude", lo=0.0, lo_open=True, hi=1e6)
 
@@ -52,7 +52,7 @@ class VerticalChute:
     """Vertical chute between two rough walls at y = 0 and y = W; x points down (u > 0)."""
 
     kind: str = param("vertical_chute", "flow kind", choices=["vertical_chute"])
-    W: float = param(30.0, "width of the chute (wall to wall)", lo=0.0, lo_open=True, hi=1e6)
+    W: float = param(30.0, "width of the chute (wall to wall)", lo=1e-3, hi=1e6)
     P_wall: float = param(10.0, "normal stress on the walls (uniform across)", lo=0.0, lo_open=True, hi=1e12)
     gravity: float = param(0.3, "gravity magnitude (along +x, the flow direction)", lo=0.0, lo_open=True, hi=1e6)
 
@@ -71,8 +71,8 @@ class Strip2D:
 
     kind: str = param("strip_inclined_plane", "flow kind",
                       choices=["strip_inclined_plane", "strip_shear_gravity", "strip_plane_shear"])
-    L: float = param(4.0, "period of the strip along x", lo=0.0, lo_open=True, hi=1e6)
-    depth: float = param(30.0, "layer thickness (depth, or H for shear)", lo=0.0, lo_open=True, hi=1e6)
+    L: float = param(4.0, "period of the strip along x", lo=1e-3, hi=1e6)
+    depth: float = param(30.0, "layer thickness (depth, or H for shear)", lo=1e-3, hi=1e6)
     angle_deg: float = param(24.0, "inclination (strip_inclined_plane)", lo=0.0, hi=90.0, lo_open=True, hi_open=True)
     V: float = param(3.0, "top wall velocity (shear strips)", lo=0.0, lo_open=True, hi=1e6)
     P_wall: float = param(1.0, "top wall normal stress (shear strips)", lo=0.0, lo_open=True, hi=1e12)
@@ -88,8 +88,8 @@ class ShearBump:
     """
 
     kind: str = param("shear_bump", "flow kind", choices=["shear_bump"])
-    L: float = param(40.0, "period along x (the DEM cell length)", lo=0.0, lo_open=True, hi=1e6)
-    H: float = param(20.0, "distance from the flat part of the bottom wall to the top wall", lo=0.0, lo_open=True, hi=1e6)
+    L: float = param(40.0, "period along x (the DEM cell length)", lo=1e-3, hi=1e6)
+    H: float = param(20.0, "distance from the flat part of the bottom wall to the top wall", lo=1e-3, hi=1e6)
     V: float = param(2.0, "top wall velocity", lo=0.0, lo_open=True, hi=1e6)
     P_wall: float = param(1.0, "mean normal stress on the top wall", lo=0.0, lo_open=True, hi=1e12)
     gravity: float = param(0.0, "gravity magnitude (points to -y)", lo=0.0, hi=1e6)
