@@ -156,6 +156,20 @@ def wellposedness_Q(mu, c):
     return 4.0 * c**2 - 4.0 * c + mu**2 * (1.0 - 0.5 * c) ** 2
 
 
+def _bisect(f, a: float, b: float, rtol: float = 1e-13) -> float:
+    """The root of ``f`` in ``[a, b]`` (0 < a < b, ``f(a)`` and ``f(b)`` of opposite signs) by bisection
+    in ``log I``, to a relative ``rtol``."""
+    fa = f(a)
+    while b - a > rtol * b:
+        m = math.sqrt(a * b)
+        fm = f(m)
+        if (fm < 0) == (fa < 0):
+            a, fa = m, fm
+        else:
+            b = m
+    return 0.5 * (a + b)
+
+
 class WellPosedness:
     """Barker et al. (2015) well-posedness of a friction law with methods ``mu(I)`` and ``dmu_dI(I)``."""
 
@@ -171,10 +185,9 @@ class WellPosedness:
         Returns a list of ``(I_lo, I_hi)`` (empty when the law is ill posed everywhere, e.g. a
         saturating law with a small ``mu_2 - mu_s``); an end equal to ``I_min`` or ``I_max`` means
         "at least down/up to there". The sign of ``Q`` is sampled on 2001 logarithmic points and
-        each change of sign is located by Brent's method.
+        each change of sign is located by bisection to a relative 1e-13 (no scipy.optimize import:
+        every solve evaluates this range, and the import is most of a small solve's start-up).
         """
-        from scipy.optimize import brentq
-
         grid = np.logspace(np.log10(I_min), np.log10(I_max), 2001)
         good = self.wellposedness(grid) < 0
         f = lambda x: float(self.wellposedness(x))  # noqa: E731
@@ -187,8 +200,8 @@ class WellPosedness:
             j = i
             while j + 1 < n and good[j + 1]:
                 j += 1
-            lo = grid[i] if i == 0 else brentq(f, grid[i - 1], grid[i], xtol=1e-15, rtol=1e-12)
-            hi = grid[j] if j == n - 1 else brentq(f, grid[j], grid[j + 1], xtol=1e-15, rtol=1e-12)
+            lo = grid[i] if i == 0 else _bisect(f, grid[i - 1], grid[i])
+            hi = grid[j] if j == n - 1 else _bisect(f, grid[j], grid[j + 1])
             out.append((float(lo), float(hi)))
             i = j + 1
         return out

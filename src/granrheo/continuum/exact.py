@@ -43,8 +43,6 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-from scipy.integrate import IntegrationWarning, solve_ivp
-from scipy.integrate import quad as _quad
 
 from .layer_stress import chute_wall_stress, shear_gravity_stress
 from .law import SolverLaw
@@ -52,8 +50,12 @@ from .law import SolverLaw
 
 def quad(*args, **kwargs):
     """``scipy.integrate.quad`` without its round-off warnings (the tolerances asked are near machine
-    precision on purpose; the results are checked against closed forms in the tests)."""
+    precision on purpose; the results are checked against closed forms in the tests). scipy.integrate
+    is imported here, where it is used, not at start-up: an incline or plane shear never needs it."""
     import warnings
+
+    from scipy.integrate import IntegrationWarning
+    from scipy.integrate import quad as _quad
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IntegrationWarning)
@@ -197,6 +199,8 @@ def _chute_dilatancy(law: SolverLaw, W, P_wall, gravity):
     y_c = h - quad(lambda S: 1.0 / (rs * gravity * nu_of_S(S)), 0.0, min(S_y, Sw), epsabs=1e-13, epsrel=1e-12)[0]
     pieces = []
     t0, z0 = 0.0, [Sw, 0.0]
+    from scipy.integrate import solve_ivp
+
     for t1 in ([y_c, h] if 0 < y_c < h else [h]):
         sol = solve_ivp(rhs, (t0, t1), z0, method="DOP853", rtol=1e-13, atol=1e-14, dense_output=True)
         pieces.append((t0, t1, sol.sol))
@@ -288,6 +292,8 @@ def shear_gravity(law: SolverLaw, H: float, V: float, P_wall: float, gravity: fl
         # from y = H (P = P_wall, u = V) down to y = 0; the yield point is where P = S / mu_s
         yield_ev = lambda y, z: z[0] - (S / law.mu_s if law.mu_s > 0 else np.inf)  # noqa: E731
         yield_ev.terminal = True
+        from scipy.integrate import solve_ivp
+
         sol1 = solve_ivp(rhs(S), (H, 0.0), [P_wall, V], method="DOP853", rtol=1e-13, atol=1e-14,
                          dense_output=dense, events=yield_ev)
         pieces = [(sol1.t[-1], H, sol1.sol)] if dense else []

@@ -24,12 +24,19 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .law import NoSteadyFlow, SolverLaw
 
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(16)
+
+
+def _brentq(*args, **kwargs):
+    """``scipy.optimize.brentq``, imported on first use (an incline or plane shear never needs it, and
+    scipy.optimize is most of a small solve's start-up)."""
+    from scipy.optimize import brentq
+
+    return brentq(*args, **kwargs)
 
 
 def _graded_gauss(a: float, b: float, eps: float):
@@ -98,7 +105,7 @@ def chute_wall_stress(slaw: SolverLaw, W: float, P_wall: float, gravity: float, 
             if mu_cap < mu2:
                 slaw.check_dense(I_cap * 1.001, " in the chute")
             raise NoSteadyFlow(f"no steady flow in the chute: gravity needs a wall friction >= mu_2 = {mu2:.6g}")
-        S_w = brentq(lambda S: width(S) - half, S_y, top, xtol=1e-15 * top, rtol=1e-15)
+        S_w = _brentq(lambda S: width(S) - half, S_y, top, xtol=1e-15 * top, rtol=1e-15)
     wall = width(S_w)
     return S_w, (lambda S: wall - width(S))
 
@@ -151,7 +158,7 @@ def shear_gravity_stress(slaw: SolverLaw, H: float, V: float, P_wall: float, gra
             return (P_c, True) if P_c < P_b else (P_b, False)
         if quad(S, P_c, "y") < H:
             return P_c, True
-        return brentq(lambda Pb: quad(S, Pb, "y") - H, P_wall, P_c, xtol=1e-14 * P_c, rtol=1e-14), False
+        return _brentq(lambda Pb: quad(S, Pb, "y") - H, P_wall, P_c, xtol=1e-14 * P_c, rtol=1e-14), False
 
     def flux(S):
         P_end, _ = bottom(S)
@@ -173,7 +180,7 @@ def shear_gravity_stress(slaw: SolverLaw, H: float, V: float, P_wall: float, gra
         S_hi = max(2.0 * S_lo, P_wall)
         while flux(S_hi) < V:
             S_hi *= 2.0
-    S = brentq(lambda S: flux(S) - V, S_lo, S_hi, xtol=1e-15 * max(S_hi, 1e-300), rtol=1e-15)
+    S = _brentq(lambda S: flux(S) - V, S_lo, S_hi, xtol=1e-15 * max(S_hi, 1e-300), rtol=1e-15)
     P_end, yielded = bottom(S)
     if dil:
         slaw.check_dense(_I(S / P_wall), " at the top wall")
