@@ -1,0 +1,163 @@
+"""granrheo.stats against processes of known correlation time.
+
+AR(1) series ``x_t = phi x_{t-1} + e_t`` (unit Gaussian innovations, started
+in the stationary state) have ``tau_int = (1 + phi) / (2 (1 - phi))`` and
+the exact variance of the mean of ``n`` samples
+``var(x) / n (1 + 2 sum_{k<n} (1 - k/n) phi^k)``, ``var(x) = 1 / (1 - phi^2)``.
+Each test draws ``M`` independent realisations and compares the estimator's
+average with the exact value; the tolerances are the estimator's scatter
+measured over such realisations (stated per test), not guesses.
+
+Measured with M = 2000 realisations of n = 200 tau_int samples (seed 2):
+the mean of the estimated tau_int is 3 to 7 % above the exact one (the
+mean-subtraction correction slightly over-corrects the window's own bias),
+its scatter is 0.8-0.95 of the Madras-Sokal prediction ``tau_err``, and the
+mean squared error bar is 1.00-1.08 of the exact variance of the mean.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from granrheo.stats import MIN_TAUS, derived, estimate
+
+PHIS = (0.0, 0.5, 0.9, 0.99)
+
+
+def tau_exact(phi):
+    return (1 + phi) / (2 * (1 - phi))
+
+
+def var_mean_exact(phi, n):
+    k = np.arange(1, n)
+    return 1.0 / (1.0 - phi**2) / n * (1.0 + 2.0 * np.sum((1.0 - k / n) * phi**k))
+
+
+def ar1(phi, n, m, rng):
+    """m independent stationary AR(1) series of n samples (rows)."""
+    e = rng.standard_normal((n, m))
+    x = np.empty((n, m))
+    x[0] = e[0] / math.sqrt(1.0 - phi**2)
+    for t in range(1, n):
+        x[t] = phi * x[t - 1] + e[t]
+    return x.T
+
+
+def length(phi, n_taus):
+    return max(int(n_taus * tau_exact(phi)), 400)
+
+
+@pytest.fixture(scope="module", params=PHIS, ids=[f"phi={p}" for p in PHIS])
+def realisations(request):
+    phi = request.param
+    m = 300
+    n = length(phi, 200)
+    x = ar1(phi, n, m, np.random.default_rng(int(phi * 100) + 7))
+    return phi, n, x, [estimate(r) for r in x]
+
+
+def test_tau_int_of_ar1(realisations):
+    """Mean estimated tau_int within 15 % of the exact one: the measured bias is +3 to +7 %, and the mean
+    of 300 estimates scatters by sd/sqrt(300) = 2 % of tau (sd/tau = 0.35 at 200 tau), so 15 % is the
+    bias plus 4 standard deviations."""
+    phi, n, x, est = realisations
+    taus = np.array([e.tau for e in est])
+    assert taus.mean() == pytest.approx(tau_exact(phi), rel=0.15)
+
+
+def test_tau_int_uncertainty_is_the_madras_sokal_one(realisations):
+    """The scatter of tau_int over the realisations against its reported error sqrt(2 (2W + 1) / N) tau:
+    measured 0.8-0.95 (the formula is conservative); the bounds 0.6-1.25 allow the 4-sigma scatter of a
+    standard deviation from 300 draws (+-4 x 4 %) around that."""
+    phi, n, x, est = realisations
+    taus = np.array([e.tau for e in est])
+    pred = np.array([e.tau_err for e in est]).mean()
+    if phi == 0.0:  # tau is floored at 1/2: its scatter is one-sided there
+        assert np.all(taus >= 0.5)
+        return
+    assert 0.6 < taus.std() / pred < 1.25
+
+
+def test_error_of_the_mean_of_ar1(realisations):
+    """The mean squared error bar against the exact variance of the mean: measured 1.00-1.08; a mean of
+    300 squared error bars scatters by about 2 x 0.35 / sqrt(300) = 4 % (err^2 is proportional to tau),
+    so 1 +- 0.2 is the bias plus 4 standard deviations. The z-scores mean / err over the realisations
+    (exact mean 0) have standard deviation 1 within 4 x 1/sqrt(2 x 300) = 16 %, widened to 20 % for the
+    scatter of the error bars themselves."""
+    phi, n, x, est = realisations
+    err = np.array([e.err for e in est])
+    v = var_mean_exact(phi, n)
+    assert np.mean(err**2) / v == pytest.approx(1.0, abs=0.2)
+    z = x.mean(axis=1) / err
+    assert z.std() == pytest.approx(1.0, abs=0.2)
+    # 200 tau_int is long enough (MIN_TAUS = 50): none of 1000 draws per phi was flagged (seed 11),
+    # a few in a thousand may be (tau_int overestimated by 4x); 2 % of 300 is 6 of them
+    assert np.mean([e.ok for e in est]) >= 0.98
+
+
+def test_a_short_series_is_flagged():
+    """Series of 20 white-noise samples are always flagged (tau_int >= 1/2 needs N >= 25). Series of 10
+    correlation times (phi = 0.9, 95 samples) are flagged unless their estimate of tau_int is itself
+    5x too low (the window closing early on a chance decorrelation): measured over 1000 draws (seed 3),
+    97.6 % flagged at 10 tau_int, 86 % at 20 and 41 % at 50; the bound 93 % is 4 binomial standard
+    deviations (4 x 1.1 %) below 97.6 % for 200 draws. An error bar is still returned."""
+    rng = np.random.default_rng(3)
+    for phi, n, frac in ((0.9, 95, 0.93), (0.0, 20, 1.0)):
+        assert n < MIN_TAUS * tau_exact(phi)
+        est = [estimate(r) for r in ar1(phi, n, 200, rng)]
+        assert np.mean([not e.ok for e in est]) >= frac
+        assert all(math.isfinite(e.err) and e.err > 0 for e in est)
+    assert estimate(ar1(0.9, 2000, 1, rng)[0]).ok   # 210 tau_int: reliable
+
+
+def test_constant_and_degenerate_series():
+    e = estimate(np.full(50, 2.5))
+    assert (e.mean, e.err, e.tau, e.ok) == (2.5, 0.0, 0.5, True)
+    assert math.isnan(estimate([1.0]).err)
+    assert math.isnan(estimate([]).mean)
+    assert estimate([1.0, np.nan, 3.0]).mean == 2.0   # non-finite samples dropped
+
+
+def test_ratio_of_correlated_series():
+    """mu = <a> / <b> with a = 10 + x, b = 5 + 0.8 x + 0.6 y, x an AR(1) of phi = 0.9 and y one of
+    phi = 0.5, independent. The delta method gives exactly the variance of the mean of the projected
+    series (a - mu b) / <b> = (1 - 1.6) x / 5 - 1.2 y / 5, a sum of two independent AR(1) series, so
+    var(mu) = (0.6/5)^2 V_0.9 + (1.2/5)^2 V_0.5 to first order in 1/N (the second-order terms are
+    below 1e-3 of it at these means). Over 300 realisations of 4000 samples (210 tau_int of x):
+    the mean squared error bar and the spread of the ratios both match it within 20 % (4 standard
+    deviations of a variance from 300 draws, 4 x sqrt(2/300) = 33 %, is the bound of the spread; the
+    error bars scatter less). The error propagated as if a and b were independent is more than twice
+    too large: the cross-covariance matters and is used."""
+    rng = np.random.default_rng(4)
+    m, n = 300, 4000
+    x = ar1(0.9, n, m, rng)
+    y = ar1(0.5, n, m, rng)
+    a = 10.0 + x
+    b = 5.0 + 0.8 * x + 0.6 * y
+    v = (0.6 / 5) ** 2 * var_mean_exact(0.9, n) + (1.2 / 5) ** 2 * var_mean_exact(0.5, n)
+    res = [derived(lambda a, b: a / b, {"a": a[i], "b": b[i]}) for i in range(m)]
+    for i in (0, 1):
+        assert res[i].mean == a[i].mean() / b[i].mean()     # the value is the ratio of the means, exactly
+    err = np.array([r.err for r in res])
+    ratios = np.array([r.mean for r in res])
+    assert np.mean(err**2) / v == pytest.approx(1.0, abs=0.2)
+    assert ratios.var(ddof=1) / v == pytest.approx(1.0, abs=0.33)
+    # independent propagation: (err_a / b)^2 + (a err_b / b^2)^2
+    ea = np.array([estimate(r).err for r in a[:20]])
+    eb = np.array([estimate(r).err for r in b[:20]])
+    indep = np.hypot(ea / 5.0, 2.0 * eb / 5.0)
+    assert np.mean(indep) > 2.0 * math.sqrt(v)
+    assert all(r.ok for r in res)
+
+
+def test_derived_of_vector_inputs_is_the_linear_combination():
+    """For a linear function of array-valued series the delta method is exact: the error of
+    sum_j w_j <X_j> is the estimate of the series sum_j w_j X_{t,j} itself."""
+    rng = np.random.default_rng(5)
+    X = np.stack([ar1(0.5, 2000, 1, rng)[0], ar1(0.9, 2000, 1, rng)[0], ar1(0.0, 2000, 1, rng)[0]], axis=1)
+    w = np.array([1.0, -2.0, 0.5])
+    d = derived(lambda X: float(w @ X), {"X": X})
+    e = estimate(X @ w)
+    assert d.err == pytest.approx(e.err, rel=1e-6)
+    assert d.tau == pytest.approx(e.tau, rel=1e-6)
