@@ -161,3 +161,22 @@ def test_derived_of_vector_inputs_is_the_linear_combination():
     e = estimate(X @ w)
     assert d.err == pytest.approx(e.err, rel=1e-6)
     assert d.tau == pytest.approx(e.tau, rel=1e-6)
+
+
+def test_a_slow_input_of_small_amplitude_sets_the_window():
+    """y = s + w with s = 0.05 x, x an AR(1) of phi = 0.99 (tau_int 99.5), and w white noise of unit
+    variance: s has 1/8 of the variance per sample but 25/26 of the variance of the mean. Sokal's
+    window on y alone closes on w after about ten lags and gives an error bar far too small (below half
+    the exact one in every draw); ``derived`` takes the window that s needs on its own and gets the
+    exact variance (mean of 100 squared error bars within 25 %: their scatter is sqrt(24 tau / N) ~ 0.35
+    relative each at 200 tau_int, 3.5 % for the mean, so 25 % also covers the +3-7 % bias)."""
+    rng = np.random.default_rng(6)
+    m, n = 100, length(0.99, 200)
+    x = ar1(0.99, n, m, rng)
+    w = rng.standard_normal((m, n))
+    v = 0.05**2 * var_mean_exact(0.99, n) + 1.0 / n
+    res = [derived(lambda s, w: s + w, {"s": 0.05 * x[i], "w": w[i]}) for i in range(m)]
+    err = np.array([r.err for r in res])
+    assert np.mean(err**2) / v == pytest.approx(1.0, abs=0.25)
+    single = np.array([estimate(0.05 * x[i] + w[i]).err for i in range(m)])
+    assert np.all(single < 0.5 * math.sqrt(v))

@@ -34,7 +34,13 @@ Derived quantities (``derived``)
     method, central differences): its error is that of the mean of the
     projected series ``y_t = sum_j df/dx_j (x_{j,t} - mean x_j)``, whose
     variance holds the cross-covariances of the inputs at every lag, and
-    whose own ``tau_int`` is the statistical inefficiency of ``f``.
+    whose own ``tau_int`` is the statistical inefficiency of ``f``. The
+    window is the longest of the windows that the contribution of each input
+    (each named series) needs on its own: a slow input of small amplitude
+    (the shear rate from the velocity profile in ``I = gamma_dot / sqrt(P)``,
+    beside the fast, large fluctuations of ``P``) carries most of the
+    variance of the mean but barely shows in the autocorrelation of the sum,
+    whose own Sokal window would close on the fast part and miss it.
 
 ``block_error``, ``blocks`` and ``mean_and_error_of`` are block averaging
 (Flyvbjerg and Petersen, J. Chem. Phys. 91, 461 (1989)), kept for per-block
@@ -100,10 +106,21 @@ def autocovariance(x) -> np.ndarray:
     return acf / np.arange(n, 0, -1)
 
 
-def estimate(x, c: float = SOKAL_C, min_taus: float = MIN_TAUS) -> Estimate:
+def _sokal_window(g: np.ndarray, c: float) -> tuple[int, bool]:
+    """(W, closed): the smallest W <= N/4 with W >= c tau_int(W), from the autocovariance g."""
+    n = g.size
+    wmax = max(n // 4, 1)
+    tau_w = 0.5 + np.cumsum(g[1:wmax + 1]) / g[0]
+    w = np.arange(1, tau_w.size + 1)
+    hit = np.flatnonzero(w >= c * tau_w)
+    return (int(w[hit[0]]), True) if hit.size else (int(w[-1]), False)
+
+
+def estimate(x, c: float = SOKAL_C, min_taus: float = MIN_TAUS, min_window: int = 0) -> Estimate:
     """Mean, standard error and integrated autocorrelation time of a correlated series.
 
-    Non-finite samples are dropped. See the module docstring for the method.
+    Non-finite samples are dropped. The window is Sokal's, or ``min_window``
+    if that is longer (capped at N/4). See the module docstring.
     """
     x = np.asarray(x, dtype=float)
     x = x[np.isfinite(x)]
@@ -116,15 +133,11 @@ def estimate(x, c: float = SOKAL_C, min_taus: float = MIN_TAUS) -> Estimate:
     g = autocovariance(x)
     if not g[0] > 0:  # a constant series
         return Estimate(mean, 0.0, 0.5, 0.0, 0, n, True)
-    wmax = max(n // 4, 1)
-    cf = g[0] + 2.0 * np.cumsum(g[1:wmax + 1])          # sum_{|t| <= W} C(t), W = 1 .. wmax
-    tau_w = 0.5 * cf / g[0]
-    w = np.arange(1, cf.size + 1)
-    hit = np.flatnonzero(w >= c * tau_w)
-    closed = hit.size > 0
-    W = int(w[hit[0]]) if closed else int(w[-1])
-    cfw = cf[W - 1] * (1.0 + (2 * W + 1) / n)           # mean-subtraction bias corrected (Wolff)
-    g0 = g[0] + cf[W - 1] / n
+    W, closed = _sokal_window(g, c)
+    W = min(max(W, int(min_window)), max(n // 4, 1))
+    cf = g[0] + 2.0 * g[1:W + 1].sum()                  # sum_{|t| <= W} C(t)
+    cfw = cf * (1.0 + (2 * W + 1) / n)                  # mean-subtraction bias corrected (Wolff)
+    g0 = g[0] + cf / n
     tau = max(0.5 * cfw / g0, 0.5)
     var_mean = 2.0 * tau * g0 / n
     tau_err = tau * math.sqrt(2.0 * (2 * W + 1) / n)
@@ -172,13 +185,18 @@ def derived(fn, series: dict, c: float = SOKAL_C, min_taus: float = MIN_TAUS) ->
         scales[k] = np.where(s > 0, s, 0.0)
     grads = _gradient(fn, means, scales)
     y = np.zeros(n)
+    window, closed = 0, True
     for k, v in arrs.items():
-        d = v[-n:] - np.asarray(means[k])
-        y += d.reshape(n, -1) @ grads[k].reshape(-1)
-    if not np.isfinite(y).all():
-        return Estimate(value, math.nan, math.nan, math.nan, 0, n, False)
-    e = estimate(y, c, min_taus)
-    return Estimate(value, e.err, e.tau, e.tau_err, e.window, e.n, e.ok)
+        yk = (v[-n:] - np.asarray(means[k])).reshape(n, -1) @ grads[k].reshape(-1)
+        if not np.isfinite(yk).all():
+            return Estimate(value, math.nan, math.nan, math.nan, 0, n, False)
+        gk = autocovariance(yk)
+        if gk[0] > 0:  # the window each input needs on its own
+            wk, ck = _sokal_window(gk, c)
+            window, closed = max(window, wk), closed and ck
+        y += yk
+    e = estimate(y, c, min_taus, min_window=window)
+    return Estimate(value, e.err, e.tau, e.tau_err, e.window, e.n, e.ok and closed)
 
 
 # ----------------------------------------------------------------- block averaging

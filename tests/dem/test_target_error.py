@@ -1,13 +1,19 @@
-"""run.target_error (granrheo run --target-error): averaging stops once the error bar of mu_eff is below the
-target, and goes on up to run.max_strain when it is not (docs/accuracy.md, "Statistical error").
+"""run.target_error (granrheo run --target-error): after run.strain, averaging stops at the first sample
+where the error bar of mu_eff plus its own one-sigma uncertainty is below the target and the mu_eff series
+spans granrheo.stats.MIN_TAUS correlation times (Simulation.target_reached), and goes on up to
+run.max_strain when that never happens; with run.strain = 0 the target alone sets the length
+(docs/uncertainty.md, "Asking for an error bar").
 
-A tiny cell (L = 10 d, n = 120, I = 0.2, 2 d excluded): a few seconds per run. Three runs of the same
-scene and seed, which are identical step by step until one of them stops:
+A tiny cell (L = 10 d, n = 120, I = 0.2, 2 d excluded, 20 samples per strain). Runs of the same scene,
+seed and run.strain are identical step by step until one of them stops, so the error bar a run sees at
+each sample can be read off the prefixes of a longer run:
 
-* an unreachable target: the run goes on to run.max_strain and reports an error above the target;
-* a loose target: the run stops at the first sample after run.strain;
-* a target between the two, read off the first run's error bars on prefixes of its samples: the run
-  stops exactly at the first sample whose error bar is below it.
+* an unreachable target: the run goes on to run.max_strain;
+* with run.strain = 0, a loose target: the run stops at the first sample at which the criterion holds
+  on the prefixes of the unreachable run, which is the first at which the series is long enough, far
+  before run.max_strain; a target between the two stops exactly at the first sample whose criterion
+  holds for it;
+* with run.strain = 2.5, a loose target: the run averages at least run.strain.
 """
 
 import types
@@ -15,32 +21,32 @@ import types
 import numpy as np
 import pytest
 
+from granrheo.dem import summary
 from granrheo.dem.scene import load_scene
-from granrheo.dem.simulation import Samples, Simulation
-from granrheo.dem.summary import central_averages
+from granrheo.dem.simulation import Simulation
+from granrheo.stats import MIN_TAUS
 
 SCENE = "dem/plane_shear.toml"
 TINY = ["geometry.L=10", "geometry.n=120", "measure.exclude=2", "drive.I=0.2", "run.transient_strain=1",
-        "run.strain=1", "run.max_strain=3", "run.samples_per_strain=20", "measure.vtu=false",
+        "run.max_strain=3", "run.samples_per_strain=20", "measure.vtu=false",
         "measure.fabric=false", "measure.profiles=false", "run.checkpoint_every_s=3600"]
 
 
-def run(repo_root, target):
-    scene = load_scene(repo_root / SCENE, TINY + [f"run.target_error={target!r}"])
+def run(repo_root, target, strain=0.0):
+    scene = load_scene(repo_root / SCENE, TINY + [f"run.strain={strain!r}", f"run.target_error={target!r}"])
     sim = Simulation(scene)
     return sim, sim.run()
 
 
-def prefix_error(sim, k):
-    """The mu_eff error bar after the first k averaging samples, as the run itself computes it."""
-    s = Samples()
-    s.cen, s.slab, s.prof = sim.samples.cen[:k], sim.samples.slab[:k], sim.samples.prof[:k]
-    ph = np.asarray(sim.samples.ts["phase"])
-    keep = np.ones(ph.size, bool)
-    keep[np.flatnonzero(ph == 2)[k:]] = False
-    s.ts = {name: list(np.asarray(v)[keep]) for name, v in sim.samples.ts.items()}
-    view = types.SimpleNamespace(scene=sim.scene, samples=s, bins=sim.bins, n=sim.n)
-    return central_averages(view)["mu_eff_err"]
+def prefix_estimate(sim, k):
+    """The mu_eff estimate after the first k averaging samples, as the run itself computes it."""
+    view = types.SimpleNamespace(scene=sim.scene,
+                                 samples=types.SimpleNamespace(cen=sim.samples.cen[:k], slab=sim.samples.slab[:k]))
+    return summary.mu_eff_estimate(view)
+
+
+def reached(est, target):
+    return est.ok and est.err_upper <= target
 
 
 @pytest.fixture(scope="module")
@@ -49,60 +55,77 @@ def unreachable(repo_root):
 
 
 @pytest.fixture(scope="module")
-def loose(repo_root):
-    return run(repo_root, 0.5)
+def prefixes(unreachable):
+    sim, s = unreachable
+    return {k: prefix_estimate(sim, k) for k in range(2, s["n_samples"] + 1)}
 
 
-def test_unreachable_target_runs_to_max_strain(unreachable):
+def test_unreachable_target_runs_to_max_strain(unreachable, prefixes):
     sim, s = unreachable
     assert s["steady"]
     assert s["strain_averaged_nominal"] >= 3.0 - 1e-9          # run.max_strain
     assert s["strain_averaged_nominal"] < 3.0 + 0.2             # and not much beyond it (one sample)
     assert s["mu_eff_err"] > 1e-6
+    n = s["n_samples"]
+    assert prefixes[n].err == pytest.approx(s["mu_eff_err"], rel=1e-12)   # the summary's own error bar
 
 
-def test_loose_target_stops_at_run_strain(loose, unreachable):
-    sim, s = loose
-    assert s["mu_eff_err"] <= 0.5
-    assert 1.0 - 1e-9 <= s["strain_averaged_nominal"] < 1.0 + 0.2   # the first check, at run.strain
-    assert s["n_samples"] < unreachable[1]["n_samples"]
+def test_target_alone_stops_once_the_error_bar_is_sound(repo_root, unreachable, prefixes):
+    """A loose target with run.strain = 0: the error bar is below it from the start, so the run stops at
+    the first sample where the series spans MIN_TAUS correlation times (at least 25 samples, since
+    tau_int >= 1/2), well before run.max_strain."""
+    sim, s = run(repo_root, 0.5)
+    k = s["n_samples"]
+    first = min(j for j, e in prefixes.items() if reached(e, 0.5))
+    assert k == first
+    assert k >= MIN_TAUS * 0.5
+    assert s["uncertainty"]["mu_eff"]["reliable"]
+    assert k >= MIN_TAUS * s["uncertainty"]["mu_eff"]["tau_int"]
     assert s["steps"] < unreachable[1]["steps"]
+    assert s["strain_averaged_nominal"] < 3.0 - 0.5
 
 
-def test_intermediate_target_stops_at_first_sample_below_it(repo_root, loose, unreachable):
+def test_intermediate_target_stops_at_first_sample_that_meets_it(repo_root, unreachable, prefixes):
     sim_a, s_a = unreachable
-    k0 = loose[1]["n_samples"]          # the first sample at which the run checks the error
-    n = s_a["n_samples"]
-    errs = {k: prefix_error(sim_a, k) for k in range(k0, n + 1)}
-    assert errs[n] == pytest.approx(s_a["mu_eff_err"], rel=1e-12)
-    # record lows of the error bar after k0: a run with that target must stop exactly there
-    lows, best = [], errs[k0]
-    for k in range(k0 + 1, n):
-        if errs[k] < best:
+    up = {k: e.err_upper for k, e in prefixes.items() if e.ok}
+    assert up, "the mu_eff series never became long enough to trust its error bar"
+    ks = sorted(up)
+    # record lows of the upper error bar among the sound estimates: a run with that target stops there
+    lows, best = [], up[ks[0]]
+    for k in ks[1:]:
+        if up[k] < best:
             lows.append(k)
-            best = errs[k]
-    assert lows, "the error bar never decreased between run.strain and run.max_strain"
+            best = up[k]
+    assert lows, "the error bar never decreased"
     j = lows[len(lows) // 2]
-    target = errs[j]
+    target = up[j]
     sim_c, s_c = run(repo_root, target)
     assert s_c["n_samples"] == j
     assert s_c["mu_eff_err"] <= target
-    assert all(errs[k] > target for k in range(k0, j))
+    assert not any(reached(prefixes[k], target) for k in range(2, j))
     assert s_c["strain_averaged_nominal"] < 3.0 - 1e-9          # it stopped before run.max_strain
+
+
+def test_run_strain_is_the_least_averaged_strain(repo_root):
+    """A loose target with run.strain = 2.5 averages at least 2.5 strain, then stops as soon as the
+    criterion holds (here at once or within a few samples: 50 samples span 50 correlation times when
+    tau_int < 1 sample, measured 0.5-0.9 on this cell)."""
+    sim, s = run(repo_root, 0.5, strain=2.5)
+    assert s["strain_averaged_nominal"] >= 2.5 - 1e-9
+    assert s["strain_averaged_nominal"] < 3.0 - 1e-9
+    assert reached(prefix_estimate(sim, s["n_samples"]), 0.5)
 
 
 def test_a_failing_error_bar_stops_the_run(repo_root, monkeypatch):
     """An exception while computing the error bar of mu_eff ends the run at once with that exception;
     swallowed, it would read as 'target not reached' and the run would average on to run.max_strain."""
-    from granrheo.dem import summary
-
     calls = []
 
     def broken(sim):
         calls.append(len(sim.samples.cen))
         raise ZeroDivisionError("broken error bar")
 
-    monkeypatch.setattr(summary, "central_averages", broken)
+    monkeypatch.setattr(summary, "mu_eff_estimate", broken)
     with pytest.raises(ZeroDivisionError, match="broken error bar"):
-        run(repo_root, 0.5)
+        run(repo_root, 0.5, strain=1.0)
     assert len(calls) == 1   # the first check at run.strain, not every sample up to run.max_strain

@@ -12,7 +12,9 @@
    strain (and, in gravity flows, the flow rate over the last sixteen):
    ``_is_steady``;
 3. ``average``: samples every ``1 / run.samples_per_strain`` of strain, over
-   ``run.strain`` (or until ``run.target_error`` is reached).
+   ``run.strain``; with ``run.target_error`` on from there until the error bar
+   of mu_eff is below the target (``target_reached``; ``run.strain = 0``: the
+   target alone sets the length), up to ``run.max_strain``.
 
 Work is never lost: a checkpoint is written atomically every
 ``run.checkpoint_every_s`` seconds and on SIGINT / SIGTERM, and
@@ -698,8 +700,7 @@ class Simulation:
                 st.gd_est = gd
         if st.strain_avg >= sc.run.strain - 1e-9:
             if sc.run.target_error > 0 and st.strain_avg < sc.run.max_strain:
-                err = self._mu_error()
-                if not (math.isfinite(err) and err <= sc.run.target_error):
+                if not self.target_reached():
                     return
             st.phase = "done"
 
@@ -716,11 +717,19 @@ class Simulation:
         acc[0] = len(self.samples.prof)
         return acc[1], acc[2]
 
-    def _mu_error(self) -> float:
-        """The standard error of mu_eff so far (NaN with fewer than two samples: no error bar yet)."""
+    def target_reached(self) -> bool:
+        """Whether the averaging so far meets ``run.target_error`` (checked after ``run.strain``).
+
+        The error bar of mu_eff plus its own one-sigma uncertainty must be below the target, and the
+        mu_eff series must span at least ``granrheo.stats.MIN_TAUS`` of its correlation times (its
+        error bar is then uncertain by at most about 35 %): a run stops neither on an error bar that
+        is low by chance nor before its correlation time is known. With ``run.strain = 0`` this alone
+        sets the length of the averaging.
+        """
         if len(self.samples.cen) < 2:
-            return math.nan
-        return summary.central_averages(self)["mu_eff_err"]
+            return False
+        est = summary.mu_eff_estimate(self)
+        return bool(est.ok and est.err_upper <= self.scene.run.target_error)
 
     # ------------------------------------------------------------ driver
     def _on_signal(self, signum, frame):
@@ -785,12 +794,17 @@ class Simulation:
             return None
         from tqdm import tqdm
 
-        return tqdm(total=float(self.scene.run.strain), unit="strain", desc=self.scene.name,
+        return tqdm(total=self._strain_goal(), unit="strain", desc=self.scene.name,
                     bar_format="{desc} {percentage:3.0f}%|{bar}| strain {n:.2f}/{total:.2f} "
                                "[{elapsed}<{remaining}{postfix}]", file=sys.stderr, leave=False)
 
+    def _strain_goal(self) -> float:
+        """The averaged strain the progress bar counts to (run.max_strain when a target alone decides)."""
+        r = self.scene.run
+        return float(r.max_strain if r.target_error > 0 and r.strain <= 0 else r.strain)
+
     def _update_bar(self, bar, elapsed, steps):
-        bar.n = min(self.state.strain_avg, float(self.scene.run.strain))
+        bar.n = min(self.state.strain_avg, self._strain_goal())
         rate = steps / elapsed if elapsed > 0 else 0.0
         bar.set_postfix_str(f"{self.phase}, {rate:,.0f} steps/s", refresh=False)
         bar.refresh()

@@ -1,9 +1,16 @@
 """From the samples of a run to summary.json, profiles.npz, timeseries.npz, fabric.npz, particles.vtu.
 
-Every statistical average comes with a standard error from block averaging
-(``granrheo.stats``): ratios such as ``mu_eff = S / P`` and the shear rate
-(slope of the mean velocity profile) are evaluated on each block and their
-spread gives the error.
+Every statistical average comes with a standard error from the integrated
+autocorrelation time of its own series (``granrheo.stats.estimate``); ratios
+and fits (``mu_eff = S / P``, the shear rate from the slope of the mean
+velocity profile, ``I``, the fabric amplitudes, ...) are linearised at the
+means and get the error of their projected series (``granrheo.stats.derived``),
+which holds the cross-covariances of their inputs. ``summary.json`` lists, per
+quantity, the correlation time behind its error bar under ``uncertainty``
+(``tau_int`` and ``tau_int_err`` in samples, ``window``, ``n_samples``,
+``reliable``), and under ``errors_unreliable`` the quantities whose series is
+shorter than ``granrheo.stats.MIN_TAUS`` correlation times (their error bars
+are likely low; average longer).
 """
 
 from __future__ import annotations
@@ -15,7 +22,7 @@ import numpy as np
 
 from .. import __version__
 from ..io import _UMASK, save_npz, write_json
-from ..stats import block_error, blocks, mean_and_error_of, n_blocks_for
+from ..stats import MIN_TAUS, Estimate, blocks, blocks_for_tau, derived, estimate
 from . import observers as O
 from . import step as K
 
@@ -28,6 +35,23 @@ def rate_from_profile(mvx, m, yc, ya, yb):
     return float(np.polyfit(yc[sel], mvx[sel] / m[sel], 1, w=np.sqrt(m[sel]))[0])
 
 
+def _stress_series(sim):
+    """(central area, sigma_xx, sigma_yy, sigma_xy, P, S) per sample of the averaging."""
+    cen = np.asarray(sim.samples.cen)
+    slab = np.asarray(sim.samples.slab)
+    A = sim.scene.geometry.L * (slab[:, 1] - slab[:, 0])
+    sxx = (cen[:, O.C_CXX] + cen[:, O.C_KXX]) / A
+    syy = (cen[:, O.C_CYY] + cen[:, O.C_KYY]) / A
+    sxy = (0.5 * (cen[:, O.C_CXY] + cen[:, O.C_CYX]) + cen[:, O.C_KXY]) / A
+    return A, sxx, syy, sxy, 0.5 * (sxx + syy), -sxy
+
+
+def mu_eff_estimate(sim) -> Estimate:
+    """mu_eff = <S> / <P> of the central region with its error (what run.target_error watches)."""
+    _, _, _, _, P, S = _stress_series(sim)
+    return derived(lambda S, P: S / P, {"S": S, "P": P})
+
+
 def central_averages(sim) -> dict:
     """The central-region averages with errors, as summary keys (MODEL.md, "What is measured")."""
     sc = sim.scene
@@ -35,94 +59,93 @@ def central_averages(sim) -> dict:
     if cen.shape[0] < 2:
         raise ValueError("fewer than two samples")
     slab = np.asarray(sim.samples.slab)
-    L = sc.geometry.L
-    A = L * (slab[:, 1] - slab[:, 0])
+    A, sxx, syy, sxy, P, S = _stress_series(sim)
     cnt = np.maximum(cen[:, O.C_COUNT], 1.0)
     nu = cen[:, O.C_AREA] / A
-    sxx = (cen[:, O.C_CXX] + cen[:, O.C_KXX]) / A
-    syy = (cen[:, O.C_CYY] + cen[:, O.C_KYY]) / A
-    sxy = (0.5 * (cen[:, O.C_CXY] + cen[:, O.C_CYX]) + cen[:, O.C_KXY]) / A
     kin_p = 0.5 * (cen[:, O.C_KXX] + cen[:, O.C_KYY]) / A
     kin_s = -cen[:, O.C_KXY] / A
-    P = 0.5 * (sxx + syy)
-    S = -sxy
-    nbk = n_blocks_for(S / np.where(P != 0, P, 1.0))
     y0, bw, nb = sim.bins
     yc = y0 + (np.arange(nb) + 0.5) * bw
     prof = np.asarray(sim.samples.prof)
+    mvx, mass = prof[:, :, O.F_MVX], prof[:, :, O.F_M]
     ya, yb = float(slab[:, 0].mean()), float(slab[:, 1].mean())
-    out = {}
+    out, info = {}, {}
 
-    def put(name, val, err):
-        out[name] = float(val)
-        out[name + "_err"] = float(err)
+    def rate(mvx, m):
+        return rate_from_profile(mvx, m, yc, ya, yb)
+
+    def put(name, est: Estimate, value=None):
+        out[name] = float(est.mean if value is None else value)
+        out[name + "_err"] = float(est.err)
+        info[name] = est.info()
 
     for name, x in (("nu", nu), ("P", P), ("S", S), ("sigma_xx", sxx), ("sigma_yy", syy),
                     ("sigma_xy", sxy)):
-        m, e, _ = block_error(x)
-        put(name, m, e)
-    v, e = mean_and_error_of(lambda S, P: S / P, {"S": S, "P": P}, nbk)
-    put("mu_eff", v, e)
-    v, e = mean_and_error_of(lambda a, b: a / b, {"a": sxx, "b": syy}, nbk)
-    put("sigma_xx_over_sigma_yy", v, e)
-    v, e = mean_and_error_of(lambda k, P: k / P, {"k": kin_p, "P": P}, nbk)
-    put("kinetic_pressure_fraction", v, e)
-    v, e = mean_and_error_of(lambda k, S: k / S, {"k": kin_s, "S": S}, nbk)
-    put("kinetic_shear_fraction", v, e)
-    # shear rate from the mean velocity profile, per block
-    gd, gd_err = mean_and_error_of(lambda mvx, m: rate_from_profile(mvx, m, yc, ya, yb),
-                                   {"mvx": prof[:, :, O.F_MVX], "m": prof[:, :, O.F_M]}, nbk)
-    put("gamma_dot", gd, gd_err)
+        put(name, estimate(x))
+    put("mu_eff", derived(lambda S, P: S / P, {"S": S, "P": P}))
+    put("sigma_xx_over_sigma_yy", derived(lambda a, b: a / b, {"a": sxx, "b": syy}))
+    put("kinetic_pressure_fraction", derived(lambda k, P: k / P, {"k": kin_p, "P": P}))
+    put("kinetic_shear_fraction", derived(lambda k, S: k / S, {"k": kin_s, "S": S}))
+    # shear rate from the mean velocity profile (slope of its least-squares line)
+    vel = {"mvx": mvx, "m": mass}
+    gd_est = derived(rate, vel)
+    put("gamma_dot", gd_est)
+    gd = gd_est.mean
 
     def rate_of(mvx, m, P):
-        return rate_from_profile(mvx, m, yc, ya, yb) * math.sqrt(1.0 / P) if P > 0 else math.nan
+        return rate(mvx, m) * math.sqrt(1.0 / P) if P > 0 else math.nan
 
-    v, e = mean_and_error_of(rate_of, {"mvx": prof[:, :, O.F_MVX], "m": prof[:, :, O.F_M], "P": P}, nbk)
-    put("I", v, e)
+    put("I", derived(rate_of, {**vel, "P": P}))
     # microstructure
     Zc = cen[:, O.C_Z]
-    v, e = mean_and_error_of(lambda z, c: z / c, {"z": Zc, "c": cnt}, nbk)
-    put("Z", v, e)
-    v, e = mean_and_error_of(lambda z, c: z / c, {"z": cen[:, O.C_ZS], "c": cnt}, nbk)
-    put("Z_sliding", v, e)
-    v, e = mean_and_error_of(lambda zs, z: zs / z if z > 0 else 0.0, {"zs": cen[:, O.C_ZS], "z": Zc}, nbk)
-    put("M", v, e)
+    put("Z", derived(lambda z, c: z / c, {"z": Zc, "c": cnt}))
+    put("Z_sliding", derived(lambda z, c: z / c, {"z": cen[:, O.C_ZS], "c": cnt}))
+    put("M", derived(lambda zs, z: zs / z if z > 0 else 0.0, {"zs": cen[:, O.C_ZS], "z": Zc}))
+    put("omega_over_gamma_dot", derived(lambda w, c, mvx, m: (w / c) / rate(mvx, m),
+                                        {"w": cen[:, O.C_W], "c": cnt, **vel}))
     gd_safe = gd if gd and math.isfinite(gd) and gd > 0 else math.nan
-    v, e = mean_and_error_of(lambda w, c, mvx, m: (w / c) / rate_from_profile(mvx, m, yc, ya, yb),
-                             {"w": cen[:, O.C_W], "c": cnt, "mvx": prof[:, :, O.F_MVX],
-                              "m": prof[:, :, O.F_M]}, nbk)
-    put("omega_over_gamma_dot", v, e)
-    v, e = mean_and_error_of(lambda a, c: math.sqrt(a / c), {"a": cen[:, O.C_DV2], "c": cnt}, nbk)
-    put("dv_over_gamma_dot_d", v / gd_safe, math.hypot(e / gd_safe, v * gd_err / gd_safe**2))
-    v, e = mean_and_error_of(lambda a, c: math.sqrt(a / c), {"a": cen[:, O.C_DW2], "c": cnt}, nbk)
-    put("dw_over_gamma_dot", v / gd_safe, math.hypot(e / gd_safe, v * gd_err / gd_safe**2))
+    for name, col in (("dv_over_gamma_dot_d", O.C_DV2), ("dw_over_gamma_dot", O.C_DW2)):
+        a = cen[:, col]
+        value = math.sqrt(np.mean(a, axis=0) / np.mean(cnt, axis=0)) / gd_safe
+        put(name, derived(lambda a, c, mvx, m: math.sqrt(a / c) / rate(mvx, m), {"a": a, "c": cnt, **vel}),
+            value)
     # walls
     ts = {k: np.asarray(v) for k, v in sim.samples.ts.items()}
     avg = ts["phase"] == 2
     if sc.has_top_wall:
         Pw = ts["P_wall"][avg]
-        m, e, _ = block_error(Pw)
-        put("P_wall", m, e)
+        put("P_wall", estimate(Pw))
         # wall shear force per length, counted positive (0 in samples where the wall touched no grain)
         fx = np.where(Pw > 0, ts["mu_wall"][avg] * Pw, 0.0)
-        v, e = mean_and_error_of(lambda fx, fy: fx / fy, {"fx": fx, "fy": Pw}, nbk)
-        put("mu_wall", v, e)
-        m, e, _ = block_error(ts["H"][avg])
-        put("H_mean", m, e)
+        put("mu_wall", derived(lambda fx, fy: fx / fy, {"fx": fx, "fy": Pw}))
+        put("H_mean", estimate(ts["H"][avg]))
         out["H_relative_fluctuation"] = float(np.std(ts["H"][avg]) / max(np.mean(ts["H"][avg]), 1e-12))
     E = ts["E_kin"][avg]
-    v, e = mean_and_error_of(lambda E, E2: math.sqrt(max(E2 - E * E, 0.0)) / E,
-                             {"E": E, "E2": E * E}, max(min(nbk, len(E) // 4), 2))
-    put("dE_over_E", v, e)
-    m, e, _ = block_error(E / max(sim.n, 1))
-    put("E_kin_per_grain", m, e)
+    put("dE_over_E", derived(lambda E, E2: math.sqrt(max(E2 - E * E, 0.0)) / E, {"E": E, "E2": E * E}))
+    put("E_kin_per_grain", estimate(E / max(sim.n, 1)))
     out["central_region"] = [ya, yb]
     out["n_samples"] = int(cen.shape[0])
-    out["n_blocks"] = int(nbk)
     # fabric
     if sim.samples.fab:
-        out.update(fabric_scalars(sim, nbk, P))
+        fab_out, fab_info = fabric_scalars(sim, P)
+        out.update(fab_out)
+        info.update(fab_info)
+    # blocks of the profile errors (profiles.npz): at least 4 tau_int of the central solid fraction
+    out["n_blocks"] = profile_blocks(sim)
+    out["uncertainty"] = info
+    out["errors_unreliable"] = sorted(k for k, v in info.items() if not v["reliable"])
     return out
+
+
+def profile_blocks(sim) -> int:
+    """Block count of the per-slab errors of profiles.npz: blocks of at least 4 tau_int of the total
+    solid area of the layer (between 8 and 64 blocks; 1 with fewer than two samples)."""
+    prof = np.asarray(sim.samples.prof)
+    ns = prof.shape[0]
+    if ns < 2:
+        return 1
+    tau = estimate(prof[:, :, O.F_AREA].sum(axis=1)).tau
+    return max(min(blocks_for_tau(ns, tau if math.isfinite(tau) else 0.5), ns), 2)
 
 
 def fabric_distributions(fab_sum: np.ndarray):
@@ -158,30 +181,31 @@ def fabric_parts(fab_sum: np.ndarray):
     return muN, muT, fT
 
 
-def fabric_scalars(sim, nbk, P) -> dict:
+def fabric_scalars(sim, P) -> tuple[dict, dict]:
+    """The fabric amplitudes with errors (delta method on the mean distributions and pressures), and
+    their ``uncertainty`` entries."""
     fab = np.asarray(sim.samples.fab)
-    out = {}
-    fb = blocks(fab, nbk) if nbk >= 2 else fab.mean(axis=0)[None]
+    out, info = {}, {}
     full = fabric_parts(fab.sum(axis=0))
-    per = np.array([fabric_parts(b) for b in fb])
-    err = per.std(axis=0, ddof=1) / math.sqrt(len(per)) if len(per) > 1 else np.full(3, math.nan)
     # the parts above are normalised by the contact normal force; rescale to the total pressure
     cen = np.asarray(sim.samples.cen)
     slab = np.asarray(sim.samples.slab)
     A = sim.scene.geometry.L * (slab[:, 1] - slab[:, 0])
     Pc = 0.5 * (cen[:, O.C_CXX] + cen[:, O.C_CYY]) / A
     frac = float(np.mean(Pc) / np.mean(P))
-    for k, name in enumerate(("mu_eff_normal_part", "mu_eff_tangential_part")):
-        out[name] = float(full[k] * frac)
-        out[name + "_err"] = float(err[k] * frac)
-    out["f_T"] = float(full[2])
-    out["f_T_err"] = float(err[2])
+    series = {"fab": fab, "Pc": Pc, "P": P}
+    for k, name in enumerate(("mu_eff_normal_part", "mu_eff_tangential_part", "f_T")):
+        scale = (lambda Pc, P: Pc / P) if k < 2 else (lambda Pc, P: 1.0)
+        est = derived(lambda fab, Pc, P, k=k, scale=scale: fabric_parts(fab)[k] * scale(Pc, P), series)
+        out[name] = float(full[k] * frac) if k < 2 else float(full[k])
+        out[name + "_err"] = float(est.err)
+        info[name] = est.info()
     # exact branch-weighted split of the contact part (no l-N decorrelation assumed)
     ln = cen[:, O.C_LN].sum()
     if ln > 0:
         out["mu_eff_normal_part_exact"] = float(-cen[:, O.C_LNS2].sum() / ln * frac)
         out["mu_eff_tangential_part_exact"] = float(-cen[:, O.C_LTC2].sum() / ln * frac)
-    return out
+    return out, info
 
 
 def _profile_fields(p, A):
@@ -252,7 +276,7 @@ def profile_arrays(sim) -> dict:
     k = sim.state.bin_factor
     L = sim.scene.geometry.L
     ns = prof.shape[0]
-    nbk = max(min(n_blocks_for(prof[:, :, O.F_AREA].sum(axis=1)), ns), 2) if ns >= 2 else 1
+    nbk = profile_blocks(sim)
     # slab profiles: sum the observation slabs k at a time
     nb = -(-nbf // k)
     pad = nb * k - nbf
@@ -308,6 +332,9 @@ def summarize(sim) -> dict:
             localised = True
             notes.append(f"shear localised at the walls: central shear rate {gd:.3g} < 0.2 V/H = "
                          f"{0.2 * nominal:.3g}; I and mu_eff are not those of a uniform flow")
+    if out.get("errors_unreliable"):
+        notes.append(f"error bars from fewer than {MIN_TAUS:g} correlation times (likely low; average "
+                     f"longer): {', '.join(out['errors_unreliable'])}")
     out.update({
         "n": int(s.n), "L": float(sc.geometry.L),
         "H_mean": out.get("H_mean", float(np.mean(ts["H"][avg])) if avg.any() else float(sim.H)),
