@@ -8,11 +8,13 @@ Each test draws ``M`` independent realisations and compares the estimator's
 average with the exact value; the tolerances are the estimator's scatter
 measured over such realisations (stated per test), not guesses.
 
-Measured with M = 2000 realisations of n = 200 tau_int samples (seed 2):
-the mean of the estimated tau_int is 3 to 7 % above the exact one (the
+Measured with 400 realisations per phi at n = 50, 200 and 1000 tau_int
+(seed 1) and 2000 at 200 and 420 tau_int for phi = 0.5, 0.9 (seed 2): the
+mean of the estimated tau_int is 0-7 % above the exact one (the
 mean-subtraction correction slightly over-corrects the window's own bias),
-its scatter is 0.8-0.95 of the Madras-Sokal prediction ``tau_err``, and the
-mean squared error bar is 1.00-1.08 of the exact variance of the mean.
+its scatter is 0.8-0.95 of the Madras-Sokal prediction ``tau_err`` for
+phi > 0, and the mean squared error bar is 1.00-1.14 of the exact variance
+of the mean (1.14 for white noise at n = 100, from the floor tau_int >= 1/2).
 """
 
 import math

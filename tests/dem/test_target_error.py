@@ -4,7 +4,7 @@ spans granrheo.stats.MIN_TAUS correlation times (Simulation.target_reached), and
 run.max_strain when that never happens; with run.strain = 0 the target alone sets the length
 (docs/uncertainty.md, "Asking for an error bar").
 
-A tiny cell (L = 10 d, n = 120, I = 0.2, 2 d excluded, 20 samples per strain). Runs of the same scene,
+A tiny cell (L = 10 d, n = 120, I = 0.2, 2 d excluded, 40 samples per strain). Runs of the same scene,
 seed and run.strain are identical step by step until one of them stops, so the error bar a run sees at
 each sample can be read off the prefixes of a longer run:
 
@@ -13,7 +13,7 @@ each sample can be read off the prefixes of a longer run:
   on the prefixes of the unreachable run, which is the first at which the series is long enough, far
   before run.max_strain; a target between the two stops exactly at the first sample whose criterion
   holds for it;
-* with run.strain = 2.5, a loose target: the run averages at least run.strain.
+* with run.strain = 3.5, a loose target: the run averages at least run.strain.
 """
 
 import types
@@ -23,12 +23,12 @@ import pytest
 
 from granrheo.dem import summary
 from granrheo.dem.scene import load_scene
-from granrheo.dem.simulation import Simulation
+from granrheo.dem.simulation import MIN_TARGET_SAMPLES, Simulation
 from granrheo.stats import MIN_TAUS
 
 SCENE = "dem/plane_shear.toml"
 TINY = ["geometry.L=10", "geometry.n=120", "measure.exclude=2", "drive.I=0.2", "run.transient_strain=1",
-        "run.max_strain=3", "run.samples_per_strain=20", "measure.vtu=false",
+        "run.max_strain=5", "run.samples_per_strain=40", "measure.vtu=false",
         "measure.fabric=false", "measure.profiles=false", "run.checkpoint_every_s=3600"]
 
 
@@ -46,7 +46,7 @@ def prefix_estimate(sim, k):
 
 
 def reached(est, target):
-    return est.ok and est.err_upper <= target
+    return est.n >= MIN_TARGET_SAMPLES and est.ok and est.err_upper <= target
 
 
 @pytest.fixture(scope="module")
@@ -63,8 +63,8 @@ def prefixes(unreachable):
 def test_unreachable_target_runs_to_max_strain(unreachable, prefixes):
     sim, s = unreachable
     assert s["steady"]
-    assert s["strain_averaged_nominal"] >= 3.0 - 1e-9          # run.max_strain
-    assert s["strain_averaged_nominal"] < 3.0 + 0.2             # and not much beyond it (one sample)
+    assert s["strain_averaged_nominal"] >= 5.0 - 1e-9          # run.max_strain
+    assert s["strain_averaged_nominal"] < 5.0 + 0.1             # and not much beyond it (one sample)
     assert s["mu_eff_err"] > 1e-6
     n = s["n_samples"]
     assert prefixes[n].err == pytest.approx(s["mu_eff_err"], rel=1e-12)   # the summary's own error bar
@@ -72,17 +72,17 @@ def test_unreachable_target_runs_to_max_strain(unreachable, prefixes):
 
 def test_target_alone_stops_once_the_error_bar_is_sound(repo_root, unreachable, prefixes):
     """A loose target with run.strain = 0: the error bar is below it from the start, so the run stops at
-    the first sample where the series spans MIN_TAUS correlation times (at least 25 samples, since
-    tau_int >= 1/2), well before run.max_strain."""
+    the first sample where the series spans MIN_TAUS correlation times and MIN_TARGET_SAMPLES samples,
+    well before run.max_strain."""
     sim, s = run(repo_root, 0.5)
     k = s["n_samples"]
     first = min(j for j, e in prefixes.items() if reached(e, 0.5))
     assert k == first
-    assert k >= MIN_TAUS * 0.5
+    assert k >= MIN_TARGET_SAMPLES
     assert s["uncertainty"]["mu_eff"]["reliable"]
     assert k >= MIN_TAUS * s["uncertainty"]["mu_eff"]["tau_int"]
     assert s["steps"] < unreachable[1]["steps"]
-    assert s["strain_averaged_nominal"] < 3.0 - 0.5
+    assert s["strain_averaged_nominal"] < 5.0 - 1.0
 
 
 def test_intermediate_target_stops_at_first_sample_that_meets_it(repo_root, unreachable, prefixes):
@@ -103,16 +103,15 @@ def test_intermediate_target_stops_at_first_sample_that_meets_it(repo_root, unre
     assert s_c["n_samples"] == j
     assert s_c["mu_eff_err"] <= target
     assert not any(reached(prefixes[k], target) for k in range(2, j))
-    assert s_c["strain_averaged_nominal"] < 3.0 - 1e-9          # it stopped before run.max_strain
+    assert s_c["strain_averaged_nominal"] < 5.0 - 1e-9          # it stopped before run.max_strain
 
 
 def test_run_strain_is_the_least_averaged_strain(repo_root):
-    """A loose target with run.strain = 2.5 averages at least 2.5 strain, then stops as soon as the
-    criterion holds (here at once or within a few samples: 50 samples span 50 correlation times when
-    tau_int < 1 sample, measured 0.5-0.9 on this cell)."""
-    sim, s = run(repo_root, 0.5, strain=2.5)
-    assert s["strain_averaged_nominal"] >= 2.5 - 1e-9
-    assert s["strain_averaged_nominal"] < 3.0 - 1e-9
+    """A loose target with run.strain = 3.5 averages at least 3.5 strain (140 samples), then stops as soon
+    as the criterion holds (at once here: 140 samples span 50 correlation times when tau_int < 2.8
+    samples, measured 0.5-0.9 on this cell)."""
+    sim, s = run(repo_root, 0.5, strain=3.5)
+    assert 3.5 - 1e-9 <= s["strain_averaged_nominal"] < 3.5 + 0.1
     assert reached(prefix_estimate(sim, s["n_samples"]), 0.5)
 
 
@@ -127,5 +126,5 @@ def test_a_failing_error_bar_stops_the_run(repo_root, monkeypatch):
 
     monkeypatch.setattr(summary, "mu_eff_estimate", broken)
     with pytest.raises(ZeroDivisionError, match="broken error bar"):
-        run(repo_root, 0.5, strain=1.0)
-    assert len(calls) == 1   # the first check at run.strain, not every sample up to run.max_strain
+        run(repo_root, 0.5, strain=3.0)
+    assert len(calls) == 1   # the first check, at run.strain (120 samples), not every sample after it

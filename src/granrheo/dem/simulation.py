@@ -47,6 +47,14 @@ from .summary import rate_from_profile
 from .system import Features, System
 
 
+#: least number of averaging samples before run.target_error may stop a run (2.5 strain at the default
+#: run.samples_per_strain = 40): below it the correlation time of mu_eff (about one sample) is not known
+#: (40 samples gave tau_int = 0.5-0.7 where 384 give 0.84 on the reference cell, and their error bars
+#: were 0.75-0.9 of the scatter of 40-sample means), and the first strain after the transient, where
+#: mu_eff of the reference cell is still up to 0.02 above its 10-strain mean, would weigh too much
+MIN_TARGET_SAMPLES = 100
+
+
 class RunStopped(RuntimeError):
     """A run-time guard stopped the run (overlap, NaN, runaway wall, lost grains)."""
 
@@ -720,13 +728,13 @@ class Simulation:
     def target_reached(self) -> bool:
         """Whether the averaging so far meets ``run.target_error`` (checked after ``run.strain``).
 
-        The error bar of mu_eff plus its own one-sigma uncertainty must be below the target, and the
+        The error bar of mu_eff plus its own one-sigma uncertainty must be below the target, the
         mu_eff series must span at least ``granrheo.stats.MIN_TAUS`` of its correlation times (its
-        error bar is then uncertain by at most about 35 %): a run stops neither on an error bar that
-        is low by chance nor before its correlation time is known. With ``run.strain = 0`` this alone
-        sets the length of the averaging.
+        error bar is then uncertain by at most about 35 %), and at least ``MIN_TARGET_SAMPLES``
+        samples: a run stops neither on an error bar that is low by chance nor before its correlation
+        time is known. With ``run.strain = 0`` this alone sets the length of the averaging.
         """
-        if len(self.samples.cen) < 2:
+        if len(self.samples.cen) < MIN_TARGET_SAMPLES:
             return False
         est = summary.mu_eff_estimate(self)
         return bool(est.ok and est.err_upper <= self.scene.run.target_error)
