@@ -106,9 +106,9 @@ class Run:
     checkpoint_every_s: float = param(60.0, "wall-clock seconds between checkpoints", lo=1.0)
     max_overlap: float = param(0.1, "stop the run if an overlap exceeds this fraction of d", lo=1e-4, hi=1.0)
     target_error: float = param(0.0, "if > 0: after run.strain, average until the standard error of mu_eff "
-                                "plus its own one-sigma uncertainty is below this and the series spans 50 "
-                                "correlation times (or run.max_strain is reached); with run.strain = 0 the "
-                                "target alone sets the length", lo=0.0)
+                                "plus its own one-sigma uncertainty is below this, over at least 100 samples "
+                                "and 50 correlation times (or run.max_strain is reached); with run.strain = 0 "
+                                "the target alone sets the length (docs/uncertainty.md)", lo=0.0)
     max_strain: float = param(200.0, "upper limit of the averaged strain with run.target_error", lo=0.0)
     max_steps: int = param(0, "hard limit on the number of steps (0: none)", lo=0)
 
