@@ -128,3 +128,21 @@ def test_a_failing_error_bar_stops_the_run(repo_root, monkeypatch):
     with pytest.raises(ZeroDivisionError, match="broken error bar"):
         run(repo_root, 0.5, strain=3.0)
     assert len(calls) == 1   # the first check, at run.strain (120 samples), not every sample after it
+
+
+def test_the_command_line_target_alone_sets_the_length():
+    """`--target-error` without `--strain` (or `--set run.strain=...`) averages only as long as the
+    target needs (run.strain = 0); an explicit strain is kept as the minimum."""
+    import argparse
+
+    from granrheo.commands import scene_overrides
+
+    def sets(**kw):
+        base = dict(sets=[], strain=None, seed=None, target_error=None)
+        base.update(kw)
+        return scene_overrides(argparse.Namespace(**base))
+
+    assert sets(target_error=0.01) == ["run.target_error=0.01", "run.strain=0"]
+    assert sets(target_error=0.01, strain=3.0) == ["run.strain=3.0", "run.target_error=0.01"]
+    assert sets(target_error=0.01, sets=["run.strain = 5"]) == ["run.strain = 5", "run.target_error=0.01"]
+    assert sets(strain=3.0) == ["run.strain=3.0"]

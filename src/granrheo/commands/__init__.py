@@ -35,10 +35,16 @@ def add_run_options(p) -> None:
 
 
 def scene_overrides(args) -> list[str]:
-    """``--set`` plus the shortcuts (``--strain``, ``--seed``, ``--target-error``) as ``KEY=VALUE`` strings."""
+    """``--set`` plus the shortcuts (``--strain``, ``--seed``, ``--target-error``) as ``KEY=VALUE`` strings.
+
+    ``--target-error`` without ``--strain`` or ``--set run.strain=...`` also sets ``run.strain = 0``: the
+    target alone sets how long the run averages (docs/uncertainty.md)."""
     sets = list(args.sets)
     for option, key in (("strain", "run.strain"), ("seed", "run.seed"), ("target_error", "run.target_error")):
         value = getattr(args, option, None)
         if value is not None:
             sets.append(f"{key}={value}")
+    if (getattr(args, "target_error", None) is not None and getattr(args, "strain", None) is None
+            and not any(s.replace(" ", "").startswith("run.strain=") for s in args.sets)):
+        sets.append("run.strain=0")
     return sets

@@ -21,7 +21,9 @@ def add_parser(sub):
     p.add_argument("scene", nargs="?", help="scene file, e.g. dem/plane_shear.toml")
     add_run_options(p)
     p.add_argument("--out", help="output folder (default runs/<scene name>)")
-    p.add_argument("--target-error", type=float, help="average until the error of mu_eff is below this")
+    p.add_argument("--target-error", type=float,
+                   help="average until the error of mu_eff is below this (without --strain: only as long as "
+                        "that needs; docs/uncertainty.md)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--keys", action="store_true", help="list every scene key with its default and range")
