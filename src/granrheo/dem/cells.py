@@ -1,4 +1,5 @@
-"""Verlet neighbour lists built from a cell list, periodic along x.
+"""Verlet neighbour lists built from a cell list, periodic along x (and in y with the Lees-Edwards
+offset in the Lees-Edwards cell: ``le_image``, ``build_half_list_le``).
 
 A *half* list: each pair appears once, owned by its lower index. Flowing
 grains come first in the particle arrays and wall grains last, so only
@@ -34,6 +35,18 @@ def min_image(dx, L, inv_L):
 def into_box(x, L, inv_L):
     """A position along x wrapped into the periodic box ``[0, L)``."""
     return x - L * math.floor(x * inv_L)
+
+
+@inline
+def le_image(dx, dy, L, inv_L, Ly, inv_Ly, off):
+    """Lees-Edwards minimum image of a separation ``(dx, dy)`` (Lees & Edwards 1972; Allen & Tildesley,
+    Computer Simulation of Liquids, sec. 8.2): the cell is periodic in y with period ``Ly``, and the image
+    one period up is shifted by ``off`` along x (the accumulated strain offset). Returns
+    ``(dx, dy, ky)`` of the nearest image, ``ky`` the number of periods ``Ly`` subtracted from ``dy``
+    (-1, 0 or 1 for a pair within half a period); the image's x velocity differs by ``-ky V``,
+    ``V = gamma_dot Ly``."""
+    ky = round(dy * inv_Ly)
+    return min_image(dx - ky * off, L, inv_L), dy - ky * Ly, ky
 
 
 @inline
@@ -173,6 +186,97 @@ def affine_profile(pos, vel, rad, n, nb, N, skin, ua):
 
 
 @hot
+def build_half_list_le(pos, rad, n, L, Ly, off, skin, start, nbr, cell_of, order):
+    """``build_half_list`` in the Lees-Edwards cell ``[0, L) x [0, Ly)`` (grains ``[0, n)``, no walls).
+
+    Cells are periodic in x and y; the neighbours of a grain in the bottom row of cells across the
+    y boundary are the images of the top row, shifted by ``-off`` along x, so the columns searched
+    there are those around ``x + off`` (and around ``x - off`` from the top row upwards). Needs at
+    least three rows and columns of cells (``Ly, L >= 3 (2 R_max + skin)``: the scene checks it);
+    returns ``-1`` if there are fewer rows, ``-needed`` if ``nbr`` is too small.
+    """
+    rmax = 0.0
+    for i in range(n):
+        rmax = max(rmax, rad[i])
+    cut = 2.0 * rmax + skin
+    ncx = max(int(L / cut), 1)
+    ncy = int(Ly / cut)
+    if ncy < 3:
+        return -1
+    inv_csx = ncx / L
+    inv_csy = ncy / Ly
+    ncell = ncx * ncy
+    count = np.zeros(ncell + 1, np.int32)
+    for i in range(n):
+        cx = min(max(int(pos[i, 0] * inv_csx), 0), ncx - 1)
+        cy = min(max(int(pos[i, 1] * inv_csy), 0), ncy - 1)
+        c = cy * ncx + cx
+        cell_of[i] = c
+        count[c + 1] += 1
+    for c in range(ncell):
+        count[c + 1] += count[c]
+    fill = count[:ncell].copy()
+    for i in range(n):
+        c = cell_of[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    inv_L = 1.0 / L
+    inv_Ly = 1.0 / Ly
+    cap = nbr.shape[0]
+    k = 0
+    for i in range(n):
+        start[i] = k
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        ri = rad[i] + skin
+        cy = cell_of[i] // ncx
+        for ddy in range(-1, 2):
+            yy = cy + ddy
+            xs = xi
+            if yy < 0:  # the images of the top row, below the bottom one: x shifted by -off
+                yy += ncy
+                xs = into_box(xi + off, L, inv_L)
+            elif yy >= ncy:  # the images of the bottom row, above the top one: x shifted by +off
+                yy -= ncy
+                xs = into_box(xi - off, L, inv_L)
+            cxs = min(max(int(xs * inv_csx), 0), ncx - 1)
+            for ddx in range(-1, 2):
+                if ncx < 3 and ddx != 0 and (ncx == 1 or ddx == 1):
+                    continue  # tiny boxes: visit each neighbour column once
+                cc = yy * ncx + (cxs + ddx) % ncx
+                for p in range(count[cc], count[cc + 1]):
+                    j = order[p]
+                    if j <= i:
+                        continue
+                    dx, dy, _ = le_image(pos[j, 0] - xi, pos[j, 1] - yi, L, inv_L, Ly, inv_Ly, off)
+                    rc = ri + rad[j]
+                    if dx * dx + dy * dy < rc * rc:
+                        if k < cap:
+                            nbr[k] = j
+                        k += 1
+    start[n] = k
+    if k > cap:
+        return -k
+    return k
+
+
+@hot
+def le_profile(pos, rad, n, gamma_dot, skin, ua):
+    """The flow-frame profile of the Lees-Edwards cell, the imposed ``U(y) = gamma_dot y``:
+    ``ua[i] = U(y_i)``; returns ``(G (2 R_max + skin), 2 R_max + skin)`` with ``G = |gamma_dot|``.
+
+    The profile is the one the image lattice moves with (the image one period up moves at
+    ``U(y) + gamma_dot Ly = U(y + Ly)``), so ``step._list_expired_le`` holds across the boundary.
+    """
+    rmax = 0.0
+    for i in range(n):
+        rmax = max(rmax, rad[i])
+        ua[i] = gamma_dot * pos[i, 1]
+    cut = 2.0 * rmax + skin
+    return abs(gamma_dot) * cut, cut
+
+
+@hot
 def carry_history(old_start, old_nbr, old_delta, new_start, new_nbr, new_delta, n_owner):
     """Copy the tangential history of every pair present in both lists; new pairs start at 0."""
     for i in range(n_owner):
@@ -197,6 +301,21 @@ def brute_force_contacts(pos, rad, n_owner, N, L, margin):
         for j in range(i + 1, N):
             dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
             dy = pos[j, 1] - pos[i, 1]
+            rc = rad[i] + rad[j] + margin
+            if dx * dx + dy * dy < rc * rc:
+                out.append((i, j))
+    return out
+
+
+@cold
+def brute_force_contacts_le(pos, rad, n, L, Ly, off, margin):
+    """``brute_force_contacts`` in the Lees-Edwards cell (``le_image``): the test reference."""
+    inv_L = 1.0 / L
+    inv_Ly = 1.0 / Ly
+    out = []
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx, dy, _ = le_image(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], L, inv_L, Ly, inv_Ly, off)
             rc = rad[i] + rad[j] + margin
             if dx * dx + dy * dy < rc * rc:
                 out.append((i, j))

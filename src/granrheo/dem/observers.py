@@ -37,7 +37,7 @@ import numpy as np
 
 from . import step as K
 from ._jit import cold
-from .cells import min_image
+from .cells import le_image, min_image
 from .contact import contact_mask, damping_coefficient, pair_law, sliding
 
 # per-slab fields
@@ -88,13 +88,36 @@ def _branch_fraction(yi, yj, a, b):
 
 
 @cold
+def _periodic_fraction(yi, yj, a, b, ly):
+    """``_branch_fraction`` of a branch from ``yi`` to ``yj`` (``yj`` may be an image outside ``[0, ly)``)
+    counted with its periodic images in y (period ``ly > 0``; ``ly = 0``: the branch alone)."""
+    f = _branch_fraction(yi, yj, a, b)
+    if ly > 0.0:
+        f += _branch_fraction(yi - ly, yj - ly, a, b) + _branch_fraction(yi + ly, yj + ly, a, b)
+    return f
+
+
+@cold
+def _slab_area(r, y, lo, hi, ly):
+    """Area of the disk of radius ``r`` at height ``y`` between ``lo`` and ``hi``, with its images
+    ``y +- ly`` if ``ly > 0`` (the Lees-Edwards cell)."""
+    a = _segment_area(r, hi - y) - _segment_area(r, lo - y)
+    if ly > 0.0:
+        for yy in (y - ly, y + ly):
+            a += _segment_area(r, hi - yy) - _segment_area(r, lo - yy)
+    return a
+
+
+@cold
 def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt, zf, mu,
-           friction, y0, bw, nb, ya, yb, u_ref, w_ref, nphi, prof, cen, fab, clip=False):
+           friction, y0, bw, nb, ya, yb, u_ref, w_ref, nphi, prof, cen, fab, clip=False, ly=0.0, off=0.0, vle=0.0):
     """Fill ``prof (nb, NF)``, ``cen (NC,)``, ``fab (nphi, 3)`` (zeroed here) for the current state.
 
     ``friction``, ``clip``: the scene's ``Features.friction`` and ``Features.clip``
     (``material.clip_attractive``), the switches of the step's contact law. ``observe`` passes
-    them from a ``System``.
+    them from a ``System``. ``ly > 0``: the Lees-Edwards cell of height ``ly``, image offset ``off`` and
+    image velocity ``vle`` (pairs by ``cells.le_image``; areas and branch vectors counted with their
+    periodic images in y, so that over ``[0, ly)`` every grain and every contact counts once).
     """
     prof[:, :] = 0.0
     cen[:] = 0.0
@@ -110,12 +133,15 @@ def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt
         du = vx - _interp(u_ref, y, y0, bw, nb)
         dv = vy
         dw = w - _interp(w_ref, y, y0, bw, nb)
-        b0 = int(math.floor((y - r - y0) / bw))
-        b1 = int(math.floor((y + r - y0) / bw))
-        for b in range(max(b0, 0), min(b1, nb - 1) + 1):
-            lo = y0 + b * bw
-            a = _segment_area(r, lo + bw - y) - _segment_area(r, lo - y)
-            prof[b, F_AREA] += a
+        nsh = 3 if ly > 0.0 else 1  # the grain and, in the Lees-Edwards cell, its images one period away
+        for q in range(nsh):
+            yy = y + (q - nsh // 2) * ly
+            b0 = int(math.floor((yy - r - y0) / bw))
+            b1 = int(math.floor((yy + r - y0) / bw))
+            for b in range(max(b0, 0), min(b1, nb - 1) + 1):
+                lo = y0 + b * bw
+                a = _segment_area(r, lo + bw - yy) - _segment_area(r, lo - yy)
+                prof[b, F_AREA] += a
         bc = int(math.floor((y - y0) / bw))
         if bc >= 0 and bc < nb:
             prof[bc, F_COUNT] += 1.0
@@ -127,7 +153,7 @@ def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt
             prof[bc, F_KYY] += m * dv * dv
             prof[bc, F_KXY] += m * du * dv
             prof[bc, F_DW2] += dw * dw
-        cen[C_AREA] += _segment_area(r, yb - y) - _segment_area(r, ya - y)
+        cen[C_AREA] += _slab_area(r, y, ya, yb, ly)
         if y >= ya and y < yb:
             cen[C_COUNT] += 1.0
             cen[C_M] += m
@@ -139,10 +165,16 @@ def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt
             cen[C_DW2] += dw * dw
     # ---------------- contacts
     inv_L = 1.0 / L
+    inv_ly = 1.0 / ly if ly > 0.0 else 0.0
     for i in range(n):
         for k in range(start[i], start[i + 1]):
             j = nbr[k]
-            dx, dy = _branch(pos, i, j, L, inv_L)
+            vxi = vel[i, 0]
+            if ly > 0.0:
+                dx, dy, ky = le_image(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], L, inv_L, ly, inv_ly, off)
+                vxi += ky * vle  # the velocity relative to the image's frame (step._le_pair)
+            else:
+                dx, dy = _branch(pos, i, j, L, inv_L)
             dist = math.sqrt(dx * dx + dy * dy)
             h = rad[i] + rad[j] - dist
             if h <= 0.0:
@@ -152,7 +184,7 @@ def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt
             nx = dx / dist
             ny = dy / dist
             zeta = damping_coefficient(zf, inv_m[i], inv_m[j])
-            fx, fy, nf, ne, tf = pair_law(friction, clip, False, k, j, nx, ny, h, contact_mask(h), vel[i, 0],
+            fx, fy, nf, ne, tf = pair_law(friction, clip, False, k, j, nx, ny, h, contact_mask(h), vxi,
                                           vel[i, 1], 0.0, vel, omega, rad, zeta, delta, kn, kt, mu, 0.0)
             slide = sliding(tf, mu, ne) if friction else 0.0
             cxx = dx * fx
@@ -160,18 +192,21 @@ def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt
             cxy = dx * fy
             cyx = dy * fx
             yi = pos[i, 1]
-            yj = pos[j, 1]
-            lo = min(yi, yj)
-            hi = max(yi, yj)
-            b0 = int(math.floor((lo - y0) / bw))
-            b1 = int(math.floor((hi - y0) / bw))
-            for b in range(max(b0, 0), min(b1, nb - 1) + 1):
-                f = _branch_fraction(yi, yj, y0 + b * bw, y0 + (b + 1) * bw)
-                prof[b, F_CXX] += f * cxx
-                prof[b, F_CYY] += f * cyy
-                prof[b, F_CXY] += f * cxy
-                prof[b, F_CYX] += f * cyx
-            f = _branch_fraction(yi, yj, ya, yb)
+            yj = yi + dy if ly > 0.0 else pos[j, 1]  # the partner or (Lees-Edwards) its image
+            nsh = 3 if ly > 0.0 else 1
+            for q in range(nsh):
+                sh = (q - nsh // 2) * ly
+                lo = min(yi, yj) + sh
+                hi = max(yi, yj) + sh
+                b0 = int(math.floor((lo - y0) / bw))
+                b1 = int(math.floor((hi - y0) / bw))
+                for b in range(max(b0, 0), min(b1, nb - 1) + 1):
+                    f = _branch_fraction(yi + sh, yj + sh, y0 + b * bw, y0 + (b + 1) * bw)
+                    prof[b, F_CXX] += f * cxx
+                    prof[b, F_CYY] += f * cyy
+                    prof[b, F_CXY] += f * cxy
+                    prof[b, F_CYX] += f * cyx
+            f = _periodic_fraction(yi, yj, ya, yb, ly)
             cen[C_CXX] += f * cxx
             cen[C_CYY] += f * cyy
             cen[C_CXY] += f * cxy
@@ -189,6 +224,8 @@ def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt
                         cen[C_Z] += 1.0
                         cen[C_ZS] += slide
             ym = 0.5 * (yi + yj)
+            if ly > 0.0:
+                ym -= ly * math.floor(ym * inv_ly)
             if ym >= ya and ym < yb:
                 phi = math.atan2(ny, nx)
                 if phi < 0.0:
@@ -240,6 +277,13 @@ def empty_buffers(nb: int, nphi: int):
     return np.zeros((nb, NF)), np.zeros(NC), np.zeros((nphi, 3))
 
 
+def le_geometry(s) -> tuple:
+    """``(Ly, offset, V)`` of a Lees-Edwards ``System`` (``sample``'s ``ly, off, vle``), zeros otherwise."""
+    if s.features.wall >= K.WALL_LE:
+        return float(s.sc[K.S_YW]), float(s.sc[K.S_XW]), float(s.sc[K.S_V])
+    return 0.0, 0.0, 0.0
+
+
 def observe(s, y0, bw, nb, ya, yb, u_ref, w_ref, nphi):
     """``sample`` of the current state of the ``granrheo.dem.system.System`` ``s`` with its own contact
     law switches (friction, clipping); returns ``(prof, cen, fab)``."""
@@ -247,5 +291,5 @@ def observe(s, y0, bw, nb, ya, yb, u_ref, w_ref, nphi):
     p = s.prm
     sample(s.pos, s.vel, s.omega, s.rad, s.mass, s.inv_m, s.start, s.nbr, s.delta, s.n, s.N, p[K.P_L], p[K.P_KN],
            p[K.P_KT], p[K.P_ZF], p[K.P_MU], s.features.friction, y0, bw, nb, ya, yb, u_ref, w_ref, nphi, prof, cen,
-           fab, bool(s.features.clip))
+           fab, bool(s.features.clip), *le_geometry(s))
     return prof, cen, fab

@@ -57,8 +57,10 @@ class Geometry:
     H: float = param(0.0, "target gap between the wall lines at solid fraction 0.8 (used when n = 0), in d",
                      lo=0.0, hi=1e5)
     walls: str = param("shear", "shear: fixed rough base + moving rough top wall; base: rough base only "
-                       "(free surface); chute: two fixed rough walls; none: no walls",
-                       choices=("shear", "base", "chute", "none"))
+                       "(free surface); chute: two fixed rough walls; none: no walls; lees-edwards: no walls, "
+                       "a biperiodic cell of height H sheared by Lees-Edwards images (bulk shear, the whole "
+                       "cell measured)",
+                       choices=("shear", "base", "chute", "none", "lees-edwards"))
     gravity: float = param(0.0, "gravity magnitude g (in units of P / (m / d)); 0 = none", lo=0.0)
     angle_deg: float = param(0.0, "angle of gravity from -y towards +x (inclined plane: slope angle; "
                              "chute: 90)", lo=-90.0, hi=90.0)
@@ -82,7 +84,10 @@ class Drive:
                            "matches drive.I (slow: each change of V starts a new transient)",
                            choices=("central", "nominal"))
     pressure_control: bool = param(True, "top wall free along y under the viscous pressure law "
-                                   "(false: fixed gap, walls = shear or chute)")
+                                   "(false: fixed gap, walls = shear or chute; lees-edwards: the cell height "
+                                   "under pressure control, false: fixed at the prepared height)")
+    le_tau: float = param(4.0, "lees-edwards with pressure control: relaxation time of the cell height, in "
+                          "sound crossing times Ly sqrt(m/k_n) (>= 1: stability, docs/dem.md)", lo=1.0, hi=1e4)
 
 
 @dataclass(frozen=True)
@@ -167,6 +172,8 @@ class Scene:
                               f"{'gravity' if g.walls == 'base' or d.I == d.V == 0.0 else 'moving wall'} "
                               "heats the grains without bound and no steady flow exists; use "
                               "material.e < 1 or material.mu > 0")
+        if g.walls == "lees-edwards":
+            self._check_lees_edwards()
         n = self.n_flowing
         if n > MAX_GRAINS:
             raise ConfigError(f"geometry: {n} flowing grains (geometry.L x geometry.H at solid fraction 0.8) "
@@ -233,11 +240,31 @@ class Scene:
                 f"{MIN_CENTRAL_SLABS} slabs of measure.bin_width = {ms.bin_width:g} (needs {need_gap:.3g} d): "
                 f"raise geometry.n to >= {n_need} (or geometry.H to >= {need_gap:.3g}), or lower measure.exclude")
 
+    def _check_lees_edwards(self):
+        g, d, r = self.geometry, self.drive, self.run
+        if d.I == 0.0 and d.V == 0.0:
+            raise ConfigError("drive: the Lees-Edwards cell needs drive.I > 0 (or drive.V > 0, the velocity of "
+                              "the image one period up: gamma_dot = V / H)")
+        if g.gravity > 0.0:
+            raise ConfigError("geometry.gravity: the Lees-Edwards cell is homogeneous bulk shear; set "
+                              "geometry.gravity = 0")
+        if r.integrator != "verlet":
+            raise ConfigError("run.integrator: the Lees-Edwards cell is implemented for verlet only")
+        if d.I_control == "central":
+            raise ConfigError("drive.I_control = 'central' corrects for wall slip; the Lees-Edwards cell "
+                              "imposes gamma_dot exactly: use 'nominal'")
+        cut = 1.0 + self.grains.polydispersity + r.skin
+        for key, size in (("geometry.L", g.L), ("the height at solid fraction 0.8", self.dense_gap)):
+            if size < 3.5 * cut:
+                raise ConfigError(f"geometry: {key} = {size:.3g} d is too small for the Lees-Edwards cell: it "
+                                  f"needs at least 3.5 (d_max + run.skin) = {3.5 * cut:.3g} d (three rows of "
+                                  "neighbour cells with room to relax); raise geometry.n or geometry.H")
+
     def _check_budget(self):
         """With run.max_steps, refuse a run that cannot finish: it needs at least the transient and the
         averaged strain at the nominal shear rate (the measured central rate is lower: wall slip)."""
         r, g, d = self.run, self.geometry, self.drive
-        if not r.max_steps or g.walls != "shear" or g.gravity > 0.0:
+        if not r.max_steps or g.walls not in ("shear", "lees-edwards") or g.gravity > 0.0:
             return
         rate = d.I * math.sqrt(d.P) if d.I > 0 else d.V / max(self.dense_gap, 1e-9)
         if rate <= 0.0:
@@ -255,6 +282,11 @@ class Scene:
     @property
     def has_top_wall(self) -> bool:
         return self.geometry.walls in ("shear", "chute")
+
+    @property
+    def lees_edwards(self) -> bool:
+        """The biperiodic Lees-Edwards cell (no walls; ``drive.pressure_control`` acts on its height)."""
+        return self.geometry.walls == "lees-edwards"
 
     @property
     def pressure_controlled(self) -> bool:

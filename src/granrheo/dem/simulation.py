@@ -68,6 +68,8 @@ def features_of(scene: Scene) -> Features:
     wall = K.WALL_NONE
     if scene.has_top_wall:
         wall = K.WALL_PRESSURE if scene.pressure_controlled else K.WALL_DRIVEN
+    if scene.lees_edwards:
+        wall = K.WALL_LE_P if scene.drive.pressure_control else K.WALL_LE
     return Features(integrator=K.GEAR if scene.run.integrator == "gear" else K.VERLET,
                     friction=scene.material.mu > 0.0,
                     gravity=scene.geometry.gravity > 0.0,
@@ -94,8 +96,24 @@ def parameters(scene: Scene) -> np.ndarray:
     return prm
 
 
+def build_lees_edwards(scene: Scene) -> System:
+    """The Lees-Edwards cell of ``scene``: a loose packing at rest filling ``[0, L) x [0, H)``, with the
+    height under pressure control for the compaction (``_prepare_step`` fixes it afterwards if
+    ``drive.pressure_control = false``)."""
+    rng = np.random.default_rng(scene.run.seed)
+    p = scene.grains.polydispersity
+    try:
+        pos, d, height = prepare.loose_block(rng, scene.n_flowing, scene.geometry.L, p, 0.0)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    feats = replace(features_of(scene), wall=K.WALL_LE_P)
+    return System(pos, d / 2, prepare.masses(d, p), len(d), 0, 0, parameters(scene), feats, y_top=height)
+
+
 def build_system(scene: Scene) -> System:
     """Walls and a loose packing of ``scene``, at rest (MODEL.md, "Preparation")."""
+    if scene.lees_edwards:
+        return build_lees_edwards(scene)
     rng = np.random.default_rng(scene.run.seed)
     p = scene.grains.polydispersity
     L = scene.geometry.L
@@ -362,7 +380,7 @@ class Simulation:
     @property
     def shear_only(self) -> bool:
         """Plane shear without gravity: the uniform flow whose central rate counts the strain."""
-        return self.scene.geometry.walls == "shear" and self.scene.geometry.gravity == 0.0
+        return self.scene.geometry.walls in ("shear", "lees-edwards") and self.scene.geometry.gravity == 0.0
 
     def _set_V(self, V: float):
         self.state.V = float(V)
@@ -375,7 +393,7 @@ class Simulation:
         cg = sc.measure.cg_width
         st.bin_factor = min(max(int(math.ceil(4.0 * sc.measure.bin_width / cg - 1e-9)), 1), 8) if cg > 0 else 1
         bw = sc.measure.bin_width / st.bin_factor
-        if sc.has_top_wall:
+        if sc.has_top_wall or sc.lees_edwards:
             ymax = 1.25 * self.H + 2.0
         else:
             ymax = 1.3 * float(self.sys.pos[: self.n, 1].max()) + 2.0
@@ -383,12 +401,14 @@ class Simulation:
         st.bins = [0.0, bw, nb]
         st.u_ref = np.zeros(nb)
         st.w_ref = np.zeros(nb)
-        if sc.has_top_wall:  # linear start so that the first fluctuations are sensible
+        if sc.has_top_wall or sc.lees_edwards:  # linear start so that the first fluctuations are sensible
             yc = (np.arange(nb) + 0.5) * bw
             st.u_ref[:] = np.clip(yc / max(self.H, 1e-9), 0.0, 1.0) * st.V
 
     def _central_slab(self) -> tuple[float, float]:
         ex = self.scene.measure.exclude
+        if self.scene.lees_edwards:  # the whole cell: no walls, no excluded zone
+            return 0.0, self.H
         if self.scene.has_top_wall:
             return 0.5 + ex, self.H - 0.5 - ex
         top = float(np.percentile(self.sys.pos[: self.n, 1], 99)) if self.n else 0.0
@@ -493,7 +513,7 @@ class Simulation:
             if sc.run.preparation == "dense":
                 s.prm[K.P_MU] = 0.0
                 self._set_V(0.0)
-            elif sc.geometry.walls == "shear":
+            elif sc.geometry.walls in ("shear", "lees-edwards"):
                 V_slow = 0.01 * math.sqrt(sc.drive.P) * self.H
                 target = self._target_V()
                 self._set_V(min(V_slow, target) if target > 0 else V_slow)
@@ -501,25 +521,29 @@ class Simulation:
         self.advance(chunk)
         wall = s.wall_means()
         self._record_ts(wall)
-        H = self.H if sc.has_top_wall else float(np.mean(s.pos[: self.n, 1]))
+        H = self.H if sc.has_top_wall or sc.lees_edwards else float(np.mean(s.pos[: self.n, 1]))
         done = False
         if st.prep_last_H is not None:
             touching = (not sc.has_top_wall) or wall["Fy_top"] > 0.5 * sc.drive.P * sc.geometry.L
             # sheared or gravity-driven packings never come to rest: their height must stop changing
-            calm = (s.kinetic_energy() / max(self.n, 1) < 1e-3 * sc.drive.P or sc.geometry.walls == "shear"
+            calm = (s.kinetic_energy() / max(self.n, 1) < 1e-3 * sc.drive.P
+                    or sc.geometry.walls in ("shear", "lees-edwards")
                     or sc.geometry.gravity > 0.0)
             done = touching and calm and abs(H - st.prep_last_H) < 1e-3 * max(H, 1.0)
         st.prep_last_H = H
         if done or s.time > 400.0 + 0.5 * self.n:
             s.prm[K.P_MU] = sc.material.mu
-            if features_of(sc).wall == K.WALL_DRIVEN and s.features.wall != K.WALL_DRIVEN:
+            if sc.lees_edwards:  # the gain of the height control from the prepared packing's stiffness
+                s.prm[K.P_GP] = s.le_pressure_gain(sc.drive.le_tau)
+            fixed = features_of(sc).wall
+            if fixed in (K.WALL_DRIVEN, K.WALL_LE) and s.features.wall != fixed:
                 # hold the gap fixed from now on
-                s.features = replace(s.features, wall=K.WALL_DRIVEN)
+                s.features = replace(s.features, wall=fixed)
                 s.sc[K.S_HDOT] = 0.0
             st.t_prepare_end = s.time
             st.phase = "transient"
             self._set_V(self._target_V())
-            if sc.geometry.walls == "shear":
+            if sc.geometry.walls in ("shear", "lees-edwards"):
                 # start from the linear velocity profile of the target flow (momentum would
                 # otherwise take ~H^2 / (mu P / (rho gamma_dot)) to diffuse across the layer)
                 y = s.pos[: self.n, 1]
@@ -538,7 +562,7 @@ class Simulation:
         """Shear rate used to count strain: the target (I-driven) or V/H; gravity flows without a moving
         wall: sqrt(g/d) until the first window's bulk rate (``_bulk_rate``) replaces it."""
         sc = self.scene
-        if sc.geometry.walls == "shear":
+        if sc.geometry.walls in ("shear", "lees-edwards"):
             if sc.drive.I > 0 and sc.drive.I_control == "central":
                 return sc.drive.I * math.sqrt(sc.drive.P)
             return self.state.V / max(self.H, 1e-9)
@@ -605,7 +629,7 @@ class Simulation:
         n, mvx, m = st.win_n, st.win_mvx, st.win_m
         win = {"H": st.win_H / n, "E": st.win_E / n}
         st.win_n, st.win_mvx, st.win_m = 0, None, None
-        gd = self._central_rate(mvx, m) if sc.has_top_wall else math.nan
+        gd = self._central_rate(mvx, m) if sc.has_top_wall or sc.lees_edwards else math.nan
         I_meas = gd * math.sqrt(1.0 / sc.drive.P) if math.isfinite(gd) else math.nan
         win.update(I=I_meas, V=st.V, Q=float(mvx.sum() / m.sum()) if m.sum() > 0 else math.nan)
         st.windows.append(win)

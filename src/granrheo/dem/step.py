@@ -16,7 +16,10 @@ each variant is cached on disk after its first compilation.
 * ``GRAVITY``: adds ``g`` to the accelerations of flowing grains;
 * ``WALL``: ``WALL_NONE`` (no top wall), ``WALL_DRIVEN`` (top wall at fixed
   height, moving at ``V``), ``WALL_PRESSURE`` (top wall moving at ``V`` and
-  free along ``y`` under the viscous pressure control of MODEL.md);
+  free along ``y`` under the viscous pressure control of MODEL.md), ``WALL_LE`` / ``WALL_LE_P``
+  (the Lees-Edwards cell: no wall grains, periodic in y with the images one period up shifted by the
+  accumulated offset ``S_XW`` and moving at ``S_V = gamma_dot Ly``; fixed height ``S_YW = Ly``, or the
+  height under pressure control with the grains remapped affinely in y: ``_le_stress_and_height``);
 * ``CLIP``: clip attractive normal forces at zero;
 * ``THREADED``: ``run.threads > 1``, the force loop and the Verlet sweeps on threads (numba's parallel
   mode, ``forces_threaded``, ``verlet_pass_threaded``); chosen by overloads, so that a one-thread
@@ -49,7 +52,8 @@ from numba.extending import overload
 from numba import njit
 
 from ._jit import FASTMATH, exact, exact_parallel, hot, hot_parallel, inline
-from .cells import affine_profile, build_half_list, carry_history, into_box, min_image
+from .cells import (affine_profile, build_half_list, build_half_list_le, carry_history, into_box, le_image,
+                    le_profile, min_image)
 from .contact import damping_coefficient, pair_force
 
 # integrators and wall modes (compile-time flags)
@@ -58,13 +62,20 @@ GEAR = 1
 WALL_NONE = 0
 WALL_DRIVEN = 1
 WALL_PRESSURE = 2
+WALL_LE = 3      # Lees-Edwards cell (no walls), fixed height
+WALL_LE_P = 4    # Lees-Edwards cell, height under pressure control
 
 # indices in the float parameter vector ``prm``
 P_KN, P_KT, P_ZF, P_MU, P_DT, P_L, P_SKIN, P_GX, P_GY, P_P, P_GP, P_MAXH = range(12)
 N_PRM = 12
 # indices in the float state vector ``sc``
 S_T, S_XW, S_YW, S_HDOT, S_V, S_FXT, S_FYT, S_FXB, S_FYB, S_NSUM, S_HMAX, S_HSUM, S_GROW, S_UB = range(14)
-N_SC = 14
+# Lees-Edwards cell: offset sheared since the list build, V and height at the build, 2 R_max + skin,
+# largest |Ly / Ly(build) - 1| since the build
+S_DOFF, S_VB, S_LYB, S_CUT, S_SDEV = range(14, 19)
+# Lees-Edwards cell: sum over steps of the affine stiffness K = -dF_y/dLy (``_le_stress_and_height``)
+S_KSUM = 19
+N_SC = 20
 # indices in the int state vector ``ic``
 I_STEP, I_NREB, I_NPAIR, I_N, I_NB, I_NT, I_SB = range(7)
 N_IC = 7
@@ -89,11 +100,21 @@ G0, G1, G3 = 1.0 / 6.0, 5.0 / 6.0, 1.0 / 3.0
 
 
 @inline
-def _owner_forces(FRICTION, CLIP, i, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque,
-                  kn, kt, mu, dt, L, inv_L, top0):
+def _le_pair(dx, dy, vxi, L, inv_L, le):
+    """Separation of the Lees-Edwards minimum image (``cells.le_image``, ``le = (Ly, 1/Ly, offset, V)``) and
+    the owner's x velocity relative to that image's frame: the image ``ky`` periods down moves ``ky V``
+    slower, so ``v_i - v_j(image) = (v_i + ky V) - v_j``."""
+    dx, dy, ky = le_image(dx, dy, L, inv_L, le[0], le[1], le[2])
+    return dx, dy, vxi + ky * le[3]
+
+
+@inline
+def _owner_forces(FRICTION, CLIP, WALL, i, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque,
+                  kn, kt, mu, dt, L, inv_L, le, top0):
     """The pairs owned by grain ``i`` (half list): adds their forces and torques to the partners ``j > i``
     and returns those on ``i``, ``(fx, fy, torque, y stiffness and y damping of the top-wall contacts,
-    max overlap)``."""
+    max overlap)``; in the Lees-Edwards cell (``le = (Ly, 1/Ly, offset, V)``) the two sums are
+    ``k_n sum (n_y l_y)^2`` and ``sum l_y F_y`` over all contacts instead (``_le_pair``)."""
     kyw = 0.0
     cyw = 0.0
     hmax = 0.0
@@ -110,15 +131,19 @@ def _owner_forces(FRICTION, CLIP, i, pos, vel, omega, rad, zeta_k, start, nbr, d
         wri = ri * omega[i]
     for k in range(start[i], start[i + 1]):
         j = nbr[k]
-        dx = min_image(pos[j, 0] - xi, L, inv_L)
-        dy = pos[j, 1] - yi
+        vxe = vxi
+        if WALL >= WALL_LE:
+            dx, dy, vxe = _le_pair(pos[j, 0] - xi, pos[j, 1] - yi, vxi, L, inv_L, le)
+        else:
+            dx = min_image(pos[j, 0] - xi, L, inv_L)
+            dy = pos[j, 1] - yi
         d2 = dx * dx + dy * dy
         rs = ri + rad[j]
         if d2 >= rs * rs:  # listed but not touching (about half the list): no force
             if FRICTION:
                 delta[k] = 0.0
             continue
-        fx, fy, tf, h, c, ny, zeta = pair_force(FRICTION, CLIP, k, j, dx, dy, d2, rs, vxi, vyi, wri, vel, omega,
+        fx, fy, tf, h, c, ny, zeta = pair_force(FRICTION, CLIP, k, j, dx, dy, d2, rs, vxe, vyi, wri, vel, omega,
                                               rad, zeta_k, delta, kn, kt, mu, dt)
         hmax = max(hmax, h)
         if FRICTION:
@@ -128,22 +153,26 @@ def _owner_forces(FRICTION, CLIP, i, pos, vel, omega, rad, zeta_k, start, nbr, d
         fyi -= fy
         force[j, 0] += fx
         force[j, 1] += fy
-        wy = c * ny * ny * (j >= top0)
-        kyw += wy
-        cyw += zeta * wy
+        if WALL >= WALL_LE:
+            kyw += c * (ny * dy) ** 2
+            cyw += dy * fy
+        else:
+            wy = c * ny * ny * (j >= top0)
+            kyw += wy
+            cyw += zeta * wy
     return fxi, fyi, ti, kn * kyw, cyw, hmax
 
 
 @inline
-def _owner_loop_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
-                 force, torque, kn, kt, mu, dt, L, inv_L, top0):
+def _owner_loop_forces(FRICTION, CLIP, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
+                 force, torque, kn, kt, mu, dt, L, inv_L, le, top0):
     """``_pair_forces`` as a loop over owners, with an early exit for the listed pairs that do not touch."""
     kyw = 0.0
     cyw = 0.0
     hmax = 0.0
     for i in range(i0, i1):
-        fxi, fyi, ti, ky, cy, h = _owner_forces(FRICTION, CLIP, i, pos, vel, omega, rad, zeta_k, start, nbr,
-                                                delta, force, torque, kn, kt, mu, dt, L, inv_L, top0)
+        fxi, fyi, ti, ky, cy, h = _owner_forces(FRICTION, CLIP, WALL, i, pos, vel, omega, rad, zeta_k, start, nbr,
+                                                delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0)
         kyw += ky
         cyw += cy
         hmax = max(hmax, h)
@@ -155,8 +184,8 @@ def _owner_loop_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, sta
 
 
 @inline
-def _flat_forces(FRICTION, CLIP, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                 force, torque, kn, kt, mu, dt, L, inv_L, top0, lim, sj, sf):
+def _flat_forces(FRICTION, CLIP, WALL, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                 force, torque, kn, kt, mu, dt, L, inv_L, le, top0, lim, sj, sf):
     """Half-list force loop over the pairs owned by grains ``[i0, i1)``. Returns (y stiffness and y
     damping of the top-wall contacts, max overlap, number of spilled forces).
 
@@ -176,8 +205,11 @@ def _flat_forces(FRICTION, CLIP, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, st
     for k in range(k0, start[i1]):
         i = own[k]
         j = nbr[k]
-        dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
-        dy = pos[j, 1] - pos[i, 1]
+        if WALL >= WALL_LE:
+            dx, dy, _ = _le_pair(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], 0.0, L, inv_L, le)
+        else:
+            dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
+            dy = pos[j, 1] - pos[i, 1]
         rs = rad[i] + rad[j]
         touch = dx * dx + dy * dy < rs * rs
         ck[m] = k
@@ -193,14 +225,18 @@ def _flat_forces(FRICTION, CLIP, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, st
         k = ck[q]
         i = own[k]
         j = nbr[k]
-        dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
-        dy = pos[j, 1] - pos[i, 1]
+        vxe = vel[i, 0]
+        if WALL >= WALL_LE:
+            dx, dy, vxe = _le_pair(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], vxe, L, inv_L, le)
+        else:
+            dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
+            dy = pos[j, 1] - pos[i, 1]
         ri = rad[i]
         rs = ri + rad[j]
         wri = 0.0
         if FRICTION:
             wri = ri * omega[i]
-        fx, fy, tf, h, c, ny, zeta = pair_force(FRICTION, CLIP, k, j, dx, dy, dx * dx + dy * dy, rs, vel[i, 0],
+        fx, fy, tf, h, c, ny, zeta = pair_force(FRICTION, CLIP, k, j, dx, dy, dx * dx + dy * dy, rs, vxe,
                                               vel[i, 1], wri, vel, omega, rad, zeta_k, delta, kn, kt, mu, dt)
         hmax = max(hmax, h)
         if FRICTION:
@@ -221,28 +257,32 @@ def _flat_forces(FRICTION, CLIP, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, st
             if FRICTION:
                 sf[ns, 2] = -rj * tf
             ns += 1
-        wy = c * ny * ny * (j >= top0)
-        kyw += wy
-        cyw += zeta * wy
+        if WALL >= WALL_LE:
+            kyw += c * (ny * dy) ** 2
+            cyw += dy * fy
+        else:
+            wy = c * ny * ny * (j >= top0)
+            kyw += wy
+            cyw += zeta * wy
     return kn * kyw, cyw, hmax, ns
 
 
 @inline
-def _pair_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                 force, torque, kn, kt, mu, dt, L, inv_L, top0):
+def _pair_forces(FRICTION, CLIP, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                 force, torque, kn, kt, mu, dt, L, inv_L, le, top0):
     """Half-list force loop over the pairs owned by grains ``[i0, i1)``: (y stiffness and y damping of
-    the top-wall contacts, max overlap)."""
+    the top-wall contacts, max overlap; Lees-Edwards: see ``_owner_forces``)."""
     if i1 - i0 >= FLAT_MIN:
-        ky, cy, h, _ = _flat_forces(FRICTION, CLIP, False, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own,
-                                    ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, top0, 0, ck, force)
+        ky, cy, h, _ = _flat_forces(FRICTION, CLIP, WALL, False, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr,
+                                    own, ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, 0, ck, force)
         return ky, cy, h
-    return _owner_loop_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
-                              force, torque, kn, kt, mu, dt, L, inv_L, top0)
+    return _owner_loop_forces(FRICTION, CLIP, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
+                              force, torque, kn, kt, mu, dt, L, inv_L, le, top0)
 
 
 @hot_parallel
-def forces_threaded(FRICTION, CLIP, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                    force, torque, kn, kt, mu, dt, L, inv_L, top0, bounds, sj, sf, red):
+def forces_threaded(FRICTION, CLIP, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                    force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
     """The flat force loop on ``T`` threads (``run.threads``), one contiguous range of owners each, with
     about equal numbers of listed pairs.
 
@@ -255,6 +295,7 @@ def forces_threaded(FRICTION, CLIP, T, n, N, pos, vel, omega, rad, zeta_k, start
     """
     FRICTION = literally(FRICTION)
     CLIP = literally(CLIP)
+    WALL = literally(WALL)
     npair = start[n]
     bounds[0] = 0
     bounds[T] = n
@@ -271,9 +312,9 @@ def forces_threaded(FRICTION, CLIP, T, n, N, pos, vel, omega, rad, zeta_k, start
         bounds[t] = max(lo, bounds[t - 1])
     for t in prange(T):
         lim = bounds[t + 1] if t < T - 1 else N + 1
-        ky, cy, h, ns = _flat_forces(FRICTION, CLIP, True, bounds[t], bounds[t + 1], pos, vel, omega, rad, zeta_k,
-                                     start, nbr, own, ck[start[bounds[t]]:], delta, force, torque, kn, kt, mu, dt, L, inv_L, top0,
-                                     lim, sj[t], sf[t])
+        ky, cy, h, ns = _flat_forces(FRICTION, CLIP, WALL, True, bounds[t], bounds[t + 1], pos, vel, omega, rad,
+                                     zeta_k, start, nbr, own, ck[start[bounds[t]]:], delta, force, torque, kn, kt, mu,
+                                     dt, L, inv_L, le, top0, lim, sj[t], sf[t])
         red[4 * t] = ky
         red[4 * t + 1] = cy
         red[4 * t + 2] = h
@@ -316,26 +357,40 @@ def _total_force(force, i0, i1):
     return fx, fy
 
 
+@inline
+def _le_geometry(sc):
+    """``(Ly, 1/Ly, offset, V)`` of the Lees-Edwards cell from the state vector (the height ``S_YW``, the
+    offset of the image one period up ``S_XW``, its velocity ``S_V = gamma_dot Ly``); unused elsewhere."""
+    Ly = sc[S_YW]
+    return (Ly, 1.0 / Ly, sc[S_XW], sc[S_V])
+
+
 @hot
-def compute_forces(FRICTION, CLIP, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta, force, torque,
-                   prm, n, N, top0):
+def compute_forces(FRICTION, CLIP, WALL, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta, force, torque,
+                   prm, sc, n, N, top0):
     """Forces and torques of the current state (start-up, after edits: ``System.refresh_forces``)."""
     FRICTION = literally(FRICTION)
     CLIP = literally(CLIP)
+    WALL = literally(WALL)
     for i in range(N):
         force[i, 0] = 0.0
         force[i, 1] = 0.0
         torque[i] = 0.0
     L = prm[P_L]
-    return _pair_forces(FRICTION, CLIP, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+    return _pair_forces(FRICTION, CLIP, WALL, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
                         force, torque, prm[P_KN], prm[P_KT], prm[P_MU], prm[P_DT], L,
-                        1.0 / L, top0)
+                        1.0 / L, _le_geometry(sc), top0)
 
 
 @njit(inline="always", fastmath=False, error_model="numpy", boundscheck=False, cache=True)
-def _verlet_grain(FRICTION, GRAVITY, KICK, DRIFT, i, pos, vel, acc, theta, omega, alpha, vp, wp, force, torque,
-                  inv_m, inv_I, ref, ua, tsb, gx, gy, dt, hdt, L, inv_L):
-    """``verlet_pass`` for grain ``i``: returns its squared displacement (0 without ``DRIFT``)."""
+def _verlet_grain(FRICTION, GRAVITY, WALL, KICK, DRIFT, i, pos, vel, acc, theta, omega, alpha, vp, wp, force, torque,
+                  inv_m, inv_I, ref, ua, tsb, gx, gy, dt, hdt, L, inv_L, le):
+    """``verlet_pass`` for grain ``i``: returns its squared displacement (0 without ``DRIFT``).
+
+    Lees-Edwards cell (``le = (Ly, 1/Ly, offset at the new positions, V)``): a grain that leaves through
+    the top re-enters at the bottom at ``x - offset`` with ``v_x - V`` (and conversely), so that its velocity
+    relative to the imposed flow ``U(y) = gamma_dot y`` is unchanged; its displacement since the build
+    is taken on the unwrapped trajectory (the reference ``ky`` periods up, at ``x + ky offset``)."""
     a2 = 0.0
     vx = vel[i, 0]
     vy = vel[i, 1]
@@ -361,10 +416,19 @@ def _verlet_grain(FRICTION, GRAVITY, KICK, DRIFT, i, pos, vel, acc, theta, omega
         x = pos[i, 0] + vx * dt
         x = into_box(x, L, inv_L)
         y = pos[i, 1] + vy * dt
+        if WALL >= WALL_LE:
+            w = math.floor(y * le[1])  # 1: left through the top, -1: through the bottom
+            if w != 0:
+                y -= w * le[0]
+                x = into_box(x - w * le[2], L, inv_L)
+                vx -= w * le[3]
+            ddx, ddy, _ = le_image(x - ref[i, 0], y - ref[i, 1], L, inv_L, le[0], le[1], le[2])
+            ddx -= tsb * ua[i]
+        else:
+            ddx = min_image(x - ref[i, 0], L, inv_L) - tsb * ua[i]
+            ddy = y - ref[i, 1]
         pos[i, 0] = x
         pos[i, 1] = y
-        ddx = min_image(x - ref[i, 0], L, inv_L) - tsb * ua[i]
-        ddy = y - ref[i, 1]
         a2 = ddx * ddx + ddy * ddy
         vp[i, 0] = vx + hdt * ax
         vp[i, 1] = vy + hdt * ay
@@ -389,8 +453,8 @@ def _verlet_grain(FRICTION, GRAVITY, KICK, DRIFT, i, pos, vel, acc, theta, omega
 
 
 @exact
-def verlet_pass(FRICTION, GRAVITY, KICK, DRIFT, n, pos, vel, acc, theta, omega, alpha, vp, wp, force,
-                torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L):
+def verlet_pass(FRICTION, GRAVITY, WALL, KICK, DRIFT, n, pos, vel, acc, theta, omega, alpha, vp, wp, force,
+                torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le):
     """One sweep of velocity Verlet over the flowing grains; returns the largest squared
     displacement since the list build relative to the affine drift ``tsb * ua`` (``ua`` the velocity
     profile at the build, ``tsb`` the time since it; see ``_list_expired``), 0 without ``DRIFT``.
@@ -404,25 +468,27 @@ def verlet_pass(FRICTION, GRAVITY, KICK, DRIFT, n, pos, vel, acc, theta, omega, 
     """
     FRICTION = literally(FRICTION)
     GRAVITY = literally(GRAVITY)
+    WALL = literally(WALL)
     KICK = literally(KICK)
     DRIFT = literally(DRIFT)
     hdt = 0.5 * dt
     inv_L = 1.0 / L
     a2max = 0.0
     for i in range(n):
-        a2max = max(a2max, _verlet_grain(FRICTION, GRAVITY, KICK, DRIFT, i, pos, vel, acc, theta, omega, alpha,
-                                         vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, hdt,
-                                         L, inv_L))
+        a2max = max(a2max, _verlet_grain(FRICTION, GRAVITY, WALL, KICK, DRIFT, i, pos, vel, acc, theta, omega,
+                                         alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt,
+                                         hdt, L, inv_L, le))
     return a2max
 
 
 @exact_parallel
-def verlet_pass_threaded(FRICTION, GRAVITY, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
-                         force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, red):
+def verlet_pass_threaded(FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                         force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
     """``verlet_pass`` in ``T`` contiguous chunks of grains, one per thread (the same arithmetic per
     grain: the result does not depend on ``T``). ``red`` is float scratch of length ``>= T``."""
     FRICTION = literally(FRICTION)
     GRAVITY = literally(GRAVITY)
+    WALL = literally(WALL)
     KICK = literally(KICK)
     DRIFT = literally(DRIFT)
     hdt = 0.5 * dt
@@ -430,9 +496,9 @@ def verlet_pass_threaded(FRICTION, GRAVITY, KICK, DRIFT, T, n, pos, vel, acc, th
     for t in prange(T):
         a2max = 0.0
         for i in range(t * n // T, (t + 1) * n // T):
-            a2max = max(a2max, _verlet_grain(FRICTION, GRAVITY, KICK, DRIFT, i, pos, vel, acc, theta, omega,
+            a2max = max(a2max, _verlet_grain(FRICTION, GRAVITY, WALL, KICK, DRIFT, i, pos, vel, acc, theta, omega,
                                              alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy,
-                                             dt, hdt, L, inv_L))
+                                             dt, hdt, L, inv_L, le))
         red[t] = a2max
     a2max = 0.0
     for t in range(T):
@@ -456,47 +522,121 @@ def _list_expired(a2max, tsb, skin, sc):
     return 2.0 * amax + tsb * sc[S_GROW] >= skin
 
 
-def _forces(THREADED, FRICTION, CLIP, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-            force, torque, kn, kt, mu, dt, L, inv_L, top0, bounds, sj, sf, red):
+@inline
+def _list_expired_le(a2max, tsb, skin, sc):
+    """``_list_expired`` in the Lees-Edwards cell, for pairs across the shifted boundary too.
+
+    Unwrapped, every grain and every image moves with the imposed profile ``U(y) = gamma_dot y`` of the
+    build (``ua``, slope ``G``, ``S_GROW = G (2 R_max + skin)``) plus its own ``a_i``; the image one period
+    up is displaced by the offset sheared since the build ``S_DOFF`` where the profile predicts
+    ``t V_b`` (``S_VB``: they differ if ``V`` was changed or the height relaxed), and a remap of the
+    height by ``s = Ly / Ly_b`` changes every ``l_y`` by ``(s - 1) l_y``. For a pair absent from the list
+    (``|l_b| >= R_i + R_j + skin = cut - 2 R_max + R_i + R_j``) ``|l| >= (1 - G t - |s - 1|) |l_b| - |a_i|
+    - |a_j| - |S_DOFF - t V_b|``, so it cannot touch while
+    ``2 max|a| + (G t + max|s - 1|) cut + |S_DOFF - t V_b| < skin``. At fixed height and ``V`` this is
+    ``_list_expired`` with the imposed profile.
+    """
+    return (2.0 * math.sqrt(a2max) + tsb * sc[S_GROW] + sc[S_SDEV] * sc[S_CUT]
+            + abs(sc[S_DOFF] - tsb * sc[S_VB]) >= skin)
+
+
+@inline
+def _expired(WALL, a2max, tsb, skin, sc):
+    """The skin criterion of the cell: ``_list_expired`` or ``_list_expired_le``."""
+    if WALL >= WALL_LE:
+        return _list_expired_le(a2max, tsb, skin, sc)
+    return _list_expired(a2max, tsb, skin, sc)
+
+
+@inline
+def _le_drift(WALL, sc, dt, L, inv_L):
+    """``le`` of the Verlet drift: the Lees-Edwards geometry with the offset at the new positions (one step
+    on: the offset moves in step 2 of the step that follows the drift); zeros elsewhere."""
+    if WALL >= WALL_LE:
+        Ly = sc[S_YW]
+        return (Ly, 1.0 / Ly, into_box(sc[S_XW] + sc[S_V] * dt, L, inv_L), sc[S_V])
+    return (0.0, 0.0, 0.0, 0.0)
+
+
+@hot
+def le_reference(pos, rad, n, skin, ua, sc):
+    """The state of the Lees-Edwards skin criterion at a list build (``_list_expired_le``)."""
+    Ly = sc[S_YW]
+    sc[S_GROW], sc[S_CUT] = le_profile(pos, rad, n, sc[S_V] / Ly, skin, ua)
+    sc[S_UB] = 0.0
+    sc[S_DOFF] = 0.0
+    sc[S_VB] = sc[S_V]
+    sc[S_LYB] = Ly
+    sc[S_SDEV] = 0.0
+
+
+@inline
+def _le_stress_and_height(WALL, ksum, lf, n, vp, inv_m, prm, sc):
+    """The normal stress of the Lees-Edwards cell and, with ``WALL_LE_P``, its height control.
+
+    ``F_y = L sigma_yy = (sum_c l_y F_y + sum_i m_i v_y,i^2) / Ly`` (contacts: ``lf``; kinetic part with the
+    step's velocities; the mean y velocity is zero) is added to ``S_FYT`` as the top wall's force is in
+    the walled cell (``P_wall = F_y / L`` in the time series); there is no wall shear force
+    (``S_FXT = NaN``). ``K = k_n sum (n_y l_y)^2 / Ly^2`` (``ksum / Ly^2``), the stiffness
+    ``-dF_y/dLy`` of the contacts under an affine remap of the height, is summed into ``S_KSUM``.
+    Pressure control: MODEL.md's ``dLy/dt = (F_y - P L) / g`` with the gain ``g = prm[P_GP]``
+    (``System.le_pressure_gain``, docs/dem.md "Lees-Edwards cell").
+    """
+    Ly = sc[S_YW]
+    kin = 0.0
+    for i in range(n):
+        kin += vp[i, 1] * vp[i, 1] / inv_m[i]
+    fy = (lf + kin) / Ly
+    sc[S_FYT] += fy
+    sc[S_FXT] = math.nan
+    sc[S_HSUM] += Ly
+    sc[S_KSUM] += ksum / (Ly * Ly)
+    if WALL == WALL_LE_P:
+        sc[S_HDOT] = (fy - prm[P_P] * prm[P_L]) / prm[P_GP]
+
+
+def _forces(THREADED, FRICTION, CLIP, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+            force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
     """The force loop of the time step: ``forces_threaded`` or ``_pair_forces`` (chosen when compiling)."""
 
 
 @overload(_forces, prefer_literal=True, jit_options=dict(fastmath=FASTMATH, error_model="numpy", boundscheck=False))
-def _forces_impl(THREADED, FRICTION, CLIP, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                 force, torque, kn, kt, mu, dt, L, inv_L, top0, bounds, sj, sf, red):
+def _forces_impl(THREADED, FRICTION, CLIP, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                 force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
     # an overload, so that a one-thread step never types (and compiles) the parallel kernels: a plain
     # ``if THREADED:`` is removed by LLVM but only after its callees were compiled
     if getattr(THREADED, "literal_value", False):
-        def impl(THREADED, FRICTION, CLIP, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                 force, torque, kn, kt, mu, dt, L, inv_L, top0, bounds, sj, sf, red):
-            return forces_threaded(FRICTION, CLIP, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck,
-                                   delta, force, torque, kn, kt, mu, dt, L, inv_L, top0, bounds, sj, sf, red)
+        def impl(THREADED, FRICTION, CLIP, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                 force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
+            return forces_threaded(FRICTION, CLIP, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck,
+                                   delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red)
     else:
-        def impl(THREADED, FRICTION, CLIP, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                 force, torque, kn, kt, mu, dt, L, inv_L, top0, bounds, sj, sf, red):
-            return _pair_forces(FRICTION, CLIP, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                                force, torque, kn, kt, mu, dt, L, inv_L, top0)
+        def impl(THREADED, FRICTION, CLIP, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                 force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
+            return _pair_forces(FRICTION, CLIP, WALL, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+                                force, torque, kn, kt, mu, dt, L, inv_L, le, top0)
     return impl
 
 
-def _verlet(THREADED, FRICTION, GRAVITY, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp, force,
-            torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, red):
+def _verlet(THREADED, FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp, force,
+            torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
     """A Verlet sweep of the time step: ``verlet_pass_threaded`` or ``verlet_pass``."""
 
 
 @overload(_verlet, prefer_literal=True, jit_options=dict(fastmath=False, error_model="numpy", boundscheck=False))
-def _verlet_impl(THREADED, FRICTION, GRAVITY, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
-                 force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, red):
+def _verlet_impl(THREADED, FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                 force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
     if getattr(THREADED, "literal_value", False):
-        def impl(THREADED, FRICTION, GRAVITY, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
-                 force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, red):
-            return verlet_pass_threaded(FRICTION, GRAVITY, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha,
-                                        vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, red)
+        def impl(THREADED, FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                 force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
+            return verlet_pass_threaded(FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, acc, theta, omega,
+                                        alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le,
+                                        red)
     else:
-        def impl(THREADED, FRICTION, GRAVITY, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
-                 force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, red):
-            return verlet_pass(FRICTION, GRAVITY, KICK, DRIFT, n, pos, vel, acc, theta, omega, alpha, vp, wp,
-                               force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L)
+        def impl(THREADED, FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                 force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
+            return verlet_pass(FRICTION, GRAVITY, WALL, KICK, DRIFT, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                               force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le)
     return impl
 
 
@@ -558,8 +698,9 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
     a2max = 0.0
     if INTEGRATOR == VERLET and nsteps > 0:  # the first drift of the chunk, from synchronised velocities
         tsb = (ic[I_STEP] + 1 - ic[I_SB]) * dt
-        a2max = _verlet(THREADED, FRICTION, GRAVITY, False, True, T, n, pos, vel, acc, theta, omega, alpha, vp,
-                        wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, pred)
+        a2max = _verlet(THREADED, FRICTION, GRAVITY, WALL, False, True, T, n, pos, vel, acc, theta, omega, alpha,
+                        vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L,
+                        _le_drift(WALL, sc, dt, L, inv_L), pred)
     for _step in range(nsteps):
         tsb = (ic[I_STEP] + 1 - ic[I_SB]) * dt
         # ---- 1. advance flowing grains to the new positions (tracking the largest non-affine
@@ -587,7 +728,7 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
                 a2max = max(a2max, ddx * ddx + ddy * ddy)
 
         # ---- 2. the top wall moves rigidly (all its grains by the same displacement)
-        if WALL != WALL_NONE:
+        if WALL == WALL_DRIVEN or WALL == WALL_PRESSURE:
             V = sc[S_V]
             xw = sc[S_XW] + V * dt
             xw = into_box(xw, L, inv_L)
@@ -610,10 +751,29 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
                 ddx = min_image(pos[top0, 0] - ref[top0, 0], L, inv_L) - tsb * ua[top0]
                 ddy = pos[top0, 1] - ref[top0, 1]
                 a2max = max(a2max, ddx * ddx + ddy * ddy)
+        elif WALL >= WALL_LE:
+            # the image one period up moves at V = gamma_dot Ly: its offset, and (pressure control)
+            # the height, the grains remapped affinely in y with their list references
+            V = sc[S_V]
+            sc[S_XW] = into_box(sc[S_XW] + V * dt, L, inv_L)
+            sc[S_DOFF] += V * dt
+            if WALL == WALL_LE_P:
+                Ly = sc[S_YW]
+                Ly_new = Ly + sc[S_HDOT] * dt
+                f = Ly_new / Ly
+                for i in range(n):
+                    pos[i, 1] *= f
+                    ref[i, 1] *= f
+                sc[S_YW] = Ly_new
+                sc[S_V] = V * f  # gamma_dot = V / Ly unchanged
+                sc[S_SDEV] = max(sc[S_SDEV], abs(Ly_new / sc[S_LYB] - 1.0))
 
         # ---- 3. neighbour list upkeep
-        if _list_expired(a2max, tsb, skin, sc):
-            k = build_half_list(pos, rad, n, N, L, skin, tmp_start, tmp_nbr, cell_of, order)
+        if _expired(WALL, a2max, tsb, skin, sc):
+            if WALL >= WALL_LE:
+                k = build_half_list_le(pos, rad, n, L, sc[S_YW], sc[S_XW], skin, tmp_start, tmp_nbr, cell_of, order)
+            else:
+                k = build_half_list(pos, rad, n, N, L, skin, tmp_start, tmp_nbr, cell_of, order)
             if k < 0:
                 # cannot happen while the caller keeps 25 % headroom (see below)
                 ic[I_NPAIR] = -k
@@ -632,7 +792,10 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
             for i in range(N):
                 ref[i, 0] = pos[i, 0]
                 ref[i, 1] = pos[i, 1]
-            sc[S_GROW], sc[S_UB] = affine_profile(pos, vel, rad, n, nb, N, skin, ua)
+            if WALL >= WALL_LE:
+                le_reference(pos, rad, n, skin, ua, sc)
+            else:
+                sc[S_GROW], sc[S_UB] = affine_profile(pos, vel, rad, n, nb, N, skin, ua)
             ic[I_SB] = ic[I_STEP] + 1
             ic[I_NPAIR] = k
             ic[I_NREB] += 1
@@ -645,16 +808,21 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
         if FRICTION:
             for i in range(n, N):
                 torque[i] = 0.0
-        kwall, cwall, hmax = _forces(THREADED, FRICTION, CLIP, T, n, N, pos, vp, wp, rad, zeta_k, start, nbr, own,
-                                     ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, top0, pbounds, psj, psf,
-                                     pred)
+        le = (0.0, 0.0, 0.0, 0.0)
+        if WALL >= WALL_LE:
+            le = _le_geometry(sc)
+        kwall, cwall, hmax = _forces(THREADED, FRICTION, CLIP, WALL, T, n, N, pos, vp, wp, rad, zeta_k, start, nbr,
+                                     own, ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, pbounds, psj,
+                                     psf, pred)
         sc[S_HMAX] = max(sc[S_HMAX], hmax)
 
         # ---- 5. wall forces and pressure control
         fxb, fyb = _total_force(force, n, top0)
         sc[S_FXB] += fxb
         sc[S_FYB] += fyb
-        if WALL != WALL_NONE:
+        if WALL >= WALL_LE:
+            _le_stress_and_height(WALL, kwall, cwall, n, vp, inv_m, prm, sc)
+        elif WALL != WALL_NONE:
             fxt, fyt = _total_force(force, top0, N)
             sc[S_FXT] += fxt
             sc[S_FYT] += fyt
@@ -675,12 +843,13 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
         if INTEGRATOR == VERLET:
             # the closing half kick, and (unless the chunk ends here) the next step's drift
             if _step == nsteps - 1 or status != OK:
-                _verlet(THREADED, FRICTION, GRAVITY, True, False, T, n, pos, vel, acc, theta, omega, alpha, vp,
-                        wp, force, torque, inv_m, inv_I, ref, ua, 0.0, gx, gy, dt, L, pred)
+                _verlet(THREADED, FRICTION, GRAVITY, WALL, True, False, T, n, pos, vel, acc, theta, omega, alpha, vp,
+                        wp, force, torque, inv_m, inv_I, ref, ua, 0.0, gx, gy, dt, L, (0.0, 0.0, 0.0, 0.0), pred)
             else:
                 tsb = (ic[I_STEP] + 2 - ic[I_SB]) * dt  # the next step's positions (after a rebuild too)
-                a2max = _verlet(THREADED, FRICTION, GRAVITY, True, True, T, n, pos, vel, acc, theta, omega, alpha,
-                                vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, pred)
+                a2max = _verlet(THREADED, FRICTION, GRAVITY, WALL, True, True, T, n, pos, vel, acc, theta, omega, alpha,
+                                vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L,
+                                _le_drift(WALL, sc, dt, L, inv_L), pred)
         else:  # Gear corrector
             for i in range(n):
                 for a in range(2):

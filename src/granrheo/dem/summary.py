@@ -290,7 +290,7 @@ def summarize(sim) -> dict:
     """summary.json content (CONTRACT.md): averages with errors plus run metadata."""
     sc, s, st = sim.scene, sim.sys, sim.state
     out = {}
-    if len(sim.samples.cen) >= 2 and sc.has_top_wall:
+    if len(sim.samples.cen) >= 2 and (sc.has_top_wall or sc.lees_edwards):
         out.update(central_averages(sim))
     ts = {k: np.asarray(v) for k, v in sim.samples.ts.items()}
     steps = s.steps

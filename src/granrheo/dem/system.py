@@ -15,7 +15,7 @@ import numpy as np
 
 from . import step as K
 from ._jit import specialised
-from .cells import affine_profile, build_half_list, carry_history, initial_capacity
+from .cells import affine_profile, build_half_list, build_half_list_le, carry_history, initial_capacity
 
 #: names of the per-particle arrays, and their trailing shape
 _PARTICLE_FIELDS = {
@@ -35,7 +35,7 @@ class Features:
     integrator: int = K.VERLET
     friction: bool = True
     gravity: bool = False
-    wall: int = K.WALL_PRESSURE
+    wall: int = K.WALL_PRESSURE  # step.WALL_*: NONE, DRIVEN, PRESSURE, LE (Lees-Edwards), LE_P
     clip: bool = False
     threads: int = 1  # > 1: the threaded force loop and Verlet sweeps (numba parallel)
 
@@ -136,12 +136,24 @@ class System:
     def npairs(self) -> int:
         return int(self.ic[K.I_NPAIR])
 
+    @property
+    def lees_edwards(self) -> bool:
+        """The Lees-Edwards cell (``features.wall`` ``WALL_LE`` or ``WALL_LE_P``)."""
+        return self.features.wall >= K.WALL_LE
+
     def rebuild(self):
         """Rebuild the half list now, carrying the tangential history over."""
         L, skin = self.prm[K.P_L], self.prm[K.P_SKIN]
         while True:
-            k = build_half_list(self.pos, self.rad, self.n, self.N, L, skin, self.tmp_start,
-                                self.tmp_nbr, self.cell_of, self.order)
+            if self.lees_edwards:
+                k = build_half_list_le(self.pos, self.rad, self.n, L, self.sc[K.S_YW], self.sc[K.S_XW], skin,
+                                       self.tmp_start, self.tmp_nbr, self.cell_of, self.order)
+                if k == -1:
+                    raise ValueError(f"Lees-Edwards cell of height {self.sc[K.S_YW]:.4g} d: fewer than three rows "
+                                     "of neighbour cells (2 R_max + skin each)")
+            else:
+                k = build_half_list(self.pos, self.rad, self.n, self.N, L, skin, self.tmp_start,
+                                    self.tmp_nbr, self.cell_of, self.order)
             if k >= 0 and k <= 0.8 * self.nbr.size:
                 break
             self._alloc_list(int(1.5 * max(-k, k, self.nbr.size)), keep=self.npairs)
@@ -150,8 +162,11 @@ class System:
         self.nbr[:k] = self.tmp_nbr[:k]
         self.delta[:k] = self.tmp_delta[:k]
         self.ref[:] = self.pos
-        self.sc[K.S_GROW], self.sc[K.S_UB] = affine_profile(self.pos, self.vel, self.rad, self.n, self.nb,
-                                                             self.N, skin, self.ua)
+        if self.lees_edwards:
+            K.le_reference(self.pos, self.rad, self.n, skin, self.ua, self.sc)
+        else:
+            self.sc[K.S_GROW], self.sc[K.S_UB] = affine_profile(self.pos, self.vel, self.rad, self.n, self.nb,
+                                                                 self.N, skin, self.ua)
         self.ic[K.I_SB] = self.ic[K.I_STEP]
         self.ic[K.I_NPAIR] = k
         self._derived_pair_data()
@@ -161,9 +176,9 @@ class System:
         f = self.features
         self.vp[:] = self.vel
         self.wp[:] = self.omega
-        flags = (f.friction, f.clip)
+        flags = (f.friction, f.clip, f.wall)
         args = (self.pos, self.vp, self.wp, self.rad, self.zeta_k, self.start, self.nbr, self.own, self.ck, self.delta,
-                self.force, self.torque, self.prm, self.n, self.N, self.n + self.nb)
+                self.force, self.torque, self.prm, self.sc, self.n, self.N, self.n + self.nb)
         specialised(K.compute_forces, flags, flags + args)(*flags, *args)
         n = self.n
         self.acc[:n] = self.force[:n] * self.inv_m[:n, None]
@@ -220,7 +235,7 @@ class System:
         return float(e)
 
     def reset_wall_sums(self):
-        for k in (K.S_FXT, K.S_FYT, K.S_FXB, K.S_FYB, K.S_NSUM, K.S_HSUM):
+        for k in (K.S_FXT, K.S_FYT, K.S_FXB, K.S_FYB, K.S_NSUM, K.S_HSUM, K.S_KSUM):
             self.sc[k] = 0.0
 
     def wall_means(self) -> dict:
@@ -229,6 +244,16 @@ class System:
         return {"Fx_top": self.sc[K.S_FXT] / ns, "Fy_top": self.sc[K.S_FYT] / ns,
                 "Fx_bot": self.sc[K.S_FXB] / ns, "Fy_bot": self.sc[K.S_FYB] / ns,
                 "y_top": self.sc[K.S_HSUM] / ns if self.sc[K.S_HSUM] else self.y_top}
+
+    def le_pressure_gain(self, le_tau: float) -> float:
+        """The gain ``g`` of the Lees-Edwards height control ``dLy/dt = (F_y - P L) / g`` for a relaxation time
+        ``tau_p = g / K = le_tau * t_s``: ``t_s = Ly sqrt(m / k_n)`` the sound crossing time of the cell and
+        ``K`` the affine stiffness ``-dF_y/dLy`` averaged since ``reset_wall_sums`` (docs/dem.md,
+        "Lees-Edwards cell", gives the stability argument). Never below the preparation's ``g_p``."""
+        ns = max(self.sc[K.S_NSUM], 1.0)
+        stiffness = self.sc[K.S_KSUM] / ns
+        t_s = self.sc[K.S_YW] / np.sqrt(self.prm[K.P_KN])  # m = 1
+        return float(max(le_tau * t_s * stiffness, self.prm[K.P_GP]))
 
     # ------------------------------------------------------------- checkpoint
     def state_arrays(self) -> dict:
