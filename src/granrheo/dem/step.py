@@ -164,7 +164,7 @@ def _owner_forces(FRICTION, CLIP, WALL, i, pos, vel, omega, rad, zeta_k, start, 
 
 
 @inline
-def _owner_loop_forces(FRICTION, CLIP, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
+def _owner_loop_forces_cell(FRICTION, CLIP, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
                  force, torque, kn, kt, mu, dt, L, inv_L, le, top0):
     """``_pair_forces`` as a loop over owners, with an early exit for the listed pairs that do not touch."""
     kyw = 0.0
@@ -184,7 +184,7 @@ def _owner_loop_forces(FRICTION, CLIP, WALL, i0, i1, pos, vel, omega, rad, zeta_
 
 
 @inline
-def _flat_forces(FRICTION, CLIP, WALL, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+def _flat_forces_cell(FRICTION, CLIP, WALL, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
                  force, torque, kn, kt, mu, dt, L, inv_L, le, top0, lim, sj, sf):
     """Half-list force loop over the pairs owned by grains ``[i0, i1)``. Returns (y stiffness and y
     damping of the top-wall contacts, max overlap, number of spilled forces).
@@ -267,16 +267,35 @@ def _flat_forces(FRICTION, CLIP, WALL, SPILL, i0, i1, pos, vel, omega, rad, zeta
     return kn * kyw, cyw, hmax, ns
 
 
+_NO_LE = (0.0, 0.0, 0.0, 0.0)
+
+
+@inline
+def _owner_loop_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque, kn,
+                       kt, mu, dt, L, inv_L, top0):
+    """``_owner_loop_forces_cell`` of a walled (or wall-free, not Lees-Edwards) cell."""
+    return _owner_loop_forces_cell(FRICTION, CLIP, WALL_PRESSURE, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr,
+                                   delta, force, torque, kn, kt, mu, dt, L, inv_L, _NO_LE, top0)
+
+
+@inline
+def _flat_forces(FRICTION, CLIP, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta, force,
+                 torque, kn, kt, mu, dt, L, inv_L, top0, lim, sj, sf):
+    """``_flat_forces_cell`` of a walled (or wall-free, not Lees-Edwards) cell."""
+    return _flat_forces_cell(FRICTION, CLIP, WALL_PRESSURE, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr,
+                             own, ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, _NO_LE, top0, lim, sj, sf)
+
+
 @inline
 def _pair_forces(FRICTION, CLIP, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
                  force, torque, kn, kt, mu, dt, L, inv_L, le, top0):
     """Half-list force loop over the pairs owned by grains ``[i0, i1)``: (y stiffness and y damping of
     the top-wall contacts, max overlap; Lees-Edwards: see ``_owner_forces``)."""
     if i1 - i0 >= FLAT_MIN:
-        ky, cy, h, _ = _flat_forces(FRICTION, CLIP, WALL, False, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr,
+        ky, cy, h, _ = _flat_forces_cell(FRICTION, CLIP, WALL, False, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr,
                                     own, ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, 0, ck, force)
         return ky, cy, h
-    return _owner_loop_forces(FRICTION, CLIP, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
+    return _owner_loop_forces_cell(FRICTION, CLIP, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
                               force, torque, kn, kt, mu, dt, L, inv_L, le, top0)
 
 
@@ -312,7 +331,7 @@ def forces_threaded(FRICTION, CLIP, WALL, T, n, N, pos, vel, omega, rad, zeta_k,
         bounds[t] = max(lo, bounds[t - 1])
     for t in prange(T):
         lim = bounds[t + 1] if t < T - 1 else N + 1
-        ky, cy, h, ns = _flat_forces(FRICTION, CLIP, WALL, True, bounds[t], bounds[t + 1], pos, vel, omega, rad,
+        ky, cy, h, ns = _flat_forces_cell(FRICTION, CLIP, WALL, True, bounds[t], bounds[t + 1], pos, vel, omega, rad,
                                      zeta_k, start, nbr, own, ck[start[bounds[t]]:], delta, force, torque, kn, kt, mu,
                                      dt, L, inv_L, le, top0, lim, sj[t], sf[t])
         red[4 * t] = ky
