@@ -197,9 +197,10 @@ def test_homogeneous_linear_velocity_profile(steady):
     kink, as lammps/lammps #4602 reports for some setups).
 
     Tolerances from the measured scatter: in this 14 d cell averaged over 6 strain units the profile keeps
-    slow long-wave deviations (modes of wavelength ~H decaying over several strain units) of rms 1.7 % of
-    V = gamma_dot H, so the block errors of single slabs (10 blocks, 0.01-0.02 sqrt(P/m)) understate them;
-    the bounds are twice the measured values (rms deviation 3.5 % of V, slope within 3 % of gamma_dot).
+    slow long-wave deviations (modes of wavelength ~H decaying over several strain units) of rms 1.6-1.7 %
+    of V = gamma_dot H (two seeds of the preparation), which the block errors of single slabs (10 blocks,
+    0.01-0.02 sqrt(P/m)) understate, and the fitted slope was 1.6 % and 3.3 % off gamma_dot (3 and 4 of its
+    block errors); the bounds: rms deviation 3.5 % of V, slopes within 3 errors plus 3 % of gamma_dot.
     """
     sim, summary = steady
     sc = sim.scene
@@ -243,9 +244,12 @@ def test_pressure_control_reaches_the_imposed_stress(steady):
     ya, yb = summary["central_region"]
     assert ya == 0.0 and yb == pytest.approx(summary["H_mean"], rel=0.01)
     assert 0.05 < summary["mu_eff"] < 1.0 and 0.6 < summary["nu"] < 0.85
-    # the relaxation time of the height is drive.le_tau sound crossing times at the prepared stiffness
-    g = sim.sys.prm[K.P_GP]
-    assert g > 10 * math.sqrt(sim.scene.kn)
+    # the gain is MODEL.md's g_p, and the explicit step of the affine mode is monotone with it
+    s = sim.sys
+    g = s.prm[K.P_GP]
+    assert g == pytest.approx(sim.scene.drive.gp * math.sqrt(sim.scene.kn), rel=1e-15)
+    stiffness = s.sc[K.S_KSUM] / s.sc[K.S_NSUM]
+    assert 0.0 < s.prm[K.P_DT] * stiffness / g < 0.5
 
 
 def _same(a, b) -> bool:
@@ -345,3 +349,14 @@ def test_the_two_force_loops_agree_across_the_boundary(steady):
     np.testing.assert_array_equal(d1, d2)
     np.testing.assert_allclose(w1, w2, rtol=1e-12)
     assert abs(f1[: s.n].sum(axis=0)).max() < 1e-10 * scale  # Newton's third law, images included
+
+
+def test_two_threads_follow_one_thread(steady):
+    """``run.threads = 2`` (the threaded force loop and Verlet sweeps) with the Lees-Edwards images: the same
+    trajectory as one thread to rounding over 200 steps, and a list that misses no contact."""
+    a = System.from_state(steady[0].sys.state_arrays())
+    b = a.variant(threads=2)
+    a.advance(200)
+    b.advance(200)
+    assert np.abs(a.pos - b.pos).max() < 1e-9 and np.abs(a.vel - b.vel).max() < 1e-9
+    assert check_lists(b)[1] > 0

@@ -78,7 +78,8 @@ class Drive:
     I: float = param(0.0, "target inertial number I = gamma_dot sqrt(m/P) (sets V; 0: use V)", lo=0.0, hi=10.0)
     V: float = param(0.0, "top wall velocity, in sqrt(P/m) d (used when I = 0)", lo=0.0)
     P: float = param(1.0, "imposed normal stress on the top wall (force per length)", lo=1e-6, hi=1e6)
-    gp: float = param(1.0, "viscosity of the pressure control, g_p / sqrt(m k_n)", lo=0.0, lo_open=True)
+    gp: float = param(1.0, "viscosity of the pressure control, g_p / sqrt(m k_n) (top wall, or the height of "
+                      "the lees-edwards cell)", lo=0.0, lo_open=True)
     I_control: str = param("nominal", "nominal: V = I sqrt(P/m) H (the measured central I is lower, by the "
                            "wall slip); central: adjust V in the transient until the measured central I "
                            "matches drive.I (slow: each change of V starts a new transient)",
@@ -86,8 +87,6 @@ class Drive:
     pressure_control: bool = param(True, "top wall free along y under the viscous pressure law "
                                    "(false: fixed gap, walls = shear or chute; lees-edwards: the cell height "
                                    "under pressure control, false: fixed at the prepared height)")
-    le_tau: float = param(4.0, "lees-edwards with pressure control: relaxation time of the cell height, in "
-                          "sound crossing times Ly sqrt(m/k_n) (>= 1: stability, docs/dem.md)", lo=1.0, hi=1e4)
 
 
 @dataclass(frozen=True)

@@ -533,8 +533,8 @@ class Simulation:
         st.prep_last_H = H
         if done or s.time > 400.0 + 0.5 * self.n:
             s.prm[K.P_MU] = sc.material.mu
-            if sc.lees_edwards:  # the gain of the height control from the prepared packing's stiffness
-                s.prm[K.P_GP] = s.le_pressure_gain(sc.drive.le_tau)
+            if sc.lees_edwards:  # the gain of the height control, checked on the prepared packing's stiffness
+                s.prm[K.P_GP] = s.le_pressure_gain()
             fixed = features_of(sc).wall
             if fixed in (K.WALL_DRIVEN, K.WALL_LE) and s.features.wall != fixed:
                 # hold the gap fixed from now on

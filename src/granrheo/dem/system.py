@@ -245,15 +245,13 @@ class System:
                 "Fx_bot": self.sc[K.S_FXB] / ns, "Fy_bot": self.sc[K.S_FYB] / ns,
                 "y_top": self.sc[K.S_HSUM] / ns if self.sc[K.S_HSUM] else self.y_top}
 
-    def le_pressure_gain(self, le_tau: float) -> float:
-        """The gain ``g`` of the Lees-Edwards height control ``dLy/dt = (F_y - P L) / g`` for a relaxation time
-        ``tau_p = g / K = le_tau * t_s``: ``t_s = Ly sqrt(m / k_n)`` the sound crossing time of the cell and
-        ``K`` the affine stiffness ``-dF_y/dLy`` averaged since ``reset_wall_sums`` (docs/dem.md,
-        "Lees-Edwards cell", gives the stability argument). Never below the preparation's ``g_p``."""
-        ns = max(self.sc[K.S_NSUM], 1.0)
-        stiffness = self.sc[K.S_KSUM] / ns
-        t_s = self.sc[K.S_YW] / np.sqrt(self.prm[K.P_KN])  # m = 1
-        return float(max(le_tau * t_s * stiffness, self.prm[K.P_GP]))
+    def le_pressure_gain(self) -> float:
+        """The gain ``g`` of the Lees-Edwards height control ``dLy/dt = (F_y - P L) / g``: MODEL.md's ``g_p``
+        (``drive.gp sqrt(m k_n)``), raised to ``2 dt K`` if the cell is so flat that the explicit step of the
+        affine mode would not be monotone (``dt K / g > 1/2``); ``K = -dF_y/dLy`` is the affine stiffness
+        averaged since ``reset_wall_sums`` (docs/dem.md, "Pressure control and its gain")."""
+        stiffness = self.sc[K.S_KSUM] / max(self.sc[K.S_NSUM], 1.0)
+        return float(max(self.prm[K.P_GP], 2.0 * self.prm[K.P_DT] * stiffness))
 
     # ------------------------------------------------------------- checkpoint
     def state_arrays(self) -> dict:
