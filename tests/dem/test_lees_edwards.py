@@ -243,6 +243,7 @@ def test_pressure_control_reaches_the_imposed_stress(steady):
     assert mean == pytest.approx(1.0, abs=3 * err + 0.02)
     ya, yb = summary["central_region"]
     assert ya == 0.0 and yb == pytest.approx(summary["H_mean"], rel=0.01)
+    assert summary["P_wall"] == pytest.approx(mean, rel=1e-12) and summary["H_relative_fluctuation"] < 0.01
     assert 0.05 < summary["mu_eff"] < 1.0 and 0.6 < summary["nu"] < 0.85
     # the gain is MODEL.md's g_p, and the explicit step of the affine mode is monotone with it
     s = sim.sys
@@ -360,3 +361,17 @@ def test_two_threads_follow_one_thread(steady):
     b.advance(200)
     assert np.abs(a.pos - b.pos).max() < 1e-9 and np.abs(a.vel - b.vel).max() < 1e-9
     assert check_lists(b)[1] > 0
+
+
+@pytest.mark.parametrize("sets, key", [
+    (["geometry.gravity=1"], "geometry.gravity"),
+    (["run.integrator=gear"], "run.integrator"),
+    (["drive.I_control=central"], "drive.I_control"),
+    (["drive.I=0"], "drive.I"),
+    (["geometry.n=40", "geometry.L=14"], "geometry"),
+])
+def test_bad_lees_edwards_scenes_are_refused(repo_root, sets, key):
+    from granrheo.config import ConfigError
+
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        load_scene(repo_root / "dem/lees_edwards.toml", sets)

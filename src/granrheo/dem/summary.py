@@ -110,6 +110,11 @@ def central_averages(sim) -> dict:
         m, e, _ = block_error(ts["H"][avg])
         put("H_mean", m, e)
         out["H_relative_fluctuation"] = float(np.std(ts["H"][avg]) / max(np.mean(ts["H"][avg]), 1e-12))
+    elif sc.lees_edwards:  # P_wall: the step's sigma_yy over the cell (what the height control acts on)
+        for name, x in (("P_wall", ts["P_wall"][avg]), ("H_mean", ts["H"][avg])):
+            m, e, _ = block_error(x)
+            put(name, m, e)
+        out["H_relative_fluctuation"] = float(np.std(ts["H"][avg]) / max(np.mean(ts["H"][avg]), 1e-12))
     E = ts["E_kin"][avg]
     v, e = mean_and_error_of(lambda E, E2: math.sqrt(max(E2 - E * E, 0.0)) / E,
                              {"E": E, "E2": E * E}, max(min(nbk, len(E) // 4), 2))
