@@ -16,6 +16,10 @@ over the contacts fill:
 * ``fab[k, 0..2]``: for contacts whose midpoint is in the central slab, per
   orientation bin ``phi in [0, pi)``: count, sum of ``N``, sum of ``T``.
 
+In the Lees-Edwards cell (``le_geometry``) pairs are taken with the Lees-Edwards minimum image
+(``cells.le_image``) and the image's velocity, and areas and branch vectors are counted with their
+periodic images in y: over the cell ``[0, Ly)`` every grain and every contact counts once.
+
 Stress convention (MODEL.md): compressive positive, ``Sigma = (1/A) sum l (x) F``
 with ``l`` the branch vector from i to j and ``F`` the force exerted by i on
 j; ``S = -Sigma_xy``. The contact forces are those of the step's law
