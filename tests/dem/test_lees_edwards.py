@@ -369,9 +369,26 @@ def test_two_threads_follow_one_thread(steady):
     (["drive.I_control=central"], "drive.I_control"),
     (["drive.I=0"], "drive.I"),
     (["geometry.n=40", "geometry.L=14"], "geometry"),
+    (["geometry.nu=0.8"], "drive.pressure_control"),
 ])
 def test_bad_lees_edwards_scenes_are_refused(repo_root, sets, key):
     from granrheo.config import ConfigError
 
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_scene(repo_root / "dem/lees_edwards.toml", sets)
+
+
+def test_constant_volume_at_a_given_solid_fraction(repo_root):
+    """``drive.pressure_control = false`` with ``geometry.nu``: the height is brought to the solid fraction
+    and held, gamma_dot stays the imposed one, and the stress is what the flow gives (P(nu, gamma_dot))."""
+    sets = LE_SETS + ["drive.pressure_control=false", "geometry.nu=0.77", "run.strain=2",
+                      "run.max_transient_strain=4"]
+    sim = Simulation(load_scene(repo_root / "dem/lees_edwards.toml", sets))
+    summary = sim.run()
+    assert sim.sys.features.wall == K.WALL_LE
+    assert summary["nu"] == pytest.approx(0.77, rel=1e-9)  # the whole cell, exact disk areas
+    assert summary["H_relative_fluctuation"] < 1e-12  # held (HSUM averages round)
+    gd = sim.scene.drive.I * math.sqrt(sim.scene.drive.P)
+    assert sim.sys.sc[K.S_V] / sim.sys.sc[K.S_YW] == pytest.approx(gd, rel=1e-12)
+    # below the steady solid fraction at I = 0.1 under P (0.782): a lower stress than P
+    assert 0.0 < summary["sigma_yy"] < 1.0

@@ -61,6 +61,9 @@ class Geometry:
                        "a biperiodic cell of height H sheared by Lees-Edwards images (bulk shear, the whole "
                        "cell measured)",
                        choices=("shear", "base", "chute", "none", "lees-edwards"))
+    nu: float = param(0.0, "lees-edwards with drive.pressure_control = false: solid fraction of the sheared "
+                      "cell (the height is brought to it after the preparation at P); 0: the prepared height",
+                      lo=0.0, hi=0.95)
     gravity: float = param(0.0, "gravity magnitude g (in units of P / (m / d)); 0 = none", lo=0.0)
     angle_deg: float = param(0.0, "angle of gravity from -y towards +x (inclined plane: slope angle; "
                              "chute: 90)", lo=-90.0, hi=90.0)
@@ -173,6 +176,9 @@ class Scene:
                               "material.e < 1 or material.mu > 0")
         if g.walls == "lees-edwards":
             self._check_lees_edwards()
+        elif g.nu > 0.0:
+            raise ConfigError(f"geometry.nu = {g.nu:g}: only the Lees-Edwards cell is held at a given solid "
+                              "fraction; set geometry.nu = 0")
         n = self.n_flowing
         if n > MAX_GRAINS:
             raise ConfigError(f"geometry: {n} flowing grains (geometry.L x geometry.H at solid fraction 0.8) "
@@ -252,6 +258,9 @@ class Scene:
         if d.I_control == "central":
             raise ConfigError("drive.I_control = 'central' corrects for wall slip; the Lees-Edwards cell "
                               "imposes gamma_dot exactly: use 'nominal'")
+        if g.nu > 0.0 and d.pressure_control:
+            raise ConfigError(f"geometry.nu = {g.nu:g} fixes the height: set drive.pressure_control = false "
+                              "(or geometry.nu = 0 to control the pressure)")
         cut = 1.0 + self.grains.polydispersity + r.skin
         for key, size in (("geometry.L", g.L), ("the height at solid fraction 0.8", self.dense_gap)):
             if size < 3.5 * cut:

@@ -540,6 +540,8 @@ class Simulation:
                 # hold the gap fixed from now on
                 s.features = replace(s.features, wall=fixed)
                 s.sc[K.S_HDOT] = 0.0
+                if sc.lees_edwards and sc.geometry.nu > 0.0:
+                    self._hold_solid_fraction(sc.geometry.nu)
             st.t_prepare_end = s.time
             st.phase = "transient"
             self._set_V(self._target_V())
@@ -551,6 +553,15 @@ class Simulation:
                 s.vp[: self.n, 0] = s.vel[: self.n, 0]
             st.gd_est = self._nominal_rate()
             self._setup_bins()
+
+    def _hold_solid_fraction(self, nu: float):
+        """Lees-Edwards cell at fixed height: remap it to the solid fraction ``nu`` (``geometry.nu``)."""
+        s = self.sys
+        area = float(np.sum(np.pi * s.rad[: self.n] ** 2))
+        status = s.remap_height(area / (nu * self.scene.geometry.L))
+        if status not in (K.OK, K.LIST_FULL):
+            raise RunStopped(_GUARD_MESSAGES.get(status, f"guard {status}").format(
+                hmax=s.sc[K.S_HMAX], maxh=self.scene.run.max_overlap) + " (while bringing the cell to geometry.nu)")
 
     def _target_V(self) -> float:
         d = self.scene.drive

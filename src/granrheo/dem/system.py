@@ -253,6 +253,27 @@ class System:
         stiffness = self.sc[K.S_KSUM] / max(self.sc[K.S_NSUM], 1.0)
         return float(max(self.prm[K.P_GP], 2.0 * self.prm[K.P_DT] * stiffness))
 
+    def remap_height(self, height: float, stages: int = 100, steps_per_stage: int = 200):
+        """Bring the Lees-Edwards cell to ``height`` by ``stages`` equal affine remaps of y (grains, list
+        references, ``V`` so that ``gamma_dot`` is kept), each followed by ``steps_per_stage`` steps for the
+        contacts to relax (a remap of ``|f - 1|`` changes overlaps by about ``|f - 1| d``). Returns the last
+        ``advance`` status."""
+        if not self.lees_edwards:
+            raise ValueError("remap_height: only the Lees-Edwards cell has a free height")
+        f = (height / self.sc[K.S_YW]) ** (1.0 / stages)
+        status = K.OK
+        for q in range(stages):
+            n = self.n
+            self.pos[:n, 1] *= f
+            self.ref[:n, 1] *= f
+            self.sc[K.S_V] *= f
+            self.sc[K.S_YW] = height if q == stages - 1 else self.sc[K.S_YW] * f
+            self.rebuild()
+            status = self.advance(steps_per_stage)
+            if status not in (K.OK, K.LIST_FULL):
+                return status
+        return status
+
     # ------------------------------------------------------------- checkpoint
     def state_arrays(self) -> dict:
         """Everything needed to continue bit-identically (see ``from_state``)."""
