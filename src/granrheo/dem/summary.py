@@ -120,6 +120,11 @@ def central_averages(sim) -> dict:
         put("mu_wall", derived(lambda fx, fy: fx / fy, {"fx": fx, "fy": Pw}))
         put("H_mean", estimate(ts["H"][avg]))
         out["H_relative_fluctuation"] = float(np.std(ts["H"][avg]) / max(np.mean(ts["H"][avg]), 1e-12))
+    elif sc.lees_edwards:  # P_wall: the step's sigma_yy over the cell (what the height control acts on)
+        for name, x in (("P_wall", ts["P_wall"][avg]), ("H_mean", ts["H"][avg])):
+            m, e, _ = block_error(x)
+            put(name, m, e)
+        out["H_relative_fluctuation"] = float(np.std(ts["H"][avg]) / max(np.mean(ts["H"][avg]), 1e-12))
     E = ts["E_kin"][avg]
     put("dE_over_E", derived(lambda E, E2: math.sqrt(max(E2 - E * E, 0.0)) / E, {"E": E, "E2": E * E}))
     put("E_kin_per_grain", estimate(E / max(sim.n, 1)))
@@ -314,7 +319,7 @@ def summarize(sim) -> dict:
     """summary.json content (CONTRACT.md): averages with errors plus run metadata."""
     sc, s, st = sim.scene, sim.sys, sim.state
     out = {}
-    if len(sim.samples.cen) >= 2 and sc.has_top_wall:
+    if len(sim.samples.cen) >= 2 and (sc.has_top_wall or sc.lees_edwards):
         out.update(central_averages(sim))
     ts = {k: np.asarray(v) for k, v in sim.samples.ts.items()}
     steps = s.steps

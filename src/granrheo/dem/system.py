@@ -15,7 +15,7 @@ import numpy as np
 
 from . import step as K
 from ._jit import specialised
-from .cells import affine_profile, build_half_list, carry_history, initial_capacity
+from .cells import affine_profile, build_half_list, build_half_list_le, carry_history, initial_capacity
 
 #: names of the per-particle arrays, and their trailing shape
 _PARTICLE_FIELDS = {
@@ -35,7 +35,7 @@ class Features:
     integrator: int = K.VERLET
     friction: bool = True
     gravity: bool = False
-    wall: int = K.WALL_PRESSURE
+    wall: int = K.WALL_PRESSURE  # step.WALL_*: NONE, DRIVEN, PRESSURE, LE (Lees-Edwards), LE_P
     clip: bool = False
     threads: int = 1  # > 1: the threaded force loop and Verlet sweeps (numba parallel)
 
@@ -136,12 +136,24 @@ class System:
     def npairs(self) -> int:
         return int(self.ic[K.I_NPAIR])
 
+    @property
+    def lees_edwards(self) -> bool:
+        """The Lees-Edwards cell (``features.wall`` ``WALL_LE`` or ``WALL_LE_P``)."""
+        return self.features.wall >= K.WALL_LE
+
     def rebuild(self):
         """Rebuild the half list now, carrying the tangential history over."""
         L, skin = self.prm[K.P_L], self.prm[K.P_SKIN]
         while True:
-            k = build_half_list(self.pos, self.rad, self.n, self.N, L, skin, self.tmp_start,
-                                self.tmp_nbr, self.cell_of, self.order)
+            if self.lees_edwards:
+                k = build_half_list_le(self.pos, self.rad, self.n, L, self.sc[K.S_YW], self.sc[K.S_XW], skin,
+                                       self.tmp_start, self.tmp_nbr, self.cell_of, self.order)
+                if k == -1:
+                    raise ValueError(f"Lees-Edwards cell of height {self.sc[K.S_YW]:.4g} d: fewer than three rows "
+                                     "of neighbour cells (2 R_max + skin each)")
+            else:
+                k = build_half_list(self.pos, self.rad, self.n, self.N, L, skin, self.tmp_start,
+                                    self.tmp_nbr, self.cell_of, self.order)
             if k >= 0 and k <= 0.8 * self.nbr.size:
                 break
             self._alloc_list(int(1.5 * max(-k, k, self.nbr.size)), keep=self.npairs)
@@ -150,8 +162,11 @@ class System:
         self.nbr[:k] = self.tmp_nbr[:k]
         self.delta[:k] = self.tmp_delta[:k]
         self.ref[:] = self.pos
-        self.sc[K.S_GROW], self.sc[K.S_UB] = affine_profile(self.pos, self.vel, self.rad, self.n, self.nb,
-                                                             self.N, skin, self.ua)
+        if self.lees_edwards:
+            K.le_reference(self.pos, self.rad, self.n, skin, self.ua, self.sc)
+        else:
+            self.sc[K.S_GROW], self.sc[K.S_UB] = affine_profile(self.pos, self.vel, self.rad, self.n, self.nb,
+                                                                 self.N, skin, self.ua)
         self.ic[K.I_SB] = self.ic[K.I_STEP]
         self.ic[K.I_NPAIR] = k
         self._derived_pair_data()
@@ -161,9 +176,9 @@ class System:
         f = self.features
         self.vp[:] = self.vel
         self.wp[:] = self.omega
-        flags = (f.friction, f.clip)
+        flags = (f.friction, f.clip, f.wall)
         args = (self.pos, self.vp, self.wp, self.rad, self.zeta_k, self.start, self.nbr, self.own, self.ck, self.delta,
-                self.force, self.torque, self.prm, self.n, self.N, self.n + self.nb)
+                self.force, self.torque, self.prm, self.sc, self.n, self.N, self.n + self.nb)
         specialised(K.compute_forces, flags, flags + args)(*flags, *args)
         n = self.n
         self.acc[:n] = self.force[:n] * self.inv_m[:n, None]
@@ -220,7 +235,7 @@ class System:
         return float(e)
 
     def reset_wall_sums(self):
-        for k in (K.S_FXT, K.S_FYT, K.S_FXB, K.S_FYB, K.S_NSUM, K.S_HSUM):
+        for k in (K.S_FXT, K.S_FYT, K.S_FXB, K.S_FYB, K.S_NSUM, K.S_HSUM, K.S_KSUM):
             self.sc[k] = 0.0
 
     def wall_means(self) -> dict:
@@ -229,6 +244,35 @@ class System:
         return {"Fx_top": self.sc[K.S_FXT] / ns, "Fy_top": self.sc[K.S_FYT] / ns,
                 "Fx_bot": self.sc[K.S_FXB] / ns, "Fy_bot": self.sc[K.S_FYB] / ns,
                 "y_top": self.sc[K.S_HSUM] / ns if self.sc[K.S_HSUM] else self.y_top}
+
+    def le_pressure_gain(self) -> float:
+        """The gain ``g`` of the Lees-Edwards height control ``dLy/dt = (F_y - P L) / g``: MODEL.md's ``g_p``
+        (``drive.gp sqrt(m k_n)``), raised to ``2 dt K`` if the cell is so flat that the explicit step of the
+        affine mode would not be monotone (``dt K / g > 1/2``); ``K = -dF_y/dLy`` is the affine stiffness
+        averaged since ``reset_wall_sums`` (docs/dem.md, "Pressure control and its gain")."""
+        stiffness = self.sc[K.S_KSUM] / max(self.sc[K.S_NSUM], 1.0)
+        return float(max(self.prm[K.P_GP], 2.0 * self.prm[K.P_DT] * stiffness))
+
+    def remap_height(self, height: float, stages: int = 100, steps_per_stage: int = 200):
+        """Bring the Lees-Edwards cell to ``height`` by ``stages`` equal affine remaps of y (grains, list
+        references, ``V`` so that ``gamma_dot`` is kept), each followed by ``steps_per_stage`` steps for the
+        contacts to relax (a remap of ``|f - 1|`` changes overlaps by about ``|f - 1| d``). Returns the last
+        ``advance`` status."""
+        if not self.lees_edwards:
+            raise ValueError("remap_height: only the Lees-Edwards cell has a free height")
+        f = (height / self.sc[K.S_YW]) ** (1.0 / stages)
+        status = K.OK
+        for q in range(stages):
+            n = self.n
+            self.pos[:n, 1] *= f
+            self.ref[:n, 1] *= f
+            self.sc[K.S_V] *= f
+            self.sc[K.S_YW] = height if q == stages - 1 else self.sc[K.S_YW] * f
+            self.rebuild()
+            status = self.advance(steps_per_stage)
+            if status not in (K.OK, K.LIST_FULL):
+                return status
+        return status
 
     # ------------------------------------------------------------- checkpoint
     def state_arrays(self) -> dict:
