@@ -112,18 +112,16 @@ def central_averages(sim) -> dict:
     # walls
     ts = {k: np.asarray(v) for k, v in sim.samples.ts.items()}
     avg = ts["phase"] == 2
-    if sc.has_top_wall:
+    if sc.has_top_wall or sc.lees_edwards:
+        # P_wall: the top wall's normal force per length, or in the Lees-Edwards cell the step's sigma_yy
+        # over the cell (what the height control acts on; there is no wall friction)
         Pw = ts["P_wall"][avg]
         put("P_wall", estimate(Pw))
-        # wall shear force per length, counted positive (0 in samples where the wall touched no grain)
-        fx = np.where(Pw > 0, ts["mu_wall"][avg] * Pw, 0.0)
-        put("mu_wall", derived(lambda fx, fy: fx / fy, {"fx": fx, "fy": Pw}))
+        if sc.has_top_wall:
+            # wall shear force per length, counted positive (0 in samples where the wall touched no grain)
+            fx = np.where(Pw > 0, ts["mu_wall"][avg] * Pw, 0.0)
+            put("mu_wall", derived(lambda fx, fy: fx / fy, {"fx": fx, "fy": Pw}))
         put("H_mean", estimate(ts["H"][avg]))
-        out["H_relative_fluctuation"] = float(np.std(ts["H"][avg]) / max(np.mean(ts["H"][avg]), 1e-12))
-    elif sc.lees_edwards:  # P_wall: the step's sigma_yy over the cell (what the height control acts on)
-        for name, x in (("P_wall", ts["P_wall"][avg]), ("H_mean", ts["H"][avg])):
-            m, e, _ = block_error(x)
-            put(name, m, e)
         out["H_relative_fluctuation"] = float(np.std(ts["H"][avg]) / max(np.mean(ts["H"][avg]), 1e-12))
     E = ts["E_kin"][avg]
     put("dE_over_E", derived(lambda E, E2: math.sqrt(max(E2 - E * E, 0.0)) / E, {"E": E, "E2": E * E}))
