@@ -62,6 +62,23 @@ def quad(*args, **kwargs):
         return _quad(*args, **kwargs)
 
 
+def _gauss_increments(f, a, b, rtol: float = 1e-13):
+    """``int_a^b f`` for each interval ``[a_i, b_i]``: Gauss-Legendre with 20 and 10 nodes, vectorised
+    over the intervals (``f`` takes arrays); where the two differ by more than ``rtol`` of the larger
+    (a steep integrand, e.g. near a wall where mu approaches mu_2), adaptive :func:`quad` instead."""
+    out = []
+    for n in (10, 20):
+        x, w = np.polynomial.legendre.leggauss(n)
+        mid, half = 0.5 * (a + b), 0.5 * (b - a)
+        t = mid[:, None] + half[:, None] * x[None, :]
+        out.append(half * (f(t.ravel()).reshape(t.shape) @ w))
+    coarse, fine = out
+    bad = ~(np.abs(fine - coarse) <= rtol * np.maximum(np.abs(fine), 1e-300))
+    for k in np.nonzero(bad)[0]:
+        fine[k] = quad(lambda t: float(f(np.array([t]))[0]), a[k], b[k], epsabs=1e-14, epsrel=1e-12)[0]
+    return fine
+
+
 @dataclass
 class LayerExact:
     """An exact layer flow: ``profiles(y)`` -> dict of arrays; scalars in ``info``."""
@@ -264,14 +281,11 @@ def shear_gravity(law: SolverLaw, H: float, V: float, P_wall: float, gravity: fl
 
         def prof(y):
             ys = np.sort(np.unique(np.concatenate([[0.0, yc], np.clip(y, 0, H)])))
-            cum = np.zeros_like(ys)
-            for i in range(1, ys.size):
-                a, b = ys[i - 1], ys[i]
-                if b <= yc:
-                    cum[i] = cum[i - 1]
-                else:
-                    cum[i] = cum[i - 1] + quad(lambda t: float(gd_of(t, S)), max(a, yc), b,
-                                               epsabs=1e-14, epsrel=1e-12)[0]
+            a, b = np.maximum(ys[:-1], yc), ys[1:]
+            inc = np.zeros(a.size)
+            live = b > a
+            inc[live] = _gauss_increments(lambda t: gd_of(t, S), a[live], b[live])
+            cum = np.concatenate([[0.0], np.cumsum(inc)])
             u = np.interp(y, ys, cum)
             P = P_of(y)
             return _complete(law, y, u, gd_of(y, S), P, S * np.ones_like(y), nu_val * np.ones_like(y))
