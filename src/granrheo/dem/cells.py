@@ -62,6 +62,29 @@ def _extent(pos, rad, N):
     return rmax, ymin, ymax
 
 
+@inline
+def _bin_grains(pos, N, ncx, ncy, inv_csx, inv_csy, ymin, cell_of, order):
+    """Counting sort of grains ``[0, N)`` into ``ncx x ncy`` cells (column ``x inv_csx``, row
+    ``(y - ymin) inv_csy``, clamped to the grid): ``cell_of[i]`` is grain i's cell, ``order`` the grains
+    cell by cell; returns ``count``, the start of each cell's grains in ``order`` (``ncx ncy + 1``)."""
+    ncell = ncx * ncy
+    count = np.zeros(ncell + 1, np.int32)
+    for i in range(N):
+        cx = min(max(int(pos[i, 0] * inv_csx), 0), ncx - 1)
+        cy = min(max(int((pos[i, 1] - ymin) * inv_csy), 0), ncy - 1)
+        c = cy * ncx + cx
+        cell_of[i] = c
+        count[c + 1] += 1
+    for c in range(ncell):
+        count[c + 1] += count[c]
+    fill = count[:ncell].copy()
+    for i in range(N):
+        c = cell_of[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return count
+
+
 @hot
 def build_half_list(pos, rad, n_owner, N, L, skin, start, nbr, cell_of, order):
     """Fill ``start`` (N+1) and ``nbr`` with the half list; return the number of pairs.
@@ -77,23 +100,7 @@ def build_half_list(pos, rad, n_owner, N, L, skin, start, nbr, cell_of, order):
     ncy = int((ymax - ymin) / cut) + 1
     inv_csx = 1.0 / csx
     inv_cut = 1.0 / cut
-    ncell = ncx * ncy
-    count = np.zeros(ncell + 1, np.int32)
-    for i in range(N):
-        cx = int(pos[i, 0] * inv_csx)
-        cx = min(max(cx, 0), ncx - 1)
-        cy = int((pos[i, 1] - ymin) * inv_cut)
-        cy = min(max(cy, 0), ncy - 1)
-        c = cy * ncx + cx
-        cell_of[i] = c
-        count[c + 1] += 1
-    for c in range(ncell):
-        count[c + 1] += count[c]
-    fill = count[:ncell].copy()
-    for i in range(N):
-        c = cell_of[i]
-        order[fill[c]] = i
-        fill[c] += 1
+    count = _bin_grains(pos, N, ncx, ncy, inv_csx, inv_cut, ymin, cell_of, order)
     inv_L = 1.0 / L
     cap = nbr.shape[0]
     k = 0
@@ -205,21 +212,7 @@ def build_half_list_le(pos, rad, n, L, Ly, off, skin, start, nbr, cell_of, order
         return -1
     inv_csx = ncx / L
     inv_csy = ncy / Ly
-    ncell = ncx * ncy
-    count = np.zeros(ncell + 1, np.int32)
-    for i in range(n):
-        cx = min(max(int(pos[i, 0] * inv_csx), 0), ncx - 1)
-        cy = min(max(int(pos[i, 1] * inv_csy), 0), ncy - 1)
-        c = cy * ncx + cx
-        cell_of[i] = c
-        count[c + 1] += 1
-    for c in range(ncell):
-        count[c + 1] += count[c]
-    fill = count[:ncell].copy()
-    for i in range(n):
-        c = cell_of[i]
-        order[fill[c]] = i
-        fill[c] += 1
+    count = _bin_grains(pos, n, ncx, ncy, inv_csx, inv_csy, 0.0, cell_of, order)
     inv_L = 1.0 / L
     inv_Ly = 1.0 / Ly
     cap = nbr.shape[0]

@@ -109,6 +109,17 @@ def _le_pair(dx, dy, vxi, L, inv_L, le):
 
 
 @inline
+def _height_terms(WALL, c, ny, dy, fy, zeta, j, top0):
+    """A pair's share of what the height control needs: in the Lees-Edwards cell the affine stiffness
+    ``c (n_y dy)^2`` and the virial ``dy f_y``; with a top wall, for a pair with a wall grain ``j``, the
+    normal stiffness ``c n_y^2`` and the damping ``zeta c n_y^2`` it puts on the wall."""
+    if WALL >= WALL_LE:
+        return c * (ny * dy) ** 2, dy * fy
+    wy = c * ny * ny * (j >= top0)
+    return wy, zeta * wy
+
+
+@inline
 def _owner_forces(FRICTION, CLIP, WALL, i, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque,
                   kn, kt, mu, dt, L, inv_L, le, top0):
     """The pairs owned by grain ``i`` (half list): adds their forces and torques to the partners ``j > i``
@@ -153,13 +164,9 @@ def _owner_forces(FRICTION, CLIP, WALL, i, pos, vel, omega, rad, zeta_k, start, 
         fyi -= fy
         force[j, 0] += fx
         force[j, 1] += fy
-        if WALL >= WALL_LE:
-            kyw += c * (ny * dy) ** 2
-            cyw += dy * fy
-        else:
-            wy = c * ny * ny * (j >= top0)
-            kyw += wy
-            cyw += zeta * wy
+        dk, dc = _height_terms(WALL, c, ny, dy, fy, zeta, j, top0)
+        kyw += dk
+        cyw += dc
     return fxi, fyi, ti, kn * kyw, cyw, hmax
 
 
@@ -257,13 +264,9 @@ def _flat_forces_cell(FRICTION, CLIP, WALL, SPILL, i0, i1, pos, vel, omega, rad,
             if FRICTION:
                 sf[ns, 2] = -rj * tf
             ns += 1
-        if WALL >= WALL_LE:
-            kyw += c * (ny * dy) ** 2
-            cyw += dy * fy
-        else:
-            wy = c * ny * ny * (j >= top0)
-            kyw += wy
-            cyw += zeta * wy
+        dk, dc = _height_terms(WALL, c, ny, dy, fy, zeta, j, top0)
+        kyw += dk
+        cyw += dc
     return kn * kyw, cyw, hmax, ns
 
 
