@@ -316,17 +316,6 @@ def _short(value, limit: int = 50) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def validate_law(law: Law, source: str = "law") -> Law:
-    """``law`` itself when it is a :class:`~granrheo.laws.Law`, else a one-line ConfigError.
-
-    A Law checks itself when it is built (:mod:`granrheo.laws`: its ``I_definition``, its
-    ``material.grain_density`` and every parameter of its forms), so there is nothing more to check.
-    """
-    if not isinstance(law, Law):
-        raise ConfigError(f"{source}: expected a law (LAW.json), got {type(law).__name__}")
-    return law
-
-
 def load_solver_law(law, source: str | None = None, **kwargs) -> SolverLaw:
     """A :class:`SolverLaw` from a SolverLaw, a Law, a LAW.json path or its parsed dict.
 
@@ -373,5 +362,5 @@ def as_law(law, source: str | None = None) -> Law:
 
 
 __all__ = ["SolverLaw", "NoSteadyFlow", "SolverError", "wellposedness_Q", "as_law", "load_solver_law",
-           "validate_law", "check_law_for_case",
+           "check_law_for_case",
            "LinearFriction", "SaturatingFriction"]
