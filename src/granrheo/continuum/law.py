@@ -52,7 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import ConfigError
-from ..laws import Law, LinearFriction, SaturatingFriction, WellPosedness, law_from_dict, load_law, wellposedness_Q
+from ..laws import Law, WellPosedness, law_from_dict, load_law
 
 
 class NoSteadyFlow(ConfigError):
@@ -361,6 +361,4 @@ def as_law(law, source: str | None = None) -> Law:
                       f"got {type(law).__name__}")
 
 
-__all__ = ["SolverLaw", "NoSteadyFlow", "SolverError", "wellposedness_Q", "as_law", "load_solver_law",
-           "check_law_for_case",
-           "LinearFriction", "SaturatingFriction"]
+__all__ = ["SolverLaw", "NoSteadyFlow", "SolverError", "as_law", "load_solver_law", "check_law_for_case"]
