@@ -25,7 +25,7 @@ import pytest
 from granrheo import presets
 from granrheo.dem import step as K
 from granrheo.dem.scene import load_scene
-from granrheo.dem.simulation import features_of
+from granrheo.dem.variant import features_of
 
 
 def _scene(name):

@@ -14,7 +14,8 @@ import pytest
 
 from granrheo.dem import step as K
 from granrheo.dem.scene import load_scene
-from granrheo.dem.simulation import Simulation, features_of
+from granrheo.dem.simulation import Simulation
+from granrheo.dem.variant import features_of
 
 from .helpers import prepared
 
