@@ -9,8 +9,8 @@ import pytest
 from scipy.integrate import quad
 
 from granrheo.config import ConfigError, describe
-from granrheo.laws import (Bagnold, Law, LinearDilatancy, LinearFriction, SaturatingFriction, law_from_dict,
-                           wellposedness_Q)
+from granrheo.laws import (Bagnold, Law, LinearDilatancy, LinearFriction, Nonlocal, SaturatingFriction,
+                           law_from_dict, wellposedness_Q)
 
 RHO = {"grain_density": 1.2565}
 FRICTIONS = [LinearFriction(mu_min=0.25, b=0.9), SaturatingFriction(mu_s=0.25, mu_2=0.70, I_0=0.40)]
@@ -182,3 +182,30 @@ def test_law_refuses_what_is_not_a_law_form():
         Law(friction=LinearDilatancy(nu_max=0.8, a=0.3), material=RHO)
     with pytest.raises(ConfigError, match="^dilatancy must be a dilatancy law"):
         Law(friction=FRICTIONS[0], dilatancy=FRICTIONS[1], material=RHO)
+
+
+NONLOCAL_BLOCK = {"model": "kamrin-henann", "A": 0.62, "A_err": 0.05, "wall": "zero-flux", "wall_fluidity": None,
+                  "surface": "zero-flux", "fitted_on": ["runs/incline_12"], "source": "granrheo fit runs --nonlocal"}
+
+
+def test_law_json_nonlocal_block():
+    """LAW.json's "nonlocal" block is read into ``Law.nonlocal`` (None when absent), checked key by key, and
+    written back unchanged; a law without it reads and writes as before."""
+    plain = law_from_dict({"friction": VALID_LIN, "material": RHO})
+    assert getattr(plain, "nonlocal") is None and plain.nonlocal_ is None and "nonlocal" not in plain.to_dict()
+    law = law_from_dict({"friction": VALID_LIN, "material": RHO, "nonlocal": NONLOCAL_BLOCK}, source="L.json")
+    nl = getattr(law, "nonlocal")
+    assert isinstance(nl, Nonlocal) and (nl.A, nl.A_err, nl.fitted_on) == (0.62, 0.05, ("runs/incline_12",))
+    assert "nonlocal" not in law.extra
+    assert law.to_dict()["nonlocal"] == NONLOCAL_BLOCK
+    assert law_from_dict(json.loads(json.dumps(law.to_dict()))) == law
+    for key, bad in (("A", -0.5), ("A", "0.6"), ("model", "kamrin"), ("wall", "rough"), ("A_err", -1.0),
+                     ("surface", "fluidity"), ("wall_fluidity", -2.0), ("Amplitude", 1.0)):
+        with pytest.raises(ConfigError) as info:
+            law_from_dict({"friction": VALID_LIN, "material": RHO, "nonlocal": {**NONLOCAL_BLOCK, key: bad}},
+                          source="L.json")
+        assert one_line(info.value).startswith("L.json: ") and f"nonlocal.{key}" in str(info.value)
+    with pytest.raises(ConfigError, match=r"^L\.json: nonlocal must be a table"):
+        law_from_dict({"friction": VALID_LIN, "material": RHO, "nonlocal": 0.6}, source="L.json")
+    with pytest.raises(ConfigError, match="^nonlocal must be a nonlocal-fluidity table"):
+        Law(friction=FRICTIONS[0], material=RHO, nonlocal_={"A": 0.6})

@@ -47,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ConfigError, did_you_mean, load_json, outside_range, param, range_text, show
+from .config import ConfigError, did_you_mean, from_table, load_json, outside_range, param, range_text, show
 from .io import write_json
 from .units import INERTIAL_NUMBER_DEFINITION
 
@@ -378,6 +378,75 @@ class Bagnold(_Form):
                 "b": self.b, "nu_star": self.nu_star, "m": self.m}
 
 
+#: the forms of the nonlocal fluidity equation (``nonlocal.model``; granrheo.continuum.fluidity)
+NONLOCAL_MODELS = ("kamrin-henann", "kamrin-koval")
+#: boundary conditions of the fluidity at rough walls and the base (``nonlocal.wall``)
+NONLOCAL_WALL_CONDITIONS = ("zero-flux", "fluidity")
+#: boundary conditions of the fluidity at a free surface (``nonlocal.surface``): no flux only, since a free
+#: surface is traction-free and exchanges no agitation with anything (Kamrin & Henann 2015 use the same)
+NONLOCAL_SURFACE_CONDITIONS = ("zero-flux",)
+
+
+@dataclass(frozen=True)
+class Nonlocal:
+    """The ``nonlocal`` table: the form of the fluidity equation, its amplitude and boundary conditions.
+
+    ``A = None`` means "not given here" (a case table that takes ``A`` from LAW.json); a solve refuses
+    it (:func:`resolve_nonlocal`). ``A = 0`` is the local limit: the equation is then algebraic and its
+    stable root is ``g = g_loc`` where ``mu > mu_s``, ``g = 0`` elsewhere (the local law).
+    ``wall_fluidity`` is used only with ``wall = "fluidity"``, where a missing value means ``g = 0`` at
+    the wall (a wall that produces no agitation of its own). :attr:`given` lists the keys the table had.
+    """
+
+    model: str = param("kamrin-henann", "form of the fluidity equation", choices=NONLOCAL_MODELS)
+    A: float | None = param(None, "dimensionless nonlocal amplitude, xi = A d / sqrt|mu - mu_s|", lo=0.0)
+    A_err: float | None = param(None, "standard error of A (null when not estimated)", lo=0.0)
+    wall: str = param("zero-flux", "g at rough walls and the base: zero-flux (dg/dn = 0) or fluidity "
+                      "(g = wall_fluidity)", choices=NONLOCAL_WALL_CONDITIONS)
+    wall_fluidity: float | None = param(None, "g at the walls with wall = fluidity, 1/time in sqrt(P/m)/d",
+                                        lo=0.0)
+    surface: str = param("zero-flux", "g at a free surface: zero-flux only", choices=NONLOCAL_SURFACE_CONDITIONS)
+    fitted_on: tuple[str, ...] = param((), "the runs A was fitted on")
+    source: str = param("", "the command that produced the table")
+
+    def __post_init__(self):
+        if self.wall == "fluidity" and self.wall_fluidity is None:
+            object.__setattr__(self, "wall_fluidity", 0.0)
+
+    @property
+    def given(self) -> tuple[str, ...]:
+        """The keys the table was built from (empty for a table made in code)."""
+        return getattr(self, "_given", ())
+
+    def _with_given(self, keys) -> "Nonlocal":
+        object.__setattr__(self, "_given", tuple(keys))
+        return self
+
+    @classmethod
+    def from_table(cls, table: dict | None, source: str = "") -> "Nonlocal":
+        """The table checked key by key (a :class:`ConfigError` naming ``nonlocal.KEY`` and ``source``)."""
+        where = f"{source}: " if source else ""
+        if table is None:
+            table = {}
+        if not isinstance(table, dict):
+            raise ConfigError(f"{where}nonlocal must be a table of keys (model, A, wall, ...), got {show(table)}")
+        table = {k: v for k, v in table.items()
+                 if not (v is None and k in ("A", "A_err", "wall_fluidity"))}  # null: not given
+        obj = from_table(cls, table, section="nonlocal", source=source)
+        return obj._with_given(table)
+
+    def to_dict(self) -> dict:
+        """The LAW.json / solution.json object (every key; None as null, tuples as lists)."""
+        return {f.name: (list(v) if isinstance(v, tuple) else v)
+                for f in dataclasses.fields(self) for v in [getattr(self, f.name)]}
+
+    @property
+    def wall_value(self) -> float | None:
+        """The Dirichlet value of ``g`` at the walls, or None for zero flux."""
+        return float(self.wall_fluidity) if self.wall == "fluidity" else None
+
+
+
 #: the forms LAW.json may name, by section and ``form`` key
 FRICTION_FORMS = {"linear": LinearFriction, "saturating": SaturatingFriction}
 DILATANCY_FORMS = {"linear": LinearDilatancy}
@@ -388,7 +457,9 @@ class Law:
     """A calibrated rheology: friction law, dilatancy law (optional), Bagnold forms, provenance.
 
     Checked when built: ``I_definition`` must be granrheo's, ``material.grain_density`` must be a
-    finite number > 0 (the forms check themselves).
+    finite number > 0 (the forms check themselves). ``nonlocal_`` is the nonlocal-fluidity block of
+    LAW.json (``"nonlocal"``, a :class:`Nonlocal`), None when the law has none; the trailing underscore
+    because ``nonlocal`` is a Python keyword (``getattr(law, "nonlocal")`` gives the same object).
     """
 
     friction: LinearFriction | SaturatingFriction
@@ -397,8 +468,12 @@ class Law:
     I_definition: str = INERTIAL_NUMBER_DEFINITION
     source: str = ""
     extra: dict = field(default_factory=dict)
+    nonlocal_: Nonlocal | None = None
 
     def __post_init__(self):
+        if self.nonlocal_ is not None and not isinstance(self.nonlocal_, Nonlocal):
+            raise ConfigError(f"nonlocal must be a nonlocal-fluidity table (model, A, wall, ...), "
+                              f"got {type(self.nonlocal_).__name__}")
         if not isinstance(self.friction, _Friction):
             raise ConfigError(f"friction must be a friction law ({', '.join(FRICTION_FORMS)}), "
                               f"got {type(self.friction).__name__}")
@@ -437,8 +512,15 @@ class Law:
         d["material"] = dict(self.material)
         d["I_definition"] = self.I_definition
         d["source"] = self.source
+        if self.nonlocal_ is not None:
+            d["nonlocal"] = self.nonlocal_.to_dict()
         d.update(self.extra)
         return d
+
+
+# ``Law.nonlocal`` as NGF_API names it; ``nonlocal`` is a keyword, so only getattr reaches it
+setattr(Law, "nonlocal", property(lambda self: self.nonlocal_,
+                                  doc="The LAW.json nonlocal block (same as ``nonlocal_``)."))
 
 
 def _form_from_dict(table, kinds: dict, what: str, source: str):
@@ -476,10 +558,12 @@ def law_from_dict(d: dict, source: str = "LAW.json") -> Law:
     material = d.get("material", {})
     if material is None:
         material = {}
-    known = {"friction", "dilatancy", "bagnold", "material", "I_definition", "source"}
+    nl = d.get("nonlocal")
+    nonlocal_ = Nonlocal.from_table(nl, source) if nl is not None else None
+    known = {"friction", "dilatancy", "bagnold", "material", "I_definition", "source", "nonlocal"}
     extra = {k: v for k, v in d.items() if k not in known}
     try:
-        return Law(friction=friction, dilatancy=dilatancy,
+        return Law(friction=friction, dilatancy=dilatancy, nonlocal_=nonlocal_,
                    material=dict(material) if isinstance(material, dict) else material,
                    I_definition=d.get("I_definition", INERTIAL_NUMBER_DEFINITION),
                    source=str(d.get("source", "")), extra=extra)

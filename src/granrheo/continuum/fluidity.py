@@ -26,27 +26,22 @@ Near ``g = g_loc`` the two forms agree to first order: ``df/dg = mu - mu_s`` for
 the partial derivatives with respect to ``mu`` and ``P`` that exact Newton tangents need.
 
 :class:`Nonlocal` is the ``nonlocal`` table (case ``[nonlocal]``, LAW.json ``"nonlocal"``), checked key
-by key; :func:`resolve_nonlocal` merges a case table over the law's block and records where each key
-came from.
+by key; it lives in :mod:`granrheo.laws` with the rest of LAW.json (the fit writes it without importing
+the continuum solver) and is named here too, where the nonlocal interface (NGF_API) puts it.
+:func:`resolve_nonlocal` merges a case table over the law's block and records where each key came from.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import ConfigError, from_table, param, show
-from ..laws import LinearFriction, SaturatingFriction
-
-#: the forms of the fluidity equation (``nonlocal.model``)
-MODELS = ("kamrin-henann", "kamrin-koval")
-#: boundary conditions of ``g`` at rough walls and the base (``nonlocal.wall``)
-WALL_CONDITIONS = ("zero-flux", "fluidity")
-#: boundary conditions of ``g`` at a free surface (``nonlocal.surface``): no flux only, since a free
-#: surface is traction-free and exchanges no agitation with anything (Kamrin & Henann 2015 use the same)
-SURFACE_CONDITIONS = ("zero-flux",)
+from ..config import ConfigError, show
+from ..laws import NONLOCAL_MODELS as MODELS
+from ..laws import NONLOCAL_SURFACE_CONDITIONS as SURFACE_CONDITIONS
+from ..laws import NONLOCAL_WALL_CONDITIONS as WALL_CONDITIONS
+from ..laws import LinearFriction, Nonlocal, SaturatingFriction
 
 __all__ = ["MODELS", "WALL_CONDITIONS", "SURFACE_CONDITIONS", "Nonlocal", "resolve_nonlocal", "friction_of",
            "secant_slope", "g_loc", "g_loc_derivatives", "c_coef", "c_coef_derivatives", "xi", "xi_derivative",
@@ -151,65 +146,6 @@ def source(law, model: str, mu, P, g):
         return a * (g - gl), a, np.sign(dm) * (g - gl) - a * gl_mu, -a * gl_P
     raise ConfigError(f"nonlocal.model = {show(model)} is not allowed; choose one of "
                       + ", ".join(repr(m) for m in MODELS))
-
-
-@dataclass(frozen=True)
-class Nonlocal:
-    """The ``nonlocal`` table: the form of the fluidity equation, its amplitude and boundary conditions.
-
-    ``A = None`` means "not given here" (a case table that takes ``A`` from LAW.json); a solve refuses
-    it (:func:`resolve_nonlocal`). ``A = 0`` is the local limit: the equation is then algebraic and its
-    stable root is ``g = g_loc`` where ``mu > mu_s``, ``g = 0`` elsewhere (the local law).
-    ``wall_fluidity`` is used only with ``wall = "fluidity"``, where a missing value means ``g = 0`` at
-    the wall (a wall that produces no agitation of its own). :attr:`given` lists the keys the table had.
-    """
-
-    model: str = param("kamrin-henann", "form of the fluidity equation", choices=MODELS)
-    A: float | None = param(None, "dimensionless nonlocal amplitude, xi = A d / sqrt|mu - mu_s|", lo=0.0)
-    A_err: float | None = param(None, "standard error of A (null when not estimated)", lo=0.0)
-    wall: str = param("zero-flux", "g at rough walls and the base: zero-flux (dg/dn = 0) or fluidity "
-                      "(g = wall_fluidity)", choices=WALL_CONDITIONS)
-    wall_fluidity: float | None = param(None, "g at the walls with wall = fluidity, 1/time in sqrt(P/m)/d",
-                                        lo=0.0)
-    surface: str = param("zero-flux", "g at a free surface: zero-flux only", choices=SURFACE_CONDITIONS)
-    fitted_on: tuple[str, ...] = param((), "the runs A was fitted on")
-    source: str = param("", "the command that produced the table")
-
-    def __post_init__(self):
-        if self.wall == "fluidity" and self.wall_fluidity is None:
-            object.__setattr__(self, "wall_fluidity", 0.0)
-
-    @property
-    def given(self) -> tuple[str, ...]:
-        """The keys the table was built from (empty for a table made in code)."""
-        return getattr(self, "_given", ())
-
-    def _with_given(self, keys) -> "Nonlocal":
-        object.__setattr__(self, "_given", tuple(keys))
-        return self
-
-    @classmethod
-    def from_table(cls, table: dict | None, source: str = "") -> "Nonlocal":
-        """The table checked key by key (a :class:`ConfigError` naming ``nonlocal.KEY`` and ``source``)."""
-        where = f"{source}: " if source else ""
-        if table is None:
-            table = {}
-        if not isinstance(table, dict):
-            raise ConfigError(f"{where}nonlocal must be a table of keys (model, A, wall, ...), got {show(table)}")
-        table = {k: v for k, v in table.items()
-                 if not (v is None and k in ("A", "A_err", "wall_fluidity"))}  # null: not given
-        obj = from_table(cls, table, section="nonlocal", source=source)
-        return obj._with_given(table)
-
-    def to_dict(self) -> dict:
-        """The LAW.json / solution.json object (every key; None as null, tuples as lists)."""
-        return {f.name: (list(v) if isinstance(v, tuple) else v)
-                for f in dataclasses.fields(self) for v in [getattr(self, f.name)]}
-
-    @property
-    def wall_value(self) -> float | None:
-        """The Dirichlet value of ``g`` at the walls, or None for zero flux."""
-        return float(self.wall_fluidity) if self.wall == "fluidity" else None
 
 
 def resolve_nonlocal(case_table: dict | None, law_nonlocal: Nonlocal | None, source: str = "case"):
