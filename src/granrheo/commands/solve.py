@@ -1,4 +1,4 @@
-"""``granrheo solve CASE.toml --law LAW.json [--set KEY=VALUE ...] [--out DIR] [--quiet]``.
+"""``granrheo solve CASE.toml --law LAW.json [--model local|nonlocal] [--set KEY=VALUE ...] [--out DIR] [--quiet]``.
 
 Library: :func:`granrheo.solve_case` (``granrheo.continuum.solve``; docs/continuum.md). The command
 prints on stderr the warnings of the solution (:func:`granrheo.report.solution_warnings`): a
@@ -20,6 +20,10 @@ def add_parser(subparsers):
     p.add_argument("--law", required=True, help="LAW.json (from granrheo fit, or continuum/laws/reference_law.json)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a case key (dotted, TOML value), e.g. --set mesh.n=128 --set flow.angle_deg=25")
+    p.add_argument("--model", choices=["local", "nonlocal"], default=None,
+                   help="the rheology: local mu(I) or nonlocal granular fluidity (default: the case's solver.model, "
+                        "itself 'local' by default); nonlocal takes A and its boundary conditions from the case's "
+                        "[nonlocal] table over the law's LAW.json nonlocal block")
     p.add_argument("--out", default=None, help="output folder (default runs/solve-<case stem>)")
     p.add_argument("--figure", action="store_true",
                    help="also draw profile.png (matplotlib: about a second of start-up)")
@@ -41,7 +45,7 @@ def run(args) -> int:
         raise ConfigError(f"--out {out}: exists and is not a folder")
     try:
         sol = solve_case(args.case, args.law, overrides=args.overrides, out_dir=out, quiet=True,
-                         figure=args.figure)
+                         figure=args.figure, model=args.model)
     except SolverError as exc:
         raise ConfigError(f"{args.case}: the solver stopped: {exc}") from None
     except OSError as exc:  # the output folder cannot be written
@@ -51,6 +55,10 @@ def run(args) -> int:
     if not args.quiet:
         err = sol.get("error", {})
         msg = f"{sol['kind']}: {sol['iterations']} Newton iterations, {sol['wall_time_s']:.3f} s"
+        if sol.get("model") == "nonlocal":
+            msg = f"{sol['kind']} (nonlocal, A = {sol['nonlocal']['A']:g}): " + msg.split(": ", 1)[1]
+            if sol.get("at_rest"):
+                msg += ", the layer is at rest"
         if err.get("u_max_rel") is not None:
             msg += f", max relative error against the exact solution {err['u_max_rel']:.2e}"
         print(msg)

@@ -1,7 +1,8 @@
 """Continuum case files (TOML) -> validated frozen dataclasses.
 
 A case has ``[flow]`` (``kind`` and its geometry/loading), ``[density]``,
-``[mesh]`` and ``[solver]`` (CONTRACT.md, "Continuum case files"). Each flow
+``[mesh]``, ``[solver]`` (CONTRACT.md, "Continuum case files") and, optionally, ``[nonlocal]``
+(the nonlocal-fluidity keys of :class:`granrheo.laws.Nonlocal`, used with ``solver.model = "nonlocal"``). Each flow
 kind has its own dataclass, so a key that does not belong to the kind
 (``angle_deg`` in a plane shear, say) is refused with a message that names it.
 Reduced units: ``d = m = 1``; ``gravity`` is the magnitude of g.
@@ -13,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..config import ConfigError, apply_overrides, from_table, load_toml, param, show, to_table
+from ..laws import Nonlocal
 
 
 # ----------------------------------------------------------------- flows
@@ -104,6 +106,10 @@ FLOWS = {"plane_shear": PlaneShear, "shear_gravity": ShearGravity, "inclined_pla
 LAYER_KINDS = ("plane_shear", "shear_gravity", "inclined_plane", "vertical_chute")
 
 
+#: ``solver.model``: the local mu(I) law, or nonlocal granular fluidity (granrheo.continuum.fluidity)
+MODELS = ("local", "nonlocal")
+
+
 # ------------------------------------------------------------ other sections
 @dataclass(frozen=True)
 class Density:
@@ -147,6 +153,8 @@ class Solver:
     equidistribute: bool = param(True, "graded meshes of the chute and shear with gravity: nodes inside each shear "
                                  "zone equidistribute the P2 error of the shear rate known before solving")
     remesh_passes: int = param(2, "graded meshes: solves with nodes moved onto the yield points found", lo=0, hi=10)
+    model: str = param("local", "the rheology: 'local' mu(I), or 'nonlocal' granular fluidity (the [nonlocal] table "
+                       "over the law's LAW.json nonlocal block)", choices=MODELS)
 
 
 @dataclass(frozen=True)
@@ -156,14 +164,20 @@ class Case:
     mesh: Mesh
     solver: Solver
     name: str = "case"
+    #: the ``[nonlocal]`` table as given (its keys checked by :class:`granrheo.laws.Nonlocal`), None when absent;
+    #: each key overrides the law's LAW.json ``nonlocal`` block (:func:`granrheo.continuum.fluidity.resolve_nonlocal`)
+    nonlocal_: dict | None = None
 
     @property
     def kind(self) -> str:
         return self.flow.kind
 
     def to_table(self) -> dict:
-        return {"name": self.name, "flow": to_table(self.flow), "density": to_table(self.density),
-                "mesh": to_table(self.mesh), "solver": to_table(self.solver)}
+        out = {"name": self.name, "flow": to_table(self.flow), "density": to_table(self.density),
+               "mesh": to_table(self.mesh), "solver": to_table(self.solver)}
+        if self.nonlocal_ is not None:
+            out["nonlocal"] = dict(self.nonlocal_)
+        return out
 
 
 def _section(table: dict, name: str, where: str):
@@ -189,7 +203,7 @@ def build_case(table: dict, *, source: str = "", name: str = "case") -> Case:
     if not isinstance(table, dict):
         raise ConfigError(f"{where or 'case: '}expected a table ([flow], [density], [mesh], [solver]), "
                           f"got {show(table)}")
-    known = {"flow", "density", "mesh", "solver", "name"}
+    known = {"flow", "density", "mesh", "solver", "name", "nonlocal"}
     unknown = sorted((k for k in table if k not in known), key=str)
     if unknown:
         k = unknown[0]
@@ -230,7 +244,12 @@ def build_case(table: dict, *, source: str = "", name: str = "case") -> Case:
     nm = table.get("name", name)
     if not isinstance(nm, str):
         raise ConfigError(f"{where}name must be a string, got {show(nm)}")
-    return Case(flow=flow, density=density, mesh=mesh, solver=solver, name=nm)
+    nl_table = None
+    if table.get("nonlocal") is not None:
+        nl_table = dict(_section(table, "nonlocal", where))
+        Nonlocal.from_table(nl_table, source)  # every key and range checked here, merged with the law at solve time
+        nl_table = {k: (list(v) if isinstance(v, tuple) else v) for k, v in nl_table.items()}
+    return Case(flow=flow, density=density, mesh=mesh, solver=solver, name=nm, nonlocal_=nl_table)
 
 
 def load_case(case, overrides=(), name: str | None = None) -> Case:

@@ -100,3 +100,22 @@ def layer_extrapolation(res, density_mode: str) -> dict:
     w[:-1] += 0.5 * dy
     w[1:] += 0.5 * dy
     return extrapolation_record(res.slaw, I, flowing, w, density_mode, "depth")
+
+
+def nonlocal_extrapolation(res, density_mode: str) -> dict:
+    """:func:`extrapolation_record` of a nonlocal layer solution: the law enters the fluidity equation
+    through ``g_loc(mu, P)`` and ``c(mu, P)``, i.e. at ``I = I(|mu|)`` of the stress, which is what is
+    checked, on the points where ``|mu| > mu_s`` (below ``mu_s`` the law is used only through the secant
+    slope of ``c``, its smooth continuation below yield); 8 points per element as :func:`layer_extrapolation`."""
+    y = res.sample_points(8)
+    P = res.pressure(y)
+    m = np.abs(res.friction(y))
+    slaw = res.slaw
+    flowing = (m > slaw.mu_s) & (P > 0)
+    top = np.nextafter(slaw.mu_2, 0.0) if math.isfinite(slaw.mu_2) else np.inf
+    I = np.where(flowing, np.asarray(slaw.friction.I_of_mu(np.minimum(m, top)), dtype=float), 0.0)
+    w = np.zeros_like(y)
+    dy = np.diff(y)
+    w[:-1] += 0.5 * dy
+    w[1:] += 0.5 * dy
+    return extrapolation_record(slaw, I, flowing, w, density_mode, "depth")

@@ -28,12 +28,15 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
+from ..config import ConfigError
 from .cases import LAYER_KINDS, load_case
 from .law import SolverLaw, check_law_for_case, load_solver_law
 
 #: the profiles of 1D and 2D solves (profiles.npz; field.vtu point data), docs/continuum.md "Profiles"
 PROFILE_KEYS = ("y", "u", "v", "nu", "S", "sigma_xy", "sigma_yy", "sigma_xx", "P", "mu", "mu_norm", "I",
                 "gamma_dot", "gamma_dot_norm")
+#: what a nonlocal solve adds: the fluidity ``g = gamma_dot / mu`` (1/time) and the local law's ``g_loc``
+NONLOCAL_PROFILE_KEYS = ("g", "g_loc")
 
 def make_solver_law(law, case) -> SolverLaw:
     """The solver's law for a case: ``law`` a SolverLaw, a Law, a LAW.json path or dict (checked against
@@ -132,7 +135,7 @@ def _vtu_1d(prof: dict):
     y = prof["y"]
     pts = np.column_stack([np.zeros_like(y), y, np.zeros_like(y)])
     cells = [("line", np.column_stack([np.arange(y.size - 1), np.arange(1, y.size)]))]
-    data = {k: np.asarray(prof[k], dtype=float) for k in PROFILE_KEYS if k != "y"}
+    data = {k: np.asarray(v, dtype=float) for k, v in prof.items() if k != "y"}
     data["velocity"] = np.column_stack([prof["u"], np.zeros_like(y), np.zeros_like(y)])
     data["p"] = data["P"]  # the 2D name of the pressure field before P (CONTRACT.md)
     return pts, cells, data
@@ -171,22 +174,148 @@ def report_warnings(sol: dict, quiet: bool) -> None:
         print(f"granrheo solve: warning: {w}", file=sys.stderr)
 
 
-def solve_case(case, law, overrides=(), out_dir=None, quiet: bool = True, figure: bool = True) -> dict:
+def case_nonlocal(c, slaw: SolverLaw, source: str = "case"):
+    """The resolved nonlocal table of a case, ``(Nonlocal, origin)``, or None for ``solver.model = "local"``.
+
+    Each key of the case ``[nonlocal]`` overrides the law's LAW.json ``nonlocal`` block
+    (:func:`granrheo.continuum.fluidity.resolve_nonlocal`); ``origin[key]`` says which ("case", "LAW.json",
+    "default"). A nonlocal solve with no ``A`` anywhere is refused in one line naming ``nonlocal.A``.
+    """
+    if c.solver.model != "nonlocal":
+        return None
+    from .fluidity import resolve_nonlocal
+
+    return resolve_nonlocal(c.nonlocal_, slaw.law.nonlocal_, source)
+
+
+def nonlocal_record(nl, origin: dict) -> dict:
+    """solution.json ``nonlocal``: the resolved table (LAW.json keys) and ``origin``, where each key came from."""
+    return dict(nl.to_dict(), origin=dict(origin))
+
+
+def _layer_solution(c, slaw: SolverLaw, nonlocal_, law_path):
+    """A layer solve: ``(solution, profiles, exact profiles or None)``; ``nonlocal_`` is
+    :func:`case_nonlocal`'s result (None: the local law)."""
+    from .exact import exact_for
+    from .extrapolation import layer_extrapolation, nonlocal_extrapolation
+    from .flows1d import solve_layer
+
+    if nonlocal_ is None:
+        res = solve_layer(c, slaw)
+        extra = layer_extrapolation(res, c.density.mode)
+        ex = exact_for(c.kind, slaw, c.flow, c.density)
+    else:
+        from .layer_nonlocal import solve_layer_nonlocal
+
+        res = solve_layer_nonlocal(c, slaw, nonlocal_[0])
+        extra = nonlocal_extrapolation(res, c.density.mode)
+        ex = None  # the exact solutions are the local law's
+    prof = res.profiles()
+    sol = {
+        "case": c.to_table(), "kind": c.kind, "dimension": 1, "model": c.solver.model,
+        "flow": flow_record(c, slaw, ex),
+        "law": slaw.describe(),
+        "mesh": {"elements": int(res.nodes.size - 1), "element": f"P{res.order} Lagrange", "order": res.order,
+                 "grading": c.mesh.grading, "L": float(res.setup.L),
+                 "dofs": int(res.u_dofs.size), "h_min": float(np.diff(res.nodes).min()),
+                 "h_max": float(np.diff(res.nodes).max())},
+        "iterations": res.iterations, "residual": res.residual, "correction": res.correction,
+        "continuation": res.continuation, "yield_points": res.yield_points,
+        "wall_time_s": res.wall_time_s,
+        "u_max": float(np.max(np.abs(prof["u"]))),
+    }
+    if nonlocal_ is None:
+        sol.update({"delta": res.delta, "creep_rel": creep_estimate(res),
+                    "regularisation_error": res.regularisation_error})
+    else:
+        sol["nonlocal"] = nonlocal_record(*nonlocal_)
+        sol["S_base"] = res.S0
+        sol["at_rest"] = res.at_rest
+        sol["flux"] = res.flux()
+        if res.rest_eigenvalue is not None:
+            sol["rest_eigenvalue"] = res.rest_eigenvalue
+    sol.update({"error_estimate": res.error_estimate, "extrapolation": extra,
+                "warnings": list(res.warnings) + list(extra["warnings"])})
+    exact_prof = None
+    if ex is not None:
+        sol["error"] = layer_errors(res, ex)
+        sol["exact"] = {k: v for k, v in ex.info.items()}
+        exact_prof = ex.profiles(np.linspace(0.0, res.setup.L, 400))
+    sol["version"] = __version__
+    if law_path is not None:
+        sol["law_path"] = law_path
+    keys = PROFILE_KEYS + (NONLOCAL_PROFILE_KEYS if nonlocal_ is not None else ())
+    return sol, {k: prof[k] for k in keys}, exact_prof
+
+
+def _prepare(case, law, overrides, model):
+    c = load_case(case, overrides)
+    if model is not None:
+        from .cases import MODELS
+
+        if model not in MODELS:
+            raise ConfigError(f"--model {model!r} is not allowed; choose one of {', '.join(MODELS)}")
+        c = load_case(c, [f"solver.model={model!r}"])
+    slaw = make_solver_law(law, c)
+    law_path = str(Path(law).resolve()) if isinstance(law, (str, Path)) else None
+    source = str(case) if isinstance(case, (str, Path)) else "case"
+    return c, slaw, law_path, case_nonlocal(c, slaw, source)
+
+
+def solve_in_memory(case, law, overrides=(), model: str | None = None) -> tuple[dict, dict]:
+    """The solve of :func:`solve_case` without writing files: ``(solution, profiles)``.
+
+    ``profiles`` has the PROFILE_KEYS (y from the base, d = 1) and, for a nonlocal solve, ``g`` (the
+    fluidity, 1/time) and ``g_loc`` (the local law's at the same stress). ``model`` ("local" or
+    "nonlocal") overrides ``solver.model``. A 2D case is solved into a temporary folder (the 2D solver
+    builds its profiles when it writes them), whose profiles.npz is read back.
+    """
+    c, slaw, law_path, nonlocal_ = _prepare(case, law, overrides, model)
+    if c.kind in LAYER_KINDS:
+        sol, prof, _ = _layer_solution(c, slaw, nonlocal_, law_path)
+        return sol, prof
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        sol = _solve_2d(c, slaw, nonlocal_, tmp, True, law_path, False)
+        with np.load(Path(tmp) / "profiles.npz") as z:
+            prof = {k: np.array(z[k]) for k in z.files}
+    sol.pop("files", None)
+    return sol, prof
+
+
+def _solve_2d(c, slaw, nonlocal_, out_dir, quiet, law_path, figure, t0=None):
+    import inspect
+
+    from .stokes2d import solve_case_2d
+
+    kwargs = {}
+    if nonlocal_ is not None:
+        if "nonlocal_" not in inspect.signature(solve_case_2d).parameters:
+            raise ConfigError(f"solver.model = 'nonlocal' is not available for the 2D flow {c.kind!r} "
+                              "(the layer flows have it)")
+        kwargs["nonlocal_"] = nonlocal_
+    return solve_case_2d(c, slaw, out_dir=out_dir, quiet=quiet, t0=t0, law_path=law_path, figure=figure, **kwargs)
+
+
+def solve_case(case, law, overrides=(), out_dir=None, quiet: bool = True, figure: bool = True,
+               model: str | None = None) -> dict:
     """Solve a continuum case with a calibrated law; write the files when ``out_dir`` is given.
 
     Parameters
     ----------
     case : str, Path, dict or Case
         A case TOML path (``continuum/inclined_plane.toml``), or the parsed table (a dict with
-        ``[flow]`` (``kind`` and its keys), optional ``[density]``, ``[mesh]``, ``[solver]`` and
-        ``name``; the keys and their ranges are those of :mod:`granrheo.continuum.cases`), or a
-        :class:`~granrheo.continuum.cases.Case`.
+        ``[flow]`` (``kind`` and its keys), optional ``[density]``, ``[mesh]``, ``[solver]``,
+        ``[nonlocal]`` and ``name``; the keys and their ranges are those of
+        :mod:`granrheo.continuum.cases`), or a :class:`~granrheo.continuum.cases.Case`.
     law : str, Path, dict, Law or SolverLaw
         A LAW.json path, the LAW.json object (dict), a :class:`granrheo.laws.Law`, or a
         :class:`~granrheo.continuum.law.SolverLaw` (its regularisation is then replaced by the case's
         ``solver.delta``, ``solver.P_floor`` and ``solver.partial_regularisation``).
     overrides : sequence of str
-        ``KEY=VALUE`` strings as for ``--set`` (``"flow.angle_deg=25"``, ``"mesh.n=128"``).
+        ``KEY=VALUE`` strings as for ``--set`` (``"flow.angle_deg=25"``, ``"mesh.n=128"``,
+        ``"nonlocal.A=0.7"``).
     out_dir : str or Path, optional
         Where to write ``solution.json``, ``profiles.npz``, ``field.vtu`` and (with ``figure``)
         ``profile.png``.
@@ -195,67 +324,32 @@ def solve_case(case, law, overrides=(), out_dir=None, quiet: bool = True, figure
         ``warnings`` either way).
     figure : bool
         Draw ``profile.png`` (matplotlib) into ``out_dir``.
+    model : str, optional
+        ``"local"`` or ``"nonlocal"``: overrides the case's ``solver.model`` (``granrheo solve --model``).
 
-    Returns the content of ``solution.json``: ``case`` (resolved), ``flow`` (the flow parameters used,
-    the grain density and the density mode, and the derived quantities of the flow, e.g. ``I`` and
-    ``mu`` of an incline, ``S`` and ``mu_top`` of a shear with gravity, ``mu_wall`` of a chute),
-    ``law`` (and ``law_path``, the resolved LAW.json path when one was given), ``mesh``,
-    ``iterations``, ``residual``, ``wall_time_s``, ``error`` (against the exact solution where one
-    exists), ``yield_points``, ``delta`` (the last delta of the continuation), ``creep_rel``,
+    Returns the content of ``solution.json``: ``case`` (resolved), ``model`` ("local" or "nonlocal"),
+    ``flow`` (the flow parameters used, the grain density and the density mode, and the derived
+    quantities of the flow, e.g. ``I`` and ``mu`` of an incline, ``S`` and ``mu_top`` of a shear with
+    gravity, ``mu_wall`` of a chute), ``law`` (and ``law_path``, the resolved LAW.json path when one was
+    given), ``mesh``, ``iterations``, ``residual``, ``wall_time_s``, ``error`` (against the exact solution
+    where one exists), ``yield_points``, ``delta`` (the last delta of the continuation), ``creep_rel``,
     ``regularisation_error`` and ``error_estimate`` (a posteriori estimates), ``extrapolation`` and
-    ``warnings`` (docs/continuum.md, "solution.json"). Raises :class:`~granrheo.config.ConfigError` on bad
-    input (one line naming the file and the key; ``NoSteadyFlow`` included) and
+    ``warnings``; a nonlocal layer solve has ``nonlocal`` (the resolved table and where each key came
+    from), ``at_rest``, ``flux`` and ``rest_eigenvalue`` instead of the regularisation keys
+    (docs/continuum.md, "solution.json"). Raises :class:`~granrheo.config.ConfigError` on bad input (one
+    line naming the file and the key; ``NoSteadyFlow`` included) and
     :class:`~granrheo.continuum.law.SolverError` when the solver stops without converging.
     """
     t0 = time.perf_counter()
-    c = load_case(case, overrides)
-    slaw = make_solver_law(law, c)
-    law_path = str(Path(law).resolve()) if isinstance(law, (str, Path)) else None
-    if c.kind in LAYER_KINDS:
-        from .exact import exact_for
-        from .extrapolation import layer_extrapolation
-        from .flows1d import solve_layer
+    c, slaw, law_path, nonlocal_ = _prepare(case, law, overrides, model)
+    if c.kind not in LAYER_KINDS:
+        return _solve_2d(c, slaw, nonlocal_, out_dir, quiet, law_path, figure, t0)
+    sol, prof, exact_prof = _layer_solution(c, slaw, nonlocal_, law_path)
+    report_warnings(sol, quiet)
+    if out_dir is not None:
+        from .output import write_outputs
 
-        res = solve_layer(c, slaw)
-        ex = exact_for(c.kind, slaw, c.flow, c.density)
-        prof = res.profiles()
-        extra = layer_extrapolation(res, c.density.mode)
-        sol = {
-            "case": c.to_table(), "kind": c.kind, "dimension": 1,
-            "flow": flow_record(c, slaw, ex),
-            "law": slaw.describe(),
-            "mesh": {"elements": int(res.nodes.size - 1), "element": f"P{res.order} Lagrange", "order": res.order,
-                     "grading": c.mesh.grading, "L": float(res.setup.L),
-                     "dofs": int(res.u_dofs.size), "h_min": float(np.diff(res.nodes).min()),
-                     "h_max": float(np.diff(res.nodes).max())},
-            "iterations": res.iterations, "residual": res.residual, "correction": res.correction,
-            "continuation": res.continuation, "yield_points": res.yield_points,
-            "wall_time_s": res.wall_time_s,
-            "u_max": float(np.max(np.abs(prof["u"]))),
-            "delta": res.delta,
-            "creep_rel": creep_estimate(res),
-            "regularisation_error": res.regularisation_error,
-            "error_estimate": res.error_estimate,
-            "extrapolation": extra,
-            "warnings": list(res.warnings) + list(extra["warnings"]),
-        }
-        exact_prof = None
-        if ex is not None:
-            sol["error"] = layer_errors(res, ex)
-            sol["exact"] = {k: v for k, v in ex.info.items()}
-            exact_prof = ex.profiles(np.linspace(0.0, res.setup.L, 400))
-        sol["version"] = __version__
-        if law_path is not None:
-            sol["law_path"] = law_path
-        report_warnings(sol, quiet)
-        if out_dir is not None:
-            from .output import write_outputs
-
-            write_outputs(out_dir, sol, {k: prof[k] for k in PROFILE_KEYS}, _vtu_1d(prof),
-                          (lambda: _figure_1d(prof, exact_prof, f"{c.name}: {c.kind}", sol["warnings"]))
-                          if figure else None, t0)
-        return sol
-    from .stokes2d import solve_case_2d
-
-    return solve_case_2d(c, slaw, out_dir=out_dir, quiet=quiet, t0=t0, law_path=law_path, figure=figure)
-
+        write_outputs(out_dir, sol, prof, _vtu_1d(prof),
+                      (lambda: _figure_1d(prof, exact_prof, f"{c.name}: {c.kind}", sol["warnings"]))
+                      if figure else None, t0)
+    return sol
