@@ -58,14 +58,14 @@ from . import fluidity as fl
 from .layer_fem import LayerFEM
 from .layer_mesh import layer_nodes
 from .layer_result import LayerResult
-from .law import NoSteadyFlow, SolverError, SolverLaw
+from .law import SolverError, SolverLaw
 
 #: the relative error of u and of its flux a nonlocal layer solve aims at (the estimate: the difference from
 #: the solve on the mesh refined twice); above it a warning asks for a larger mesh.n
 ERROR_TARGET = 1e-6
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
 
-__all__ = ["ERROR_TARGET", "NonlocalLayerResult", "solve_layer_nonlocal"]
+__all__ = ["ERROR_TARGET", "FluidityProblem", "NonlocalLayerResult", "solve_layer_nonlocal"]
 
 
 class NonlocalLayerResult:
@@ -200,8 +200,12 @@ class NonlocalLayerResult:
                 "nu": nu, "g": g, "g_loc": gl}
 
 
-class _Problem:
-    """The discrete fluidity equation on one mesh: residual, tangent, Newton, rest stability."""
+class FluidityProblem:
+    """The discrete fluidity equation on one mesh: residual, tangent, Newton, rest stability.
+
+    ``forcing``: None, or a function of ``y`` (at the quadrature points) subtracted from ``f``, i.e. the
+    equation ``A^2 d^2 g'' = f(g; mu, P) - forcing(y)``: the source of a manufactured solution.
+    """
 
     def __init__(self, fem: LayerFEM, slaw: SolverLaw, nl: Nonlocal, case):
         self.fem, self.slaw, self.nl, self.case = fem, slaw, nl, case
@@ -222,6 +226,7 @@ class _Problem:
         self.rows = np.repeat(e[:, None, :], nloc, axis=1).ravel()
         self.cols = np.repeat(e[None, :, :], nloc, axis=0).ravel()
         self.stiff = np.einsum("eq,ieq,jeq->ije", fem.dxq, fem.dphi, fem.dphi)
+        self.forcing = None
 
     # --- the stress for a density field and S_0
     def stress(self, nu_q, S0):
@@ -242,6 +247,8 @@ class _Problem:
         gq, dgq = fem.value(g), fem.grad(g)
         m = np.abs(mu_q)
         f, f_g, f_mu, _ = fl.source(self.slaw, self.nl.model, m, P_q, gq)
+        if self.forcing is not None:
+            f = f - self.forcing(fem.yq)
         loc = self.A2 * np.einsum("eq,ieq->ie", dgq * fem.dxq, fem.dphi) + np.einsum("eq,ieq->ie", f * fem.dxq,
                                                                                     fem.phi)
         R = np.bincount(fem.edofs.ravel(), weights=loc.ravel(), minlength=fem.basis.N)
@@ -345,27 +352,66 @@ class _Problem:
         raise SolverError(f"nonlocal Newton did not converge in {max_iter} iterations (last |dg|/|g| = {rel:.3g}, "
                           f"|R| = {rn:.3g}); raise solver.max_newton or mesh.n")
 
+    def branch_amplitude(self, lam: float, mode, nu_q) -> float:
+        """The amplitude ``eps`` of the flowing branch ``g ~ eps v`` near the onset of flow (Lyapunov-Schmidt:
+        the residual ``eps lam M v + eps^2 int c v^2 w`` projected on ``v``): ``eps = -lam v.M.v / int c v^3``."""
+        fem = self.fem
+        P_q, mu_q, _ = self.stress(nu_q, 0.0)
+        c = fl.c_coef(self.slaw, np.abs(mu_q), P_q)
+        vq = fem.value(mode)
+        num = float(np.sum(vq * vq * fem.dxq))
+        den = float(np.sum(c * vq**3 * fem.dxq))
+        return -lam * num / den if den > 0 else 0.0
+
     def rest_stability(self, nu_q):
-        """The lowest eigenvalue of the linearisation about rest, ``A^2 K + M(mu_s - |mu|)`` against ``M``
-        (in 1/length^2 units of ``A^2``: negative when rest is unstable), and its eigenvector (>= 0)."""
-        from scipy.linalg import eigh
+        """The lowest eigenvalue ``lam`` of the linearisation about rest, ``A^2 int v' w' + int (mu_s - |mu|) v w``
+        against the mass matrix (negative: rest is unstable), and its eigenvector (>= 0, max 1).
+
+        Inverse iteration shifted to the lower bound ``min(mu_s - |mu|)`` of ``lam`` (the gap to the second
+        eigenvalue makes it converge by a factor of about 9 per step in a layer), then Rayleigh-quotient
+        iteration: ``lam`` to round-off of its terms (a dense eigensolver's error is of the order of
+        1e-16 times the largest eigenvalue, ``A^2 / h_min^2`` on a mesh graded towards a free surface, which
+        blurs the onset of flow at the 1e-6 level).
+        Kamrin-Koval: rest (``g = 0``) is a solution only where ``mu <= mu_s`` everywhere, and then the only one.
+        """
+        from scipy.sparse.linalg import splu
 
         if self.has_S0:
             return -math.inf, None  # a moving wall: the layer cannot be at rest
         P_q, mu_q, _ = self.stress(nu_q, self.chute_S0(self.fem.fields(nu_q)[3]))
         fem = self.fem
         m = np.abs(mu_q)
-        lin = np.abs(m - self.slaw.mu_s) if self.nl.model == "kamrin-koval" else self.slaw.mu_s - m
-        if self.nl.model == "kamrin-koval":  # KK's rest state is g = g_loc, not 0: unstable wherever mu > mu_s
+        if self.nl.model == "kamrin-koval":
             return (-math.inf if np.any(m > self.slaw.mu_s) else math.inf), None
-        Kl = (self.A2 * self.stiff + np.einsum("eq,ieq,jeq->ije", lin * fem.dxq, fem.phi, fem.phi)).ravel()
-        Ml = np.einsum("eq,ieq,jeq->ije", fem.dxq, fem.phi, fem.phi).ravel()
-        Kd = self._matrix(Kl).toarray()
-        Md = self._matrix(Ml).toarray()
-        w, v = eigh(Kd, Md, subset_by_index=[0, 0])
+        lin = self.slaw.mu_s - m
+        K = self._matrix((self.A2 * self.stiff + np.einsum("eq,ieq,jeq->ije", lin * fem.dxq, fem.phi,
+                                                            fem.phi)).ravel())
+        M = self._matrix(np.einsum("eq,ieq,jeq->ije", fem.dxq, fem.phi, fem.phi).ravel())
+        scale = float(np.max(np.abs(lin))) + self.A2 / self.s.L**2
+        shift = float(np.min(lin)) - 1e-3 * scale
+        v = np.ones(K.shape[0])
+        lam = math.inf
+        lu = splu((K - shift * M).tocsc())
+        for k in range(200):
+            w = lu.solve(M @ v)
+            v = w / np.linalg.norm(w)
+            new = float(v @ (K @ v)) / float(v @ (M @ v))
+            done = abs(new - lam) <= 1e-6 * abs(new - shift)
+            lam = new
+            if done:
+                break
+        for _ in range(3):  # Rayleigh-quotient iteration from there
+            try:
+                w = splu((K - lam * M).tocsc()).solve(M @ v)
+            except RuntimeError:  # exactly singular: lam is an eigenvalue to round-off
+                break
+            if not np.all(np.isfinite(w)):
+                break
+            v = w / np.linalg.norm(w)
+            lam = float(v @ (K @ v)) / float(v @ (M @ v))
         vec = np.zeros(fem.basis.N)
-        vec[self.free] = np.abs(v[:, 0])
-        return float(w[0]), vec / max(float(np.max(vec)), 1e-300)
+        vec[self.free] = np.abs(v)
+        return lam, vec / max(float(np.max(vec)), 1e-300)
 
 
 def _nodes(case, setup) -> np.ndarray:
@@ -373,7 +419,7 @@ def _nodes(case, setup) -> np.ndarray:
     return layer_nodes(setup.L, m.n, m.grading, m.power, setup.free_surface)
 
 
-def _initial(prob: _Problem, case, slaw: SolverLaw, nu_q):
+def _initial(prob: FluidityProblem, case, slaw: SolverLaw, nu_q):
     """The local law as the first guess: ``S_0`` of the local solution, ``g = g_loc(mu, P)`` at the dofs."""
     s = prob.s
     fl_ = case.flow
@@ -405,7 +451,7 @@ def _solve_on(case, slaw: SolverLaw, nl: Nonlocal, setup, nodes, g0=None, S0=Non
     """Solve on one mesh; returns ``(result, log)``."""
     o = case.solver
     fem = LayerFEM(setup, nodes, case.mesh.order, slaw, case.density, o)
-    prob = _Problem(fem, slaw, nl, case)
+    prob = FluidityProblem(fem, slaw, nl, case)
     dil = case.density.mode == "dilatancy"
     nu_q = (np.full_like(fem.yq, float(slaw.nu(0.0))) if nu0 is None else nu0) if dil else case.density.nu
     guess, S_guess = _initial(prob, case, slaw, nu_q)
@@ -433,16 +479,19 @@ def _solve_on(case, slaw: SolverLaw, nl: Nonlocal, setup, nodes, g0=None, S0=Non
         ok, why = False, str(exc)
     if not ok and not prob.has_S0:
         lam, mode = prob.rest_stability(nu_q)
-        if lam >= 0:  # rest is stable: the layer stops
+        # at the onset the flowing branch has an amplitude of order |lam|: within round-off of the terms
+        # of lam, rest and flow are the same solution
+        if lam >= -REST_TOL * (prob.slaw.mu_s + 1.0):  # rest is stable: the layer stops
             at_rest, ok = True, True
             g = np.zeros_like(g)
             if prob.D.size:
                 g[prob.D] = nl.wall_value
             rn = rel = 0.0
         elif mode is not None:  # rest is unstable: the flowing branch from the unstable mode
-            for amp in (1.0, 1e-2, 1e-4):
+            eps = prob.branch_amplitude(lam, mode, nu_q)
+            for start in [eps * mode] + [amp * float(np.max(guess)) * mode for amp in (1.0, 1e-2, 1e-4)]:
                 try:
-                    g, S0, it, rn, rel = solve_fixed(amp * float(np.max(guess)) * mode, S0, nu_q)
+                    g, S0, it, rn, rel = solve_fixed(start, S0, nu_q)
                     total += it
                 except SolverError as exc:
                     why = str(exc)
@@ -470,6 +519,9 @@ def _solve_on(case, slaw: SolverLaw, nl: Nonlocal, setup, nodes, g0=None, S0=Non
     return res
 
 
+#: rest is taken as stable when its lowest eigenvalue is above -REST_TOL (mu_s + 1) (round-off of its terms)
+REST_TOL = 1e-12
+
 #: Anderson acceleration of the density fixed point: this many previous iterates (5-7 updates to 1e-12 in
 #: the chute and shear with gravity of continuum/, against about 30 for the plain iteration)
 ANDERSON_DEPTH = 5
@@ -477,7 +529,7 @@ import os
 BETA = float(os.environ.get("BETA", "1"))
 
 
-def _density_fixed_point(prob: _Problem, g, S0, nu_q, log):
+def _density_fixed_point(prob: FluidityProblem, g, S0, nu_q, log):
     """``nu = nu(I(|mu|))``, the local law's solid fraction at the stress of that ``nu`` (and of the ``S_0``
     of the solution): Anderson-accelerated fixed point, converged when the relative change of ``P`` and of
     the body force is below 1e-12."""
@@ -610,4 +662,3 @@ def _local_limit(case, slaw, nl, setup, local, t0) -> NonlocalLayerResult:
     return res
 
 
-__all__ += ["NoSteadyFlow"]
