@@ -319,3 +319,44 @@ def test_newton_tangent_is_exact(name, model):
                          - prob.residual(g - h * g[d] * (np.arange(g.size) == d), S0, P_q, mu_q, False)["rc"])
                         / (2 * h * g[d]) for d in prob.free])
         np.testing.assert_allclose(r["c"][prob.free], row, rtol=0, atol=1e-7 * np.max(np.abs(row)))
+
+
+@pytest.mark.parametrize("name, model", [("inclined_plane", "kamrin-henann"), ("vertical_chute", "kamrin-koval"),
+                                         ("shear_gravity", "kamrin-koval")])
+def test_shipped_layers_converge_at_the_fe_order_and_the_estimate_tracks_the_error(name, model):
+    """The shipped cases (graded meshes, constant density, A = 0.6) against the same solve on 1024 elements.
+
+    The incline's Kamrin-Henann coefficient ``c ~ 1/sqrt(P)`` is singular at the free surface: integrated
+    with Gauss points it limited the error to O(h^(1/2)) of the surface element (measured rate 1.3, 2.4e-6
+    at n = 256, the estimate three times too small); the mapped quadrature of the surface element restores
+    the order. Kamrin-Koval has kinks at |mu| = mu_s (its |mu - mu_s| and g_loc): nodes there (graded
+    meshes) restore the order in the chute and in shear with gravity (measured 1.3-2.7 without them).
+    Measured rates over n = 32, 64, 128: 3.2-3.9; errors at n = 128: 1.0e-7, 3.0e-7, 1.2e-7; estimate /
+    error 0.99-1.01. Tolerances: rate > 3 (P2 with its u superconvergent as int g mu: 3 to 4), estimate
+    within 20 % of the error (it is the difference from the mesh refined twice, error (1 - 2^-p) for
+    rate p >= 3: within 13 %)."""
+    import warnings
+
+    from granrheo.continuum.law import SolverLaw
+    from granrheo.continuum.layer_nonlocal import solve_layer_nonlocal
+    from granrheo.laws import load_law
+
+    slaw = SolverLaw(load_law(REFERENCE_LAW))
+    nl = Nonlocal(A=0.6, model=model)
+
+    def run(n):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return solve_layer_nonlocal(load_case(_case(name), [f"mesh.n={n}", 'density.mode="constant"']), slaw, nl)
+
+    ref = run(1024)
+    errs, ests = [], []
+    for n in (32, 64, 128):
+        r = run(n)
+        y = r.sample_points(8)
+        u_ref = ref.velocity(y)
+        errs.append(float(np.max(np.abs(r.velocity(y) - u_ref)) / np.max(np.abs(u_ref))))
+        ests.append(r.error_estimate["u_max_rel"])
+    rates = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(rates > 3.0), (errs, rates)
+    assert np.all(np.abs(np.array(ests) / np.array(errs) - 1) < 0.2), (ests, errs)

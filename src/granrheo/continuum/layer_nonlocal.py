@@ -200,6 +200,53 @@ class NonlocalLayerResult:
                 "nu": nu, "g": g, "g_loc": gl}
 
 
+class _Quadrature:
+    """The basis at the quadrature points of the fluidity equation: the mesh's Gauss points, except in the
+    element at a free surface, where ``y = a + h (1 - (1 - x)^2)`` maps them (the Jacobian ``2 h (1 - x)``
+    takes out the ``(depth - y)^(-1/2)`` of ``c ~ 1 / sqrt(P)``, which Gauss points integrate to only
+    ``O(h^(1/2))``; the incline's Kamrin-Henann solution then converges at the order of the elements)."""
+
+    def __init__(self, fem: LayerFEM):
+        self.fem = fem
+        self.phi, self.dphi, self.dxq, self.yq = fem.phi, fem.dphi, fem.dxq, fem.yq
+        self.surface = bool(fem.setup.free_surface and fem.order == 2)
+        if not self.surface:
+            return
+        xq = fem.basis.quadrature[0][0]
+        wq = fem.basis.quadrature[1]
+        x = 1.0 - (1.0 - xq) ** 2
+        a, h = fem.nodes[-2], fem.nodes[-1] - fem.nodes[-2]
+        phi, dphi = self.phi.copy(), self.dphi.copy()
+        # scikit-fem ElementLineP2: vertex 0, vertex 1, midpoint
+        phi[0, -1], phi[1, -1], phi[2, -1] = (1 - x) * (1 - 2 * x), x * (2 * x - 1), 4 * x * (1 - x)
+        dphi[0, -1], dphi[1, -1], dphi[2, -1] = (4 * x - 3) / h, (4 * x - 1) / h, (4 - 8 * x) / h
+        self.phi, self.dphi = phi, dphi
+        self.dxq = fem.dxq.copy()
+        self.dxq[-1] = h * wq * 2.0 * (1.0 - xq)
+        self.yq = fem.yq.copy()
+        self.yq[-1] = a + h * x
+        from .layer_fem import _lagrange_integration_matrix
+
+        self._Mint = _lagrange_integration_matrix(xq, x)  # int_x^1 of the Lagrange basis on the Gauss points
+
+    def value(self, u):
+        return np.einsum("ie,ieq->eq", u[self.fem.edofs], self.phi)
+
+    def grad(self, u):
+        return np.einsum("ie,ieq->eq", u[self.fem.edofs], self.dphi)
+
+    def surface_pressure(self, P_q, nu_q):
+        """``P`` at these points: the mesh's, with the surface element's from the same density polynomial."""
+        if not self.surface:
+            return P_q
+        fem = self.fem
+        rho = fem.rho_s * (np.asarray(nu_q) * np.ones_like(fem.yq))[-1]
+        out = P_q.copy()
+        h = fem.nodes[-1] - fem.nodes[-2]
+        out[-1] = fem.setup.P_top + fem.setup.normal_gravity * h * (self._Mint @ rho)
+        return out
+
+
 class FluidityProblem:
     """The discrete fluidity equation on one mesh: residual, tangent, Newton, rest stability.
 
@@ -225,7 +272,8 @@ class FluidityProblem:
         nloc = e.shape[0]
         self.rows = np.repeat(e[:, None, :], nloc, axis=1).ravel()
         self.cols = np.repeat(e[None, :, :], nloc, axis=0).ravel()
-        self.stiff = np.einsum("eq,ieq,jeq->ije", fem.dxq, fem.dphi, fem.dphi)
+        self.q = q = _Quadrature(fem)
+        self.stiff = np.einsum("eq,ieq,jeq->ije", q.dxq, q.dphi, q.dphi)
         self.forcing = None
 
     # --- the stress for a density field and S_0
@@ -234,6 +282,7 @@ class FluidityProblem:
         P_q, P_nodes, f_q, F_nodes = self.fem.fields(nu_q)
         s = self.s
         if s.free_surface:
+            P_q = self.q.surface_pressure(P_q, nu_q)
             mu_q = np.full_like(P_q, s.along_gravity / s.normal_gravity)
         else:
             mu_q = (S0 - self.fem._F_q) / P_q
@@ -243,29 +292,29 @@ class FluidityProblem:
         return 0.5 * float(F_nodes[-1])  # S(W/2) = 0: half the body force of the layer (symmetric density)
 
     def residual(self, g, S0, P_q, mu_q, with_tangent=True):
-        fem = self.fem
-        gq, dgq = fem.value(g), fem.grad(g)
+        fem, q = self.fem, self.q
+        gq, dgq = q.value(g), q.grad(g)
         m = np.abs(mu_q)
         f, f_g, f_mu, _ = fl.source(self.slaw, self.nl.model, m, P_q, gq)
         if self.forcing is not None:
-            f = f - self.forcing(fem.yq)
-        loc = self.A2 * np.einsum("eq,ieq->ie", dgq * fem.dxq, fem.dphi) + np.einsum("eq,ieq->ie", f * fem.dxq,
-                                                                                    fem.phi)
+            f = f - self.forcing(q.yq)
+        loc = self.A2 * np.einsum("eq,ieq->ie", dgq * q.dxq, q.dphi) + np.einsum("eq,ieq->ie", f * q.dxq,
+                                                                                    q.phi)
         R = np.bincount(fem.edofs.ravel(), weights=loc.ravel(), minlength=fem.basis.N)
         out = {"R": R}
         if self.has_S0:
-            out["rc"] = float(np.sum(gq * mu_q * fem.dxq)) - self.s.top_value
+            out["rc"] = float(np.sum(gq * mu_q * q.dxq)) - self.s.top_value
         if not with_tangent:
             return out
-        mass = np.einsum("eq,ieq,jeq->ije", f_g * fem.dxq, fem.phi, fem.phi)
+        mass = np.einsum("eq,ieq,jeq->ije", f_g * q.dxq, q.phi, q.phi)
         out["K"] = (self.A2 * self.stiff + mass).ravel()
         if self.has_S0:
             sgn = np.sign(mu_q)
-            out["b"] = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", f_mu * sgn / P_q * fem.dxq,
-                                                                         fem.phi).ravel(), minlength=fem.basis.N)
-            out["c"] = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", mu_q * fem.dxq,
-                                                                         fem.phi).ravel(), minlength=fem.basis.N)
-            out["d"] = float(np.sum(gq / P_q * fem.dxq))
+            out["b"] = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", f_mu * sgn / P_q * q.dxq,
+                                                                         q.phi).ravel(), minlength=fem.basis.N)
+            out["c"] = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", mu_q * q.dxq,
+                                                                         q.phi).ravel(), minlength=fem.basis.N)
+            out["d"] = float(np.sum(gq / P_q * q.dxq))
         return out
 
     def _matrix(self, K):
@@ -355,12 +404,12 @@ class FluidityProblem:
     def branch_amplitude(self, lam: float, mode, nu_q) -> float:
         """The amplitude ``eps`` of the flowing branch ``g ~ eps v`` near the onset of flow (Lyapunov-Schmidt:
         the residual ``eps lam M v + eps^2 int c v^2 w`` projected on ``v``): ``eps = -lam v.M.v / int c v^3``."""
-        fem = self.fem
+        q = self.q
         P_q, mu_q, _ = self.stress(nu_q, 0.0)
         c = fl.c_coef(self.slaw, np.abs(mu_q), P_q)
-        vq = fem.value(mode)
-        num = float(np.sum(vq * vq * fem.dxq))
-        den = float(np.sum(c * vq**3 * fem.dxq))
+        vq = q.value(mode)
+        num = float(np.sum(vq * vq * q.dxq))
+        den = float(np.sum(c * vq**3 * q.dxq))
         return -lam * num / den if den > 0 else 0.0
 
     def rest_stability(self, nu_q):
@@ -379,14 +428,14 @@ class FluidityProblem:
         if self.has_S0:
             return -math.inf, None  # a moving wall: the layer cannot be at rest
         P_q, mu_q, _ = self.stress(nu_q, self.chute_S0(self.fem.fields(nu_q)[3]))
-        fem = self.fem
+        fem, q = self.fem, self.q
         m = np.abs(mu_q)
         if self.nl.model == "kamrin-koval":
             return (-math.inf if np.any(m > self.slaw.mu_s) else math.inf), None
         lin = self.slaw.mu_s - m
-        K = self._matrix((self.A2 * self.stiff + np.einsum("eq,ieq,jeq->ije", lin * fem.dxq, fem.phi,
-                                                            fem.phi)).ravel())
-        M = self._matrix(np.einsum("eq,ieq,jeq->ije", fem.dxq, fem.phi, fem.phi).ravel())
+        K = self._matrix((self.A2 * self.stiff + np.einsum("eq,ieq,jeq->ije", lin * q.dxq, q.phi,
+                                                            q.phi)).ravel())
+        M = self._matrix(np.einsum("eq,ieq,jeq->ije", q.dxq, q.phi, q.phi).ravel())
         scale = float(np.max(np.abs(lin))) + self.A2 / self.s.L**2
         shift = float(np.min(lin)) - 1e-3 * scale
         v = np.ones(K.shape[0])
@@ -414,35 +463,37 @@ class FluidityProblem:
         return lam, vec / max(float(np.max(vec)), 1e-300)
 
 
-def _nodes(case, setup) -> np.ndarray:
+def _nodes(case, setup, breakpoints=()) -> np.ndarray:
     m = case.mesh
-    return layer_nodes(setup.L, m.n, m.grading, m.power, setup.free_surface)
+    return layer_nodes(setup.L, m.n, m.grading, m.power, setup.free_surface, breakpoints)
 
 
-def _initial(prob: FluidityProblem, case, slaw: SolverLaw, nu_q):
-    """The local law as the first guess: ``S_0`` of the local solution, ``g = g_loc(mu, P)`` at the dofs."""
+def _initial(prob: FluidityProblem, case, slaw: SolverLaw, nu_q, S0=None):
+    """The local law as the first guess: ``S_0`` of the local solution (unless given), ``g = g_loc(mu, P)``
+    at the dofs."""
     s = prob.s
     fl_ = case.flow
-    S0 = 0.0
-    if s.kind == "plane_shear":
-        nu = float(np.mean(nu_q))
+    if S0 is not None:
+        pass
+    elif s.kind == "plane_shear":
         S0 = float(slaw.mu(fl_.V / (fl_.H * math.sqrt(fl_.P_wall)))) * fl_.P_wall
-        del nu
     elif s.kind == "shear_gravity":
         from .layer_stress import shear_gravity_stress
 
         nu = None if case.density.mode == "dilatancy" else case.density.nu
         S0 = float(shear_gravity_stress(slaw, fl_.H, fl_.V, fl_.P_wall, fl_.gravity, nu)[0])
+    else:
+        S0 = 0.0
     P_q, mu_q, F_nodes = prob.stress(nu_q, S0)
     if s.kind == "vertical_chute":
         S0 = prob.chute_S0(F_nodes)
         P_q, mu_q, _ = prob.stress(nu_q, S0)
     # g_loc at the quadrature points, projected on the P2 space (a lumped L2 projection: positive)
-    fem = prob.fem
+    fem, q = prob.fem, prob.q
     gl = np.nan_to_num(fl.g_loc(slaw, np.abs(mu_q), P_q), posinf=0.0)
-    num = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", gl * fem.dxq, np.abs(fem.phi)).ravel(),
+    num = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", gl * q.dxq, np.abs(q.phi)).ravel(),
                       minlength=fem.basis.N)
-    den = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", fem.dxq, np.abs(fem.phi)).ravel(),
+    den = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", q.dxq, np.abs(q.phi)).ravel(),
                       minlength=fem.basis.N)
     return num / den, S0
 
@@ -454,9 +505,8 @@ def _solve_on(case, slaw: SolverLaw, nl: Nonlocal, setup, nodes, g0=None, S0=Non
     prob = FluidityProblem(fem, slaw, nl, case)
     dil = case.density.mode == "dilatancy"
     nu_q = (np.full_like(fem.yq, float(slaw.nu(0.0))) if nu0 is None else nu0) if dil else case.density.nu
-    guess, S_guess = _initial(prob, case, slaw, nu_q)
+    guess, S0 = _initial(prob, case, slaw, nu_q, S0)
     g = guess if g0 is None else g0(fem.basis.doflocs[0])
-    S0 = S_guess if S0 is None else S0
     log = []
     total = 0
     lam = None
@@ -587,27 +637,71 @@ def solve_layer_nonlocal(case, slaw: SolverLaw, nl: Nonlocal) -> NonlocalLayerRe
     setup = layer_setup(case, slaw)
     if nl.A == 0:
         return _local_limit(case, slaw, nl, setup, solve_layer(case, slaw), t0)
-    nodes = _nodes(case, setup)
+    nodes = _nodes(case, setup, _initial_kinks(case, slaw, setup, nl))
     res = _solve_on(case, slaw, nl, setup, nodes)
+    for _ in range(MESH_PASSES):  # nodes onto the points where the equation is not smooth, once they are known
+        kinks = _kinks(res, nl)
+        if case.mesh.grading != "graded" or all(np.min(np.abs(nodes - k)) <= 1e-9 * setup.L for k in kinks):
+            break
+        nodes = _nodes(case, setup, kinks)
+        res = _solve_on(case, slaw, nl, setup, nodes, g0=res.fluidity, S0=res.S0, nu0=_density_on(res, nodes))
     fine_nodes = np.sort(np.concatenate([nodes, 0.5 * (nodes[1:] + nodes[:-1])]))
-    fine = _solve_on(case, slaw, nl, setup, fine_nodes, g0=res.fluidity, S0=res.S0,
-                     nu0=None if case.density.mode != "dilatancy" else _refine_q(res, fine_nodes))
+    fine = _solve_on(case, slaw, nl, setup, fine_nodes, g0=res.fluidity, S0=res.S0, nu0=_density_on(res, fine_nodes))
     res.error_estimate = _difference(res, fine)
     res.warnings.extend(_warnings(res))
     res.wall_time_s = time.perf_counter() - t0
     return res
 
 
-def _refine_q(res: NonlocalLayerResult, fine_nodes):
-    """The density of ``res`` at the quadrature points of the refined mesh (interpolated)."""
-    fem = res.fem
-    yq = fem.yq.ravel()
-    order = np.argsort(yq)
+def _density_on(res: NonlocalLayerResult, nodes):
+    """The density of ``res`` at the quadrature points of a mesh with ``nodes`` (interpolated), or None
+    with a constant density."""
+    if np.ndim(res.nu_q) < 2:
+        return None
     from skfem import Basis, ElementLineP2, MeshLine
 
-    b = Basis(MeshLine(fine_nodes), ElementLineP2(), intorder=2 * res.order + 4)
+    yq = res.fem.yq.ravel()
+    order = np.argsort(yq)
+    b = Basis(MeshLine(np.asarray(nodes, dtype=float)), ElementLineP2(), intorder=2 * res.order + 4)
     yf = np.asarray(b.global_coordinates())[0]
     return np.interp(yf, yq[order], np.asarray(res.nu_q).ravel()[order])
+
+
+#: graded meshes: solves with the nodes moved onto the points where the equation is not smooth
+MESH_PASSES = 2
+
+
+def _initial_kinks(case, slaw: SolverLaw, setup, nl: Nonlocal) -> list[float]:
+    """The points where ``f(g; mu, P)`` is not smooth in ``y``, from the statics before solving: the chute's
+    centre (``|mu|`` has a kink at ``mu = 0``) and, for Kamrin-Koval (whose ``|mu - mu_s|`` and ``g_loc`` have
+    kinks at ``mu_s``), the yield points of a chute of constant density (exact before solving: its stress
+    does not depend on the flow; otherwise they depend on ``S_0`` or the density and are placed after the
+    first solve)."""
+    if case.mesh.grading != "graded":
+        return []
+    out = [0.5 * setup.L] if setup.kind == "vertical_chute" else []
+    if nl.model == "kamrin-koval" and setup.kind == "vertical_chute" and case.density.mode == "constant":
+        # S = rho_s nu g (W/2 - y), P = P_wall: |mu| = mu_s at W/2 -+ mu_s P_wall / (rho_s nu g)
+        d = slaw.mu_s * case.flow.P_wall / (slaw.grain_density * case.density.nu * case.flow.gravity)
+        out += [0.5 * setup.L - d, 0.5 * setup.L + d] if d < 0.5 * setup.L else []
+    return sorted(out)
+
+
+def _kinks(res: NonlocalLayerResult, nl: Nonlocal) -> list[float]:
+    """:func:`_initial_kinks` from the solution's own stress (its ``S_0`` and density)."""
+    from scipy.optimize import brentq
+
+    s = res.setup
+    out = [0.5 * s.L] if s.kind == "vertical_chute" else []
+    if nl.model != "kamrin-koval" or s.free_surface:
+        return out
+    mu_s = res.slaw.mu_s
+    y = res.sample_points(16)
+    m = np.abs(res.friction(y)) - mu_s
+    f = lambda t: float(np.abs(res.friction(np.array([t])))[0]) - mu_s  # noqa: E731
+    for i in np.nonzero(m[:-1] * m[1:] < 0)[0]:
+        out.append(brentq(f, y[i], y[i + 1], xtol=1e-13 * s.L))
+    return sorted(out)
 
 
 def _difference(res: NonlocalLayerResult, fine: NonlocalLayerResult) -> dict:
