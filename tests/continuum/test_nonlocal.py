@@ -55,9 +55,9 @@ def test_local_limit(name):
 
     Measured (uniform mesh of 1024 P2 elements, constant density; the discretisation error estimate is
     below 1e-7, far below the differences): max |u - u_loc| / max |u_loc| at A = 0.05, 0.025, 0.0125 is
-    4.6e-3, 1.9e-3, 8.0e-4 (chute), 1.3e-3, 5.2e-4, 2.1e-4 (shear with gravity), 1.3e-4, 4.6e-5, 1.6e-5
+    4.6e-3, 1.9e-3, 8.0e-4 (chute), 1.3e-3, 5.2e-4, 2.1e-4 (shear with gravity), 1.3e-4, 4.7e-5, 1.7e-5
     (incline), 1.8e-3, 9.1e-4, 4.6e-4 (plane shear, wall fluidity 0.2); the rates over the last halving
-    are 1.28, 1.32, 1.52, 0.98 against 4/3, 4/3, 3/2, 1. Tolerance 0.1 on the rate: the measured
+    are 1.28, 1.32, 1.50, 0.98 against 4/3, 4/3, 3/2, 1. Tolerance 0.1 on the rate: the measured
     rates still drift towards the exponent by 0.04-0.2 per halving of A (pre-asymptotic); and A = 0 is
     the local solution to round-off.
     """
@@ -187,11 +187,11 @@ def test_thin_incline_stops_below_the_linear_stability_angle(depth):
     appears, at ``tan theta = mu_s + (pi/2 A d / h)^2`` (the lowest mode sin(pi y / 2h) of
     ``A^2 g'' = (mu_s - mu) g``; MODEL.md). Bracketed by bisection on whether the solve flows (Newton on
     the flowing branch; at rest only where rest is stable), to 1e-7 in tan theta: the bracket must hold the
-    prediction to within 1e-7 + 1e-7 (mu - mu_s) (measured: the onset is within 6e-10 of the prediction
-    for depths 4, 8, 16 on 64 graded P2 elements). The flowing branch itself, independently: max u grows
-    linearly from the onset (measured u_max / (tan theta - tan theta_stop) constant to 0.2 % between 1e-4
-    and 2e-4 above it), and its linear extrapolation to u = 0 lands within 1e-6 of the prediction
-    (measured 9e-8; the curvature of the branch)."""
+    prediction to within 1e-7 (1 + (mu - mu_s)) (measured: the brackets [-4.6e-8, +3.1e-8] about the
+    prediction for depths 4, 8, 16 on 64 graded P2 elements). The flowing branch itself, independently:
+    max u grows linearly from the onset (u_max at 2e-4 above it over u_max at 1e-4: 2.0009, 2.0022, 2.0074
+    for depths 4, 8, 16; tolerance 1 %), and the zero of the parabola through u_max at 1, 2, 3 x 1e-4 above
+    the prediction is within 1e-8 of it (measured 4.7e-10, 7.4e-11, 1.4e-9)."""
     A = 0.6
     pred = MU_S + (math.pi / 2 * A / depth) ** 2
     base = [f"flow.depth={depth}", 'density.mode="constant"', "mesh.n=64", f"nonlocal.A={A}",
@@ -208,12 +208,14 @@ def test_thin_incline_stops_below_the_linear_stability_angle(depth):
             lo = m
         else:
             hi = m
-    tol = 1e-7 + 1e-7 * (pred - MU_S)
+    tol = 1e-7 * (1 + (pred - MU_S))
     assert lo - tol <= pred <= hi + tol, (lo, pred, hi)
-    u1, u2 = solve(pred + 1e-4)["u_max"], solve(pred + 2e-4)["u_max"]
-    assert u1 > 0 and abs(u2 / u1 - 2) < 0.01
-    onset = pred + 1e-4 - u1 * 1e-4 / (u2 - u1)
-    assert abs(onset - pred) < 1e-6
+    d = np.array([1e-4, 2e-4, 3e-4])
+    u = np.array([solve(pred + x)["u_max"] for x in d])
+    assert u[0] > 0 and abs(u[1] / u[0] - 2) < 0.01
+    roots = np.roots(np.polyfit(d, u, 2))
+    onset = pred + roots[np.argmin(np.abs(roots))].real
+    assert abs(onset - pred) < 1e-8
     rest = solve(pred - 1e-5)
     assert rest["at_rest"] and rest["u_max"] == 0.0 and rest["rest_eigenvalue"] > 0
     assert any("at rest" in w for w in rest["warnings"])
@@ -331,8 +333,8 @@ def test_shipped_layers_converge_at_the_fe_order_and_the_estimate_tracks_the_err
     at n = 256, the estimate three times too small); the mapped quadrature of the surface element restores
     the order. Kamrin-Koval has kinks at |mu| = mu_s (its |mu - mu_s| and g_loc): nodes there (graded
     meshes) restore the order in the chute and in shear with gravity (measured 1.3-2.7 without them).
-    Measured rates over n = 32, 64, 128: 3.2-3.9; errors at n = 128: 1.0e-7, 3.0e-7, 1.2e-7; estimate /
-    error 0.99-1.01. Tolerances: rate > 3 (P2 with its u superconvergent as int g mu: 3 to 4), estimate
+    Measured rates over n = 32, 64, 128: 3.2-4.0; errors at n = 128: 1.0e-7, 3.0e-7, 1.2e-7; estimate /
+    error 1.001-1.016. Tolerances: rate > 3 (P2 with its u superconvergent as int g mu: 3 to 4), estimate
     within 20 % of the error (it is the difference from the mesh refined twice, error (1 - 2^-p) for
     rate p >= 3: within 13 %)."""
     import warnings
