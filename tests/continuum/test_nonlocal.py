@@ -362,3 +362,26 @@ def test_shipped_layers_converge_at_the_fe_order_and_the_estimate_tracks_the_err
     rates = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(rates > 3.0), (errs, rates)
     assert np.all(np.abs(np.array(ests) / np.array(errs) - 1) < 0.2), (ests, errs)
+
+
+def test_command_line_model_switch(tmp_path, capsys):
+    """``granrheo solve --model nonlocal`` solves the case's flow with the fluidity and says so; a bad
+    ``--model`` is refused by argparse (exit 2); a nonlocal case file solves nonlocal without the flag and
+    local with ``--model local``."""
+    import json
+
+    from granrheo.cli import main
+
+    out = tmp_path / "nl"
+    assert main(["solve", _case("vertical_chute"), "--law", LAW, "--model", "nonlocal", "--set", "nonlocal.A=0.6",
+                 "--out", str(out)]) == 0
+    assert "nonlocal, A = 0.6" in capsys.readouterr().out
+    sol = json.loads((out / "solution.json").read_text())
+    assert sol["model"] == "nonlocal" and sol["nonlocal"]["origin"]["A"] == "case"
+    with pytest.raises(SystemExit) as exc:
+        main(["solve", _case("vertical_chute"), "--law", LAW, "--model", "nonlocl", "--out", str(out)])
+    assert exc.value.code == 2
+    for flag, model in (([], "nonlocal"), (["--model", "local"], "local")):
+        o = tmp_path / model
+        assert main(["solve", _case("thin_incline_nonlocal"), "--law", LAW, "--out", str(o), "--quiet"] + flag) == 0
+        assert json.loads((o / "solution.json").read_text())["model"] == model
