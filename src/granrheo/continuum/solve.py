@@ -145,8 +145,14 @@ def _figure_1d(prof: dict, exact_prof: dict | None, title: str, warnings: list):
     from .output import figure_backend
 
     plt = figure_backend()
-    fig, ax = plt.subplots(1, 3, figsize=(11, 4), sharey=True)
+    nonlocal_ = "g" in prof
+    fig, ax = plt.subplots(1, 4 if nonlocal_ else 3, figsize=(14.5 if nonlocal_ else 11, 4), sharey=True)
     y = prof["y"]
+    if nonlocal_:  # the fluidity and the local law's at the same stress (log scale: the creep tail)
+        ax[3].semilogx(np.where(prof["g"] > 0, prof["g"], np.nan), y, "-", lw=2, label="g (nonlocal)")
+        ax[3].semilogx(np.where(prof["g_loc"] > 0, prof["g_loc"], np.nan), y, "k--", lw=1, label="g_loc")
+        ax[3].set_xlabel("fluidity g = gamma_dot / mu")
+        ax[3].legend()
     ax[0].plot(prof["u"], y, "-", lw=2, label="FEM")
     ax[1].plot(prof["mu"], y, "-", lw=2)
     ax[2].plot(prof["nu"], y, "-", lw=2)
@@ -350,6 +356,7 @@ def solve_case(case, law, overrides=(), out_dir=None, quiet: bool = True, figure
         from .output import write_outputs
 
         write_outputs(out_dir, sol, prof, _vtu_1d(prof),
-                      (lambda: _figure_1d(prof, exact_prof, f"{c.name}: {c.kind}", sol["warnings"]))
+                      (lambda: _figure_1d(prof, exact_prof, f"{c.name}: {c.kind}" + (
+                          f" (nonlocal, A = {nonlocal_[0].A:g})" if nonlocal_ else ""), sol["warnings"]))
                       if figure else None, t0)
     return sol
