@@ -385,3 +385,48 @@ def test_command_line_model_switch(tmp_path, capsys):
         o = tmp_path / model
         assert main(["solve", _case("thin_incline_nonlocal"), "--law", LAW, "--out", str(o), "--quiet"] + flag) == 0
         assert json.loads((o / "solution.json").read_text())["model"] == model
+
+
+def test_random_nonlocal_layers_solve_or_refuse_in_one_line():
+    """40 random nonlocal layer cases (seeded: flows, loadings over decades, both densities, P1/P2, coarse
+    meshes, A from 0 to 10, both forms and wall conditions): each is a solve with finite u and g, one-line
+    warnings and a flux, or a one-line ConfigError / SolverError; never another exception. (Measured
+    on seeds 0 and 1, 60 cases each: 3 SolverErrors, all on meshes of 5-48 elements against boundary
+    layers of xi ~ 0.01-0.1 d.)"""
+    rng = np.random.default_rng(7)
+    outcomes = {"solved": 0, "refused": 0}
+    for _ in range(40):
+        kind = str(rng.choice(["plane_shear", "shear_gravity", "inclined_plane", "vertical_chute"]))
+        flow = {"kind": kind}
+        if kind in ("plane_shear", "shear_gravity"):
+            flow.update(H=float(rng.uniform(1, 200)), V=float(10 ** rng.uniform(-3, 3)),
+                        P_wall=float(10 ** rng.uniform(-3, 3)))
+            if kind == "shear_gravity":
+                flow["gravity"] = float(rng.uniform(0, 10))
+        elif kind == "inclined_plane":
+            flow.update(depth=float(rng.uniform(1, 200)), angle_deg=float(rng.uniform(0.5, 40)),
+                        gravity=float(10 ** rng.uniform(-2, 1)))
+        else:
+            flow.update(W=float(rng.uniform(1, 200)), P_wall=float(10 ** rng.uniform(-3, 3)),
+                        gravity=float(10 ** rng.uniform(-3, 1)))
+        wall = str(rng.choice(["zero-flux", "fluidity"]))
+        nl = {"A": float(rng.choice([0.0, 1e-3, 0.1, 0.6, 2.0, 10.0])),
+              "model": str(rng.choice(list(fl.MODELS))), "wall": wall}
+        if wall == "fluidity":
+            nl["wall_fluidity"] = float(rng.choice([0.0, 0.01, 1.0]))
+        case = {"name": "random", "flow": flow,
+                "density": [{"mode": "constant", "nu": 0.8}, {"mode": "dilatancy"}][int(rng.integers(2))],
+                "mesh": {"n": int(rng.choice([4, 5, 16, 32, 48])), "order": int(rng.choice([1, 2])),
+                         "grading": str(rng.choice(["uniform", "graded"]))},
+                "solver": {"model": "nonlocal"}, "nonlocal": nl}
+        try:
+            sol, prof = solve_in_memory(case, LAW)
+        except (ConfigError, SolverError) as exc:
+            assert "\n" not in str(exc) and str(exc)
+            outcomes["refused"] += 1
+            continue
+        assert np.all(np.isfinite(prof["u"])) and np.all(np.isfinite(prof["g"])), case
+        assert all("\n" not in w for w in sol["warnings"]) and math.isfinite(sol["flux"])
+        assert sol["at_rest"] or sol["u_max"] > 0
+        outcomes["solved"] += 1
+    assert outcomes["solved"] >= 20, outcomes

@@ -358,6 +358,9 @@ class FluidityProblem:
                     sol = lu.solve(np.column_stack([-r["R"][free], r["b"][free]]))
                     x1, x2 = sol[:, 0], sol[:, 1]
                     den = r["d"] - float(r["c"][free] @ x2)
+                    if not (math.isfinite(den) and den != 0.0):
+                        raise SolverError("nonlocal Newton: singular tangent (u(H) does not depend on S_0 at "
+                                          "this fluidity)")
                     dS = (-r["rc"] - float(r["c"][free] @ x1)) / den
                     dg_f = x1 - x2 * dS
                 else:
@@ -495,7 +498,11 @@ def _initial(prob: FluidityProblem, case, slaw: SolverLaw, nu_q, S0=None):
                       minlength=fem.basis.N)
     den = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", q.dxq, np.abs(q.phi)).ravel(),
                       minlength=fem.basis.N)
-    return num / den, S0
+    g = num / den
+    if prob.has_S0:  # scaled so that u(H) = int g mu = V (uniform where the local shear zone is unresolved)
+        flux = float(np.sum(q.value(g) * mu_q * q.dxq))
+        g = g * (s.top_value / flux) if flux > 0 else np.full_like(g, s.top_value / float(np.sum(mu_q * q.dxq)))
+    return g, S0
 
 
 def _solve_on(case, slaw: SolverLaw, nl: Nonlocal, setup, nodes, g0=None, S0=None, nu0=None):
@@ -518,8 +525,9 @@ def _solve_on(case, slaw: SolverLaw, nl: Nonlocal, setup, nodes, g0=None, S0=Non
         return prob.newton(g, S0, nu_q, o.rtol, o.max_newton)
 
     def flowing(g):
-        scale = max(float(np.max(np.abs(g))), 1e-300)
-        return float(np.max(g)) > 0 and float(np.min(g)) >= -1e-8 * scale
+        # g > 0 dominates (a P2 undershoot below 0 in an unresolved boundary layer is warned about, not
+        # refused); the other branch of the Kamrin-Henann form near the onset of flow has g <= 0 everywhere
+        return float(np.max(g)) > 0 and float(np.max(g)) >= -float(np.min(g))
 
     try:
         g, S0, it, rn, rel = solve_fixed(g, S0, nu_q)
@@ -551,7 +559,8 @@ def _solve_on(case, slaw: SolverLaw, nl: Nonlocal, setup, nodes, g0=None, S0=Non
                     break
     if not ok:
         raise SolverError(f"the nonlocal fluidity equation did not converge to a flowing solution (nonlocal.A = "
-                          f"{nl.A:g}, nonlocal.model = {nl.model!r}): {why}")
+                          f"{nl.A:g}, nonlocal.model = {nl.model!r}): {why}; raise mesh.n (the mesh must resolve "
+                          "boundary layers as thin as the cooperativity length)")
     log.append({"iterations": total, "residual": float(rn), "correction": float(rel)})
     if dil and not at_rest:
         g, S0, nu_q, its = _density_fixed_point(prob, g, S0, nu_q, log)
@@ -708,6 +717,12 @@ def _warnings(res: NonlocalLayerResult) -> list[str]:
     if e > ERROR_TARGET:
         out.append(f"the error estimate of the nonlocal solution (difference from the mesh refined twice) is {e:.1e} "
                    f"of max |u| or of the flux, above {ERROR_TARGET:g}: raise mesh.n")
+    g_max, g_min = float(np.max(res.g_dofs)), float(np.min(res.g_dofs))
+    if not res.at_rest and g_min < -1e-6 * g_max:
+        xi_min = float(res.nonlocal_.A / np.sqrt(np.max(np.abs(np.abs(res.friction(res.doflocs)) - res.slaw.mu_s))))
+        out.append(f"the fluidity undershoots to {g_min / g_max:.2g} of its maximum (negative g: a boundary layer "
+                   f"thinner than the mesh, whose smallest cooperativity length is {xi_min:.3g} d against "
+                   f"elements of {float(np.max(np.diff(res.nodes))):.3g} d); raise mesh.n")
     if res.at_rest:
         out.append(f"the layer is at rest: rest is linearly stable under the nonlocal fluidity equation (lowest "
                    f"eigenvalue {res.rest_eigenvalue:.3g} >= 0; nonlocal.A = {res.nonlocal_.A:g}), so no flowing "
