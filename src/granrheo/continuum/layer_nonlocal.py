@@ -739,7 +739,8 @@ def _local_limit(case, slaw, nl, setup, local, t0) -> NonlocalLayerResult:
     with np.errstate(divide="ignore", invalid="ignore"):
         mu = np.where(P > 0, np.abs(S) / np.where(P > 0, P, 1.0), 0.0)
         g = np.where(mu > 0, np.abs(local.recovered_shear_rate(x)) / np.where(mu > 0, mu, 1.0), 0.0)
-    res = NonlocalLayerResult(fem, g, local.tau_nodes[0], local.nu_q, slaw, nl, at_rest=False)
+    res = NonlocalLayerResult(fem, g, local.tau_nodes[0], local.nu_q, slaw, nl,
+                              at_rest=bool((local.error_estimate or {}).get("at_rest", False)))
     res.iterations, res.residual, res.correction = local.iterations, local.residual, local.correction
     res.continuation = list(local.continuation)
     res.error_estimate = dict(local.error_estimate or {}, method="the local solver's estimate (A = 0)")
