@@ -328,11 +328,11 @@ def test_newton_tangent_is_exact(name, model):
 def test_shipped_layers_converge_at_the_fe_order_and_the_estimate_tracks_the_error(name, model):
     """The shipped cases (graded meshes, constant density, A = 0.6) against the same solve on 1024 elements.
 
-    The incline's Kamrin-Henann coefficient ``c ~ 1/sqrt(P)`` is singular at the free surface: integrated
-    with Gauss points it limited the error to O(h^(1/2)) of the surface element (measured rate 1.3, 2.4e-6
-    at n = 256, the estimate three times too small); the mapped quadrature of the surface element restores
-    the order. Kamrin-Koval has kinks at |mu| = mu_s (its |mu - mu_s| and g_loc): nodes there (graded
-    meshes) restore the order in the chute and in shear with gravity (measured 1.3-2.7 without them).
+    The incline's Kamrin-Henann coefficient ``c ~ 1/sqrt(P)`` is singular at the free surface: Gauss
+    points integrate it to O(h^(1/2)) of the surface element (measured with them: rate 1.3, 2.4e-6 at
+    n = 256, the estimate three times too small); the mapped quadrature of the surface element keeps the
+    order. Kamrin-Koval has kinks at |mu| = mu_s (its |mu - mu_s| and g_loc): nodes there (graded meshes)
+    keep the order in the chute and in shear with gravity (measured 1.3-2.7 without them).
     Measured rates over n = 32, 64, 128: 3.2-4.0; errors at n = 128: 1.0e-7, 3.0e-7, 1.2e-7; estimate /
     error 1.001-1.016. Tolerances: rate > 3 (P2 with its u superconvergent as int g mu: 3 to 4), estimate
     within 20 % of the error (it is the difference from the mesh refined twice, error (1 - 2^-p) for
