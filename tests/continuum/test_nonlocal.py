@@ -133,8 +133,8 @@ def test_manufactured_solution_converges_at_the_fe_order(kind, model):
     u(H) = V) as h^4 (the integral of the P2 error superconverges). The chute has zero flux at both
     walls (natural condition, |mu| with its kink at the centre, a node there), shear with gravity the
     wall fluidity (Dirichlet). Measured rates over n = 16, 32, 64: g 2.99-3.00, u 3.93-4.10, S_0
-    3.87-4.06 for both forms; tolerance: within 0.15 of 3 and 4 (the largest measured departure, 0.13,
-    at the coarsest pair)."""
+    4.00-4.04 for both forms; tolerance: within 0.15 of 3 and 4 (the largest measured departure is 0.10,
+    u of Kamrin-Koval in the chute)."""
     errs = np.array([_manufactured(kind, model, n) for n in (16, 32, 64)])
     rates = np.log2(errs[:-1] / errs[1:])
     assert np.all(np.abs(rates[:, 0] - 3.0) < 0.15), rates
