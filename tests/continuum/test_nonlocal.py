@@ -58,7 +58,7 @@ def test_local_limit(name):
     4.6e-3, 1.9e-3, 8.0e-4 (chute), 1.3e-3, 5.2e-4, 2.1e-4 (shear with gravity), 1.3e-4, 4.7e-5, 1.7e-5
     (incline), 1.8e-3, 9.1e-4, 4.6e-4 (plane shear, wall fluidity 0.2); the rates over the last halving
     are 1.28, 1.32, 1.50, 0.98 against 4/3, 4/3, 3/2, 1. Tolerance 0.1 on the rate: the measured
-    rates still drift towards the exponent by 0.04-0.2 per halving of A (pre-asymptotic); and A = 0 is
+    rates still drift towards the exponent by 0.01-0.12 per halving of A (pre-asymptotic); and A = 0 is
     the local solution to round-off.
     """
     extra, p = LOCAL_LIMIT[name]
