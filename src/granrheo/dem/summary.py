@@ -11,6 +11,9 @@ quantity, the correlation time behind its error bar under ``uncertainty``
 ``reliable``), and under ``errors_unreliable`` the quantities whose series is
 shorter than ``granrheo.stats.MIN_TAUS`` correlation times (their error bars
 are likely low; average longer).
+
+In plane shear without gravity ``balance`` compares the central stresses with the forces on the walls
+(:func:`momentum_balance`, docs/uncertainty.md "Momentum balance").
 """
 
 from __future__ import annotations
@@ -44,6 +47,12 @@ def _stress_series(sim):
     syy = (cen[:, O.C_CYY] + cen[:, O.C_KYY]) / A
     sxy = (0.5 * (cen[:, O.C_CXY] + cen[:, O.C_CYX]) + cen[:, O.C_KXY]) / A
     return A, sxx, syy, sxy, 0.5 * (sxx + syy), -sxy
+
+
+#: the momentum balance closes when both of its gaps (shear and normal) are within this many joint
+#: standard errors: with honest normal errors a balanced run fails it in 0.5 % of runs (two tests at
+#: 3 sigma), and the error bars are themselves uncertain by 17-35 % (docs/uncertainty.md)
+BALANCE_SIGMAS = 3.0
 
 
 def mu_eff_estimate(sim) -> Estimate:
@@ -123,6 +132,8 @@ def central_averages(sim) -> dict:
             put("mu_wall", derived(lambda fx, fy: fx / fy, {"fx": fx, "fy": Pw}))
         put("H_mean", estimate(ts["H"][avg]))
         out["H_relative_fluctuation"] = float(np.std(ts["H"][avg]) / max(np.mean(ts["H"][avg]), 1e-12))
+        if sc.geometry.walls == "shear" and sc.geometry.gravity == 0.0:
+            out["balance"] = momentum_balance(sim, S, syy, ts, avg)
     E = ts["E_kin"][avg]
     put("dE_over_E", derived(lambda E, E2: math.sqrt(max(E2 - E * E, 0.0)) / E, {"E": E, "E2": E * E}))
     put("E_kin_per_grain", estimate(E / max(sim.n, 1)))
@@ -138,6 +149,103 @@ def central_averages(sim) -> dict:
     out["uncertainty"] = info
     out["errors_unreliable"] = sorted(k for k, v in info.items() if not v["reliable"])
     return out
+
+
+def stored_momentum(sim) -> tuple[np.ndarray, np.ndarray]:
+    """Per averaging sample, ``M = sum_i m_i v_i w(y_i)``: the momentum of the grains weighted by the
+    fraction ``w(y) = clip((y - ya) / (yb - ya), 0, 1)`` of the central window ``[ya, yb]`` below them
+    (grains at the centres of their observation slabs; the window's mean position over the samples: with
+    the window of each sample, which follows the gap ``H``, ``M`` would also change as the window moves,
+    by about ``M dH / (yb - ya)``, which is not a flow of momentum); returns ``(M_x, M_y)``.
+
+    Its rate of change is what separates the central stress from the top wall's force (momentum
+    balance of the grains, time-averaged): ``dM_x/dt = L (S_wall - S_center)`` and
+    ``dM_y/dt = L (sigma_yy - P_wall)``, since the contact forces inside the window enter
+    ``sum_i F_i w(y_i)`` with the fraction of their branch vector inside it (the central contact stress),
+    the convection ``sum_i m v_x v_y w'(y_i)`` is the central kinetic stress, and the top wall acts on
+    grains with ``w = 1`` only. (``measure.profiles = false`` keeps no y momentum: ``M_y = 0``.)
+    """
+    prof = np.asarray(sim.samples.prof)
+    slab = np.asarray(sim.samples.slab)
+    y0, bw, nb = sim.bins
+    yc = y0 + (np.arange(nb) + 0.5) * bw
+    ya, yb = float(slab[:, 0].mean()), float(slab[:, 1].mean())
+    w = np.clip((yc - ya) / (yb - ya), 0.0, 1.0)
+    return prof[:, :, O.F_MVX] @ w, prof[:, :, O.F_MVY] @ w
+
+
+def storage_term(M, L: float, T: float) -> tuple[float, float]:
+    """``(change, rms)`` of the stored momentum ``M`` (one value per sample, over a time ``T``) as a
+    stress: ``(M[-1] - M[0]) / (L T)`` and its expected size for a stationary ``M``,
+    ``sqrt(2 var(M)) / (L T)`` (``var(M_end - M_start) = 2 var(M) (1 - rho(T)) <= 2 var(M)``), with the
+    sample variance corrected for its bias ``-2 tau_int / N`` from the mean subtracted (the correction
+    capped at a factor 2: beyond, the series is too short for its correlation time)."""
+    M = np.asarray(M, dtype=float)
+    if M.size < 2 or not T > 0:
+        return math.nan, math.nan
+    est = estimate(M)
+    tau = est.tau if math.isfinite(est.tau) else 0.5
+    var = float(M.var()) / max(1.0 - 2.0 * tau / M.size, 0.5)
+    return float((M[-1] - M[0]) / (L * T)), math.sqrt(2.0 * var) / (L * T)
+
+
+def momentum_balance(sim, S, syy, ts: dict, avg) -> dict:
+    """The central stresses against the top wall's traction and pressure (summary key ``balance``).
+
+    ``S``, ``syy``: the central shear stress and ``sigma_yy`` per averaging sample; ``ts``, ``avg``: the
+    time series and the mask of the averaging samples. In a steady state the time averages agree,
+    ``S_center = S_wall = mu_wall P_wall`` and ``P_center = sigma_yy = P_wall`` (not the central ``P``,
+    which holds ``sigma_xx``), up to the change of the momentum stored between the central window and
+    the top wall (``stored_momentum``): ``S_center - S_wall = S_storage = -dM_x / (L T)`` and
+    ``P_center - P_wall = P_storage = dM_y / (L T)`` exactly for continuous averages; ``*_residual`` is
+    what the storage does not account for (the central stresses are snapshots, one per sample: their
+    sampling noise, of the order of ``S_center_err``).
+
+    The slow modes of the velocity profile (the shear rate of the centre against the slip at the
+    walls, correlated over strains of order one) store momentum that does not average out like noise:
+    the gap's error ``*_gap_err`` is the statistical error of the difference series combined with the
+    expected size ``*_storage_rms`` of the storage term (:func:`storage_term`). ``*_gap_sigma`` is
+    the gap in those joint errors; ``closes`` is true when both are within ``BALANCE_SIGMAS``.
+    ``S_bottom``, ``P_bottom``: the bottom wall's, when the time series holds ``P_bottom``.
+    """
+    L = sim.scene.geometry.L
+    Pw = ts["P_wall"][avg]
+    fx = np.where(Pw > 0, ts["mu_wall"][avg] * Pw, 0.0)   # the top wall's traction on the grains
+    t = ts["t"][avg]
+    T = float(t[-1] - t[0]) if t.size > 1 else 0.0
+    Mx, My = stored_momentum(sim)
+    n = min(len(S), len(fx), len(Mx))
+    out = {}
+    for name, center, wall, M, sign in (("S", S, fx, Mx, -1.0), ("P", syy, Pw, My, 1.0)):
+        c, w, g = estimate(center), estimate(wall), estimate(center[-n:] - wall[-n:])
+        dM, rms = storage_term(M[-n:], L, T)
+        err = math.sqrt(g.err ** 2 + rms ** 2) if math.isfinite(rms) else g.err
+        out.update({f"{name}_center": c.mean, f"{name}_center_err": c.err, f"{name}_wall": w.mean,
+                    f"{name}_wall_err": w.err, f"{name}_gap": g.mean, f"{name}_gap_err": err,
+                    f"{name}_gap_sigma": g.mean / err if err > 0 else math.nan,
+                    f"{name}_storage": sign * dM, f"{name}_storage_rms": rms,
+                    f"{name}_residual": g.mean - sign * dM})
+    if "P_bottom" in ts:
+        Pb = ts["P_bottom"][avg]
+        fb = np.where(Pb > 0, np.nan_to_num(ts["mu_bottom"][avg]) * Pb, 0.0)
+        for name, x in (("S_bottom", fb), ("P_bottom", Pb)):
+            e = estimate(x)
+            out[name], out[name + "_err"] = e.mean, e.err
+    out = {k: float(v) for k, v in out.items()}
+    out["closes"] = bool(all(abs(out[f"{q}_gap_sigma"]) <= BALANCE_SIGMAS for q in ("S", "P")))
+    out["sigmas"] = BALANCE_SIGMAS
+    return out
+
+
+def balance_note(bal: dict) -> str:
+    """The warning of a momentum balance that does not close ('' when it closes)."""
+    if bal.get("closes", True):
+        return ""
+    parts = [f"{q} {bal[f'{q}_center']:.4g} in the centre against {bal[f'{q}_wall']:.4g} on the top wall "
+             f"({bal[f'{q}_gap_sigma']:+.1f} joint sigma; stored momentum {bal[f'{q}_storage']:+.3g})"
+             for q in ("S", "P") if abs(bal[f"{q}_gap_sigma"]) > bal["sigmas"]]
+    return ("momentum balance does not close: " + "; ".join(parts)
+            + " (a drifting velocity profile or an unfinished transient: average longer)")
 
 
 def profile_blocks(sim) -> int:
@@ -335,6 +443,9 @@ def summarize(sim) -> dict:
             localised = True
             notes.append(f"shear localised at the walls: central shear rate {gd:.3g} < 0.2 V/H = "
                          f"{0.2 * nominal:.3g}; I and mu_eff are not those of a uniform flow")
+    bal = out.get("balance")
+    if bal and balance_note(bal):
+        notes.append(balance_note(bal))
     if out.get("errors_unreliable"):
         notes.append(f"error bars from fewer than {MIN_TAUS:g} correlation times (likely low; average "
                      f"longer): {', '.join(out['errors_unreliable'])}")
@@ -345,7 +456,9 @@ def summarize(sim) -> dict:
                                  + (ts["t"][avg][1] - ts["t"][avg][0])) if avg.sum() > 1 else 0.0),
         "strain_averaged_nominal": float(st.strain_avg),
         "strain_transient": float(st.strain_tr),
-        "steady": bool(st.steady), "intermittent": intermittent, "localised": localised,
+        # steady: the transient's tests passed (simulation._is_steady) and the momentum balance closes
+        "steady": bool(st.steady) and bool(bal is None or bal["closes"]), "steady_transient": bool(st.steady),
+        "intermittent": intermittent, "localised": localised,
         "steps": int(steps), "time": float(s.time), "dt": float(sc.dt), "tau_c": float(sc.tau_c),
         "wall_time_s": float(wall),
         "particle_steps_per_s": float(steps * s.n / wall) if wall > 0 else 0.0,
