@@ -152,18 +152,23 @@ def central_averages(sim) -> dict:
 
 
 def stored_momentum(sim) -> tuple[np.ndarray, np.ndarray]:
-    """Per averaging sample, ``M = sum_i m_i v_i w(y_i)``: the momentum of the grains weighted by the
-    fraction ``w(y) = clip((y - ya) / (yb - ya), 0, 1)`` of the central window ``[ya, yb]`` below them
-    (grains at the centres of their observation slabs; the window's mean position over the samples: with
-    the window of each sample, which follows the gap ``H``, ``M`` would also change as the window moves,
-    by about ``M dH / (yb - ya)``, which is not a flow of momentum); returns ``(M_x, M_y)``.
+    """Per averaging sample, the momentum stored between the central window ``[ya, yb]`` and the top
+    wall, ``(K_x, K_y)``: ``K_x = sum_i m_i (v_x,i w(y_i) - G(y_i))``, ``K_y = sum_i m_i v_y,i w(y_i)``.
 
-    Its rate of change is what separates the central stress from the top wall's force (momentum
-    balance of the grains, time-averaged): ``dM_x/dt = L (S_wall - S_center)`` and
-    ``dM_y/dt = L (sigma_yy - P_wall)``, since the contact forces inside the window enter
-    ``sum_i F_i w(y_i)`` with the fraction of their branch vector inside it (the central contact stress),
-    the convection ``sum_i m v_x v_y w'(y_i)`` is the central kinetic stress, and the top wall acts on
-    grains with ``w = 1`` only. (``measure.profiles = false`` keeps no y momentum: ``M_y = 0``.)
+    ``w(y) = clip((y - ya) / (yb - ya), 0, 1)`` is the fraction of the window below a grain and
+    ``G(y) = int_ya^y u w' dy`` with ``u`` the mean velocity profile of the averaging. Their rates of
+    change are what separate the central stresses from the top wall's (momentum balance of the grains):
+    ``dK_x/dt = L (S_wall - S_center)`` and ``dK_y/dt = L (sigma_yy - P_wall)``. For
+    ``d/dt sum m v w = sum F w + sum m v v_y w'``: the contact forces inside the window enter the first sum
+    with the fraction of their branch vector inside it (the central contact stress), the top wall acts on
+    grains with ``w = 1`` only, and the convection ``sum m v v_y w'`` is the central kinetic stress once
+    ``G`` takes the mean profile out of it (the summary's kinetic stress is that of the fluctuations
+    about the mean profile: ``d/dt sum m G = sum m u v_y w'``).
+
+    Grains count at the centres of their observation slabs. The window is its mean position over the
+    samples (with each sample's window, which follows the gap ``H``, ``K`` would change also as the
+    window moves, which is no flow of momentum). ``measure.profiles = false`` keeps no y momentum:
+    ``K_y = 0``.
     """
     prof = np.asarray(sim.samples.prof)
     slab = np.asarray(sim.samples.slab)
@@ -171,7 +176,10 @@ def stored_momentum(sim) -> tuple[np.ndarray, np.ndarray]:
     yc = y0 + (np.arange(nb) + 0.5) * bw
     ya, yb = float(slab[:, 0].mean()), float(slab[:, 1].mean())
     w = np.clip((yc - ya) / (yb - ya), 0.0, 1.0)
-    return prof[:, :, O.F_MVX] @ w, prof[:, :, O.F_MVY] @ w
+    mass = prof[:, :, O.F_M].sum(axis=0)
+    u = np.divide(prof[:, :, O.F_MVX].sum(axis=0), mass, out=np.zeros(nb), where=mass > 0)
+    G = np.cumsum(np.where((yc > ya) & (yc < yb), u, 0.0)) * bw / (yb - ya)
+    return prof[:, :, O.F_MVX] @ w - prof[:, :, O.F_M] @ G, prof[:, :, O.F_MVY] @ w
 
 
 def storage_term(M, L: float, T: float) -> tuple[float, float]:
@@ -196,8 +204,8 @@ def momentum_balance(sim, S, syy, ts: dict, avg) -> dict:
     time series and the mask of the averaging samples. In a steady state the time averages agree,
     ``S_center = S_wall = mu_wall P_wall`` and ``P_center = sigma_yy = P_wall`` (not the central ``P``,
     which holds ``sigma_xx``), up to the change of the momentum stored between the central window and
-    the top wall (``stored_momentum``): ``S_center - S_wall = S_storage = -dM_x / (L T)`` and
-    ``P_center - P_wall = P_storage = dM_y / (L T)`` exactly for continuous averages; ``*_residual`` is
+    the top wall (``stored_momentum``): ``S_center - S_wall = S_storage = -dK_x / (L T)`` and
+    ``P_center - P_wall = P_storage = dK_y / (L T)`` exactly for continuous averages; ``*_residual`` is
     what the storage does not account for (the central stresses are snapshots, one per sample: their
     sampling noise, of the order of ``S_center_err``).
 
