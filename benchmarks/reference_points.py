@@ -3,7 +3,8 @@
 
     python benchmarks/reference_points.py --I 0.01,0.05,0.1,0.2 [--strain 10] [--out runs/reference]
 
-One line per point: ``point I_target=... I=...+-... nu=...+-... mu_eff=...+-... wall_s=...``.
+One line per point: ``point I_target=... I=...+-... nu=...+-... mu_eff=...+-... ... balance=closes
+S_gap_sigma=... P_gap_sigma=... wall_s=...`` (the momentum balance of summary.json, docs/uncertainty.md).
 """
 
 import argparse
@@ -28,9 +29,12 @@ def main():
                            [f"drive.I={I}", f"run.strain={args.strain}"] + args.sets)
         out = Path(args.out) / f"I{I:g}"
         s = Simulation(scene, out).run()
+        b = s["balance"]
         print(f"point I_target={I:g} I={s['I']:.4f}+-{s['I_err']:.4f} nu={s['nu']:.4f}+-{s['nu_err']:.4f} "
               f"mu_eff={s['mu_eff']:.4f}+-{s['mu_eff_err']:.4f} Z={s['Z']:.3f} mu_wall={s['mu_wall']:.4f} "
-              f"steady={s['steady']} strain={s['strain_averaged']:.1f} steps={s['steps']} "
+              f"steady={s['steady']} balance={'closes' if b['closes'] else 'open'} "
+              f"S_gap_sigma={b['S_gap_sigma']:+.2f} P_gap_sigma={b['P_gap_sigma']:+.2f} "
+              f"strain={s['strain_averaged']:.1f} steps={s['steps']} "
               f"wall_s={s['wall_time_s']:.1f} psps={s['particle_steps_per_s']:.3g}", flush=True)
 
 

@@ -122,6 +122,26 @@ def test_nested_tables_are_combined_with_dotted_names():
     assert c["inconsistent"] == ["balance.S_gap"]             # chi2 = 50 with 1 dof
 
 
+def test_an_open_momentum_balance_in_one_replica_opens_the_point():
+    """balance.closes is true only if it is in every replica (flagged by name, warned about), and the
+    combined gap is expressed in the combined joint error, not as the mean of the replicas' sigmas."""
+    from granrheo.replicas import warnings
+
+    def bal(gap, closes):
+        return {"S_gap": gap, "S_gap_err": 0.02, "S_gap_sigma": gap / 0.02, "P_gap": 0.0, "P_gap_err": 0.03,
+                "P_gap_sigma": 0.0, "closes": closes, "sigmas": 3.0}
+
+    c = combine_replicas([fake(1, {}, {}, balance=bal(0.01, True)), fake(2, {}, {}, balance=bal(0.09, False))])
+    b = c["balance"]
+    assert b["closes"] is False and b["sigmas"] == 3.0
+    assert c["flagged"] == {"balance.closes": ["replica-1"]}
+    assert b["S_gap"] == pytest.approx(0.05) and b["S_gap_err"] == pytest.approx(0.04)   # s / sqrt 2
+    assert b["S_gap_sigma"] == pytest.approx(0.05 / b["S_gap_err"])      # not the mean sigma 2.5
+    assert "replica-1 is without a closed momentum balance" in warnings(c)
+    both = combine_replicas([fake(1, {}, {}, balance=bal(0.01, True)), fake(2, {}, {}, balance=bal(0.02, True))])
+    assert both["balance"]["closes"] is True and "balance.closes" not in both["flagged"]
+
+
 def test_replicas_of_different_scenes_or_the_same_seed_are_refused():
     a = fake(1, {"I": 0.1}, {"I": 0.01})
     b = fake(2, {"I": 0.1}, {"I": 0.01})

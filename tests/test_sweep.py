@@ -291,3 +291,120 @@ def test_dask_sweep_equals_the_process_pool_one(reference, tmp_path, scene):
         res = run_sweep(scene, POINTS, tmp_path / "sweep", dask=cluster.scheduler_address)
     assert res.failures == []
     assert physics(load(tmp_path / "sweep" / "sweep.json")) == physics(reference[1].summaries)
+
+
+# --------------------------------------------------------------------------- order, targets, handover
+def test_points_start_costliest_first(scene, tmp_path):
+    """The cost model (point_cost) orders the points: the cost grows with n and with the strain, and at
+    fixed strain falls with I (the strain rate); a point with a tight target error counts the strain
+    that target needs."""
+    from granrheo.sweep import point_cost, start_order
+
+    pts = [{"geometry.n": n, "run.strain": e, "drive.I": I} for n in (80, 160) for e in (1.0, 4.0)
+           for I in (0.2, 0.05)]
+    plan = plan_sweep(scene, pts, tmp_path / "s")
+    cost = {p.name: point_cost(p.scene) for p in plan}
+    order = [p.name for p in start_order(plan)]
+    assert order[0] == "geometry.n=160,run.strain=4.0,I=0.05" and order[-1] == "geometry.n=80,run.strain=1.0,I=0.2"
+    assert [cost[n] for n in order] == sorted(cost.values(), reverse=True)
+    a, b = (point_cost(p.scene) for p in plan[:2])            # n = 80, strain 1, I = 0.2 and 0.05
+    assert 2.0 < b / a < 4.0                                   # 1/I at fixed strain, less the preparation
+    c = point_cost(plan[4].scene)                              # n = 160, strain 1, I = 0.2
+    assert c / a == pytest.approx(2.0 * plan[0].scene.dt / plan[4].scene.dt)
+    tight, loose = (plan_sweep(scene, [{"drive.I": 0.1}], tmp_path / "t",
+                               sets=["run.strain=0", f"run.target_error={E}"])[0] for E in (0.001, 0.1))
+    assert point_cost(tight.scene) > point_cost(loose.scene)
+    # equal costs: lowest I first (the order of the sweep before the cost model)
+    assert [p.I for p in start_order(plan_sweep(scene, sweep_points(I=[0.2, 0.02]), tmp_path / "u"))] == [0.02, 0.2]
+
+
+def test_target_error_per_point_and_resume(scene, tmp_path):
+    """run.target_error as a key of each point: not in the folder names, each point averages until its
+    own target; a rerun with the same targets skips both, one with a tighter target for one point
+    continues that point from its checkpoint (averaging on until the new target) and skips the other."""
+    sets = ["run.strain=0", "run.max_strain=6", "measure.fabric=false"]
+    pts = [{"drive.I": 0.2, "run.target_error": 0.05}, {"drive.I": 0.1, "run.target_error": 0.05}]
+    out = tmp_path / "sweep"
+    res = run_sweep(scene, pts, out, workers=2, sets=sets)
+    assert res.failures == [] and sorted(p.name for p in res.points) == ["I=0.1", "I=0.2"]
+    first = {s["run_dir"]: s for s in res.summaries}
+    for s in first.values():
+        assert s["scene"]["run"]["target_error"] == 0.05 and s["mu_eff_err"] <= 0.05
+    assert run_sweep(scene, pts, out, workers=2, sets=sets).skipped == ["I=0.2", "I=0.1"]
+    tight = first["I=0.1"]["mu_eff_err"] * 0.8
+    pts[1]["run.target_error"] = tight
+    res = run_sweep(scene, pts, out, workers=2, sets=sets)
+    assert res.skipped == ["I=0.2"] and res.resumed == ["I=0.1"]
+    again = {s["run_dir"]: s for s in res.summaries}
+    assert again["I=0.2"] == first["I=0.2"]
+    s = again["I=0.1"]
+    assert s["scene"]["run"]["target_error"] == tight
+    assert s["n_samples"] > first["I=0.1"]["n_samples"]
+    assert s["mu_eff_err"] <= tight or s["strain_averaged_nominal"] >= 6.0 - 1e-9
+
+
+def test_command_line_targets(scene, tmp_path, capsys):
+    from granrheo.commands.sweep import parse_targets, with_targets
+
+    assert parse_targets("0.01", [0.1, 0.2]) == [0.01]
+    assert with_targets(sweep_points(I=[0.1, 0.2]), [0.02, 0.01], [0.1, 0.2]) == [
+        {"drive.I": 0.1, "run.target_error": 0.02}, {"drive.I": 0.2, "run.target_error": 0.01}]
+    for bad, words in (("0.01,0.02,0.03", "--I has 2"), ("-1", "not a positive number"), ("x", "not a positive")):
+        rc = cli.main(["sweep", str(scene), "--I", "0.1,0.2", "--target-error", bad, "--out", str(tmp_path / "s")])
+        err = capsys.readouterr().err
+        assert rc == 2 and words in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "s").exists()
+
+
+def test_idle_core_is_handed_to_the_last_running_point(scene, tmp_path, monkeypatch):
+    """Two points on two workers: when the fast one has finished, the slow one checkpoints, returns and
+    is resumed from its checkpoint (handover_min_n = 0 lets this 80-grain cell qualify). The resumed
+    point is given one thread here (``_handover_threads``): two threads on an 80-grain cell run about ten
+    times slower than one (the parallel regions' start-up against a 2 us step), and far slower on a
+    loaded machine; the switch to the threaded variant is the next test's."""
+    from granrheo import sweep as sweep_module
+
+    monkeypatch.setattr(sweep_module, "_handover_threads", lambda idle: 1)
+    pts = sweep_points(I=[0.2, 0.02])
+    res = run_sweep(scene, pts, tmp_path / "sweep", workers=2, sets=["run.strain=3"], handover_min_n=0)
+    assert res.failures == [] and res.handed_over == [SLOW]
+    s = {x["run_dir"]: x for x in res.summaries}
+    assert 0.5 < s[SLOW]["nu"] < 0.85 and s[SLOW]["mu_eff"] > 0.1
+    assert s[SLOW]["strain_averaged_nominal"] >= 3.0 - 1e-9
+    # the default threshold keeps small cells on one thread (two threads are slower below n ~ 3000)
+    res = run_sweep(scene, pts, tmp_path / "default", workers=2, sets=["run.strain=3"])
+    assert res.handed_over == []
+
+
+def test_a_point_resumed_with_threads_goes_on_threaded(scene, tmp_path):
+    """run_point(threads=2) on a finished point extended by two samples (a longer run.strain): the run
+    continues on the two-thread variant of its system (in its checkpoint), says so in its notes, and
+    keeps its scene (run.threads = 1)."""
+    from granrheo.dem.scene import load_scene
+    from granrheo.dem.simulation import load_run
+    from granrheo.sweep import run_point
+
+    sc = load_scene(scene, ["drive.I=0.2", "run.strain=0.5", "run.transient_strain=0.5"])
+    folder = tmp_path / "p"
+    kind, first, how = run_point(sc.to_dict(), str(folder))
+    assert kind == "ok" and how == "new" and "threads" not in first["notes"]
+    longer = load_scene(scene, ["drive.I=0.2", "run.strain=0.55", "run.transient_strain=0.5"])
+    kind, s, how = run_point(longer.to_dict(), str(folder), threads=2)
+    assert kind == "ok" and how == "resumed", s
+    assert s["n_samples"] > first["n_samples"] and "went on with 2 threads" in s["notes"]
+    assert s["scene"]["run"]["threads"] == 1 and s["scene"]["run"]["strain"] == 0.55
+    assert load_run(folder / "checkpoint.npz")[1].features.threads == 2
+
+
+def test_points_table_has_the_momentum_balance():
+    from granrheo.sweep import points_table
+
+    bal = {"S_gap_sigma": 1.06, "P_gap_sigma": -0.41, "closes": True}
+    rows = points_table([{"run_dir": "I=0.3", "I": 0.2258, "I_err": 0.0061, "nu": 0.7423, "nu_err": 0.0011,
+                          "mu_eff": 0.4922, "mu_eff_err": 0.0037, "steady": True, "balance": bal},
+                         {"run_dir": "I=0.4", "I": 0.3, "steady": False,
+                          "balance": dict(bal, closes=False, S_gap_sigma=4.2)},
+                         {"run_dir": "chute", "I": 0.1}])
+    assert rows[0].split()[:6] == ["point", "I", "nu", "mu_eff", "steady", "momentum"]
+    assert "0.2258 ± 0.0061" in rows[1] and rows[1].endswith("closes (S +1.1, P -0.4 sigma)")
+    assert rows[2].endswith("OPEN (S +4.2, P -0.4 sigma)") and rows[3].endswith("-")

@@ -34,10 +34,11 @@ replicas give with a standard error ``X_err`` (values x_k, errors e_k):
   that the replicas scatter more than their own errors allow; the keys
   with p < ``P_INCONSISTENT`` are listed in ``inconsistent``.
 
-The other keys come from the replicas: equal values are kept; ``steady`` is
-true only if every replica is steady, ``intermittent`` and ``localised``
-are true if any replica is (``flagged`` says which replica is not steady,
-or is intermittent, ...); other differing numbers are averaged (lists of
+The other keys come from the replicas: equal values are kept; ``steady`` and
+``balance.closes`` are true only if they are for every replica,
+``intermittent`` and ``localised`` are true if any replica is (``flagged``
+says which replica is not steady, or is intermittent, ...); the combined
+``balance.*_gap_sigma`` are the combined gaps over their combined errors; other differing numbers are averaged (lists of
 numbers element by element), ``wall_time_s`` is summed (the cost of the
 point), and differing notes are joined with the replica's name. ``scene``
 is the replicas' common scene with the base seed, ``seed`` the base seed;
@@ -55,7 +56,7 @@ from .config import ConfigError, first_difference
 P_INCONSISTENT = 0.01
 
 #: boolean keys whose "bad" value wins when the replicas differ
-_BAD = {"steady": False, "intermittent": True, "localised": True, "failed": True}
+_BAD = {"steady": False, "intermittent": True, "localised": True, "failed": True, "balance.closes": False}
 #: numeric keys summed over the replicas (the cost of the point) rather than averaged
 _SUMMED = ("wall_time_s",)
 #: keys that the combination writes itself
@@ -198,10 +199,22 @@ def combine_replicas(summaries: list[dict], labels: list[str] | None = None) -> 
         out["scene"] = scene
     if None not in seeds:
         out["seed"] = seeds[0]
+    _balance_sigmas(out.get("balance"))
     out.update(replicas=len(summaries), seeds=seeds, replica_dirs=labels, flagged=flagged,
                inconsistent=[k for k, p in pvals.items() if p is not None and p < P_INCONSISTENT],
                combination=COMBINATION, per_replica=per)
     return out
+
+
+def _balance_sigmas(bal) -> None:
+    """The combined momentum balance's gaps in its combined joint errors (the replicas' gap sigmas are
+    not averaged); ``closes`` stays false when one replica's balance is open (``flagged``)."""
+    if not isinstance(bal, dict):
+        return
+    for q in ("S", "P"):
+        gap, err = bal.get(q + "_gap"), bal.get(q + "_gap_err")
+        if _finite(gap) and _finite(err) and err > 0:
+            bal[q + "_gap_sigma"] = gap / err
 
 
 def _seed(s: dict):
@@ -242,7 +255,8 @@ def warnings(summary: dict) -> list[str]:
     if bad:
         out.append(f"the replicas scatter more than their errors allow (chi2 p < {P_INCONSISTENT}) in: "
                    + ", ".join(f"{k} (p = {_p(summary, k):.2g})" for k in bad))
-    for key, what in (("steady", "not steady"), ("intermittent", "intermittent"), ("localised", "localised")):
+    for key, what in (("steady", "not steady"), ("intermittent", "intermittent"), ("localised", "localised"),
+                      ("balance.closes", "without a closed momentum balance")):
         who = (summary.get("flagged") or {}).get(key)
         if who:
             out.append(f"{', '.join(who)} {'is' if len(who) == 1 else 'are'} {what}"

@@ -19,7 +19,7 @@ folder holding a run of a different scene is a one-line ConfigError.
 
 With ``replicas=K`` every point runs as K independent replicas (seeds
 ``run.seed + k`` in ``out/<point>/replica-k``; the tasks of all points share
-the pool, lowest I first) and the point's ``summary.json`` is their
+the pool, costliest first) and the point's ``summary.json`` is their
 combination (:mod:`granrheo.replicas`); resume and failures then work replica
 by replica. :func:`run_replicated_scene` is the same for one scene
 (``granrheo run --replicas K``).
@@ -41,6 +41,7 @@ import copy
 import errno
 import itertools
 import json
+import math
 import os
 import signal
 import sys
@@ -66,6 +67,23 @@ _IGNORED_RESUME = (("run", "strain"), ("run", "target_error"), ("run", "max_stra
 
 #: how many times a point may be caught in a broken worker pool before it counts as failed
 _MAX_LOST = 3
+
+#: point keys that set how long a point averages, not which point it is: not in its folder name nor in
+#: the order of sweep.json (``{"drive.I": 0.01, "run.target_error": 0.005}`` runs in ``I=0.01``), and a
+#: rerun with another value extends the finished point from its checkpoint
+PER_POINT = ("run.target_error",)
+
+#: the cost model of a point (``point_cost``): the preparation lasts about 60 time units (loose packing,
+#: reference cell: 60.0 at I = 0.1, 0.2, 0.3), the transient at least 4 units of strain (4 windows;
+#: measured 4 at I = 0.1 and 7-16 at I = 0.2-0.3), and the central shear rate is about 0.8 of the target's
+#: (the wall slip: 0.79-0.85 at I = 0.1-0.3); with a target error and no strain the averaged strain is
+#: (TARGET_C / E)^2 (mu_eff_err = 0.0036 after 10 strain on the reference cell at I = 0.1)
+T_PREPARE, MIN_TRANSIENT, SLIP, TARGET_C = 60.0, 4.0, 0.8, 0.0036 * 10 ** 0.5
+
+#: the fewest flowing grains for which a sweep hands an idle worker's core to its last running point
+#: (run.threads = 2 from a checkpoint on): two threads are 0.88x one at n = 1000 and 1.59x at n = 5000
+#: (docs/dem.md; the threaded kernel's start-up costs more than half of a 30 us step below n ~ 3000)
+HANDOVER_MIN_N = 3000
 
 
 class SweepInterrupted(RuntimeError):
@@ -118,6 +136,7 @@ class Point:
     summary: dict | None = None
     replica: int | None = None                     # k of a replica (seed run.seed + k), else None
     replicas: list = field(default_factory=list)   # the replica Points of a replicated point
+    threads: int = 0        # > 0: the next submission resumes it with this many threads (handover)
 
     @property
     def scene_dict(self) -> dict:
@@ -229,7 +248,7 @@ def plan_sweep(scene, points: list[dict], out, sets=(), replicas: int | None = N
         sc = from_table(Scene, table, source=f"{source} (point {label})")
         d = sc.to_dict()
         canon = {k: _lookup(d, k) for k in values}
-        name = point_name(canon)
+        name = point_name({k: v for k, v in canon.items() if k not in PER_POINT})
         if name in names:
             raise ConfigError(f"two points have the same values ({name}); list each value once")
         names[name] = True
@@ -284,6 +303,9 @@ def _inspect_folder(p: Point):
             raise ConfigError(f"{p.folder} holds {s['replicas']} replicas of the point; rerun with --replicas "
                               f"{s['replicas']} or use another --out")
         diff = first_difference(_without(s["scene"], _IGNORED_FINISHED), _without(p.scene_dict, _IGNORED_FINISHED))
+        if diff and ckpt.exists() and _only_averaging_differs(s["scene"], p.scene_dict):
+            p.status = "resume"   # another run.strain / run.target_error: continued from its checkpoint
+            return
         if diff:
             key, old, new = diff
             raise ConfigError(f"{p.folder} holds a finished run of a different scene (first difference: {key} = "
@@ -306,6 +328,12 @@ def _inspect_folder(p: Point):
         p.status = "new"
 
 
+def _only_averaging_differs(a: dict, b: dict) -> bool:
+    """Whether two scenes differ at most in the length of the averaging (what Simulation.resume lets
+    differ: run.strain, run.target_error, run.max_strain)."""
+    return first_difference(_without(a, _IGNORED_RESUME), _without(b, _IGNORED_RESUME)) is None
+
+
 def _checkpoint_scene(path: Path) -> dict | None:
     import numpy as np
 
@@ -316,11 +344,49 @@ def _checkpoint_scene(path: Path) -> dict | None:
         return None
 
 
+def point_cost(scene) -> float:
+    """The estimated particle-steps of a run of ``scene`` (the order in which a sweep starts its points).
+
+    ``n (T_PREPARE + strain / (SLIP gamma_dot)) / dt``: the preparation, then the transient (at least
+    ``MIN_TRANSIENT`` or ``run.transient_strain``) and the averaged strain (``run.strain``, or with a
+    target error and no strain ``(TARGET_C / E)^2`` within ``[MIN_TARGET_SAMPLES / run.samples_per_strain,
+    run.max_strain]``) at the central shear rate, about ``SLIP`` of ``drive.I sqrt(P/m)`` (``drive.V / H``
+    with ``H ~ n / L``; ``sqrt(g)`` for gravity flows without a moving wall; the Lees-Edwards cell imposes
+    its rate exactly). On the reference cell (n = 1000) this gives 4.27e5, 2.68e5 and 2.15e5 steps at
+    I = 0.1, 0.2, 0.3 (measured, seed 1-2: 4.21e5, 2.95e5, 2.57e5-3.10e5; the transient is longer at high
+    I) and 3.19e7 at I = 1e-3 (38.9e6 in issue 18's run). The cost per particle-step (contacts,
+    threads) is taken equal for all points: the estimate orders the points, it does not time them.
+    """
+    from .dem.simulation import MIN_TARGET_SAMPLES
+
+    d, r = scene.drive, scene.run
+    if d.I > 0:
+        rate = d.I * math.sqrt(d.P)
+    elif d.V > 0:
+        rate = d.V / max(scene.n_flowing / scene.geometry.L, 1.0)
+    else:
+        rate = math.sqrt(max(scene.geometry.gravity, 1e-12))
+    if not scene.lees_edwards and (d.I > 0 or d.V > 0):
+        rate *= SLIP
+    averaged = r.strain
+    if r.target_error > 0 and r.strain <= 0:
+        averaged = min(max((TARGET_C / r.target_error) ** 2, MIN_TARGET_SAMPLES / r.samples_per_strain),
+                       r.max_strain)
+    strain = max(r.transient_strain, MIN_TRANSIENT) + averaged
+    return scene.n_flowing * (T_PREPARE + strain / rate) / scene.dt
+
+
+def start_order(tasks: list[Point]) -> list[Point]:
+    """The order in which the points (or replicas) start: costliest first (:func:`point_cost`), so that
+    no long point starts last while the other workers idle; equal costs by I."""
+    return sorted(tasks, key=lambda t: (-point_cost(t.scene), t.I))
+
+
 def sort_key(point: Point, plan: list[Point]):
     """sweep.json order: drive.I, then the other swept keys (numbers by value, others as listed)."""
     key = [point.I]
     for k in point.canon:
-        if k == "drive.I":
+        if k == "drive.I" or k in PER_POINT:
             continue
         vals = [q.canon[k] for q in plan]
         if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
@@ -328,6 +394,30 @@ def sort_key(point: Point, plan: list[Point]):
         else:
             key.append(next(i for i, q in enumerate(plan) if q.canon[k] == point.canon[k]))
     return tuple(key)
+
+
+def balance_cell(summary: dict) -> str:
+    """The sweep table's momentum balance of one point: ``closes (S +1.1, P -0.4 sigma)``, ``OPEN (...)``
+    when it does not close, ``-`` without one (scenes other than plane shear without gravity)."""
+    bal = summary.get("balance")
+    if not isinstance(bal, dict) or "closes" not in bal:
+        return "-"
+    gaps = ", ".join(f"{q} {bal.get(q + '_gap_sigma', float('nan')):+.1f}" for q in ("S", "P"))
+    return f"{'closes' if bal['closes'] else 'OPEN'} ({gaps} sigma)"
+
+
+def points_table(summaries: list[dict]) -> list[str]:
+    """The finished points of a sweep (sweep.json entries), one line each under a header: the point's
+    folder, the measured I, nu and mu_eff with their errors, steady, and the momentum balance
+    (:func:`balance_cell`: the central stresses against the top wall's, in joint standard errors)."""
+    from .report import value_with_error
+
+    head = ("point", "I", "nu", "mu_eff", "steady", "momentum balance")
+    rows = [head] + [(str(s.get("run_dir", "")),
+                      *(value_with_error(s.get(k), s.get(k + "_err"), digits=4) for k in ("I", "nu", "mu_eff")),
+                      str(s.get("steady")), balance_cell(s)) for s in summaries]
+    width = [max(len(r[c]) for r in rows) for c in range(len(head))]
+    return ["  ".join(cell.ljust(w) for cell, w in zip(r, width)).rstrip() for r in rows]
 
 
 # --------------------------------------------------------------------------- one point (in a worker)
@@ -374,15 +464,19 @@ class _FolderLock:
             self.fd = None
 
 
-def run_point(scene_dict: dict, folder: str, register=None, stopped=None) -> tuple:
+def run_point(scene_dict: dict, folder: str, register=None, stopped=None, threads: int = 0) -> tuple:
     """Run (or resume, or just read) one point; never raises.
 
     ``register(sim)`` is called with the Simulation before it runs (so that a
     stop request can set its interrupt flag); ``stopped()`` says whether the
-    sweep is stopping. Returns ``("ok", summary, how)`` with ``how`` one of
-    ``"done"`` (already finished), ``"resumed"``, ``"new"``;
-    ``("interrupted", message)``; or ``("failed", one-line reason)`` (with the
-    traceback in ``folder/error.txt``).
+    sweep is stopping. ``threads > 0``: a resumed point goes on with that many
+    threads (``System.variant``; the sweep's handover of an idle core). A
+    finished point whose scene differs only in the length of the averaging
+    (``run.strain``, ``run.target_error``, ``run.max_strain``) is continued
+    from its checkpoint (:func:`_reopen`). Returns ``("ok", summary, how)``
+    with ``how`` one of ``"done"`` (already finished), ``"resumed"``,
+    ``"new"``; ``("interrupted", message)``; or ``("failed", one-line
+    reason)`` (with the traceback in ``folder/error.txt``).
     """
     from .dem.scene import scene_from_dict
     from .dem.simulation import Interrupted, Simulation
@@ -403,10 +497,15 @@ def run_point(scene_dict: dict, folder: str, register=None, stopped=None) -> tup
                     if first_difference(_without(s.get("scene", {}), _IGNORED_FINISHED),
                                    _without(scene.to_dict(), _IGNORED_FINISHED)) is None:
                         return ("ok", s, "done")
-                    raise ConfigError(f"{folder} holds a finished run of a different scene")
+                    if not ((folder / "checkpoint.npz").exists()
+                            and _only_averaging_differs(s.get("scene", {}), scene.to_dict())):
+                        raise ConfigError(f"{folder} holds a finished run of a different scene")
                 (folder / "error.txt").unlink(missing_ok=True)
                 if (folder / "checkpoint.npz").exists():
                     sim, how = Simulation.resume(folder, scene, quiet=True), "resumed"
+                    _reopen(sim)
+                    if threads > 0 and sim.sys.features.threads != threads:
+                        sim.sys = sim.sys.variant(threads=threads)
                 else:
                     sim, how = Simulation(scene, folder, quiet=True), "new"
                 if register is not None:
@@ -426,14 +525,32 @@ def run_point(scene_dict: dict, folder: str, register=None, stopped=None) -> tup
         return ("failed", reason)
 
 
+def _reopen(sim) -> None:
+    """A finished run asked for a target error it has not met: back to averaging (up to run.max_strain).
+
+    ``Simulation.resume`` reopens a finished run only for a longer ``run.strain``; a tighter
+    ``run.target_error`` must reopen it too (the run then stops at the first sample that meets it)."""
+    r = sim.scene.run
+    if sim.phase == "done" and r.target_error > 0 and sim.state.strain_avg < r.max_strain - 1e-9 \
+            and not sim.target_reached():
+        sim.state.phase = "average"
+
+
 # process-pool workers: signal handling and the parent watchdog
 _W = {"stop": None, "sim": None, "busy": False, "wakeup": None}
+#: the signal that asks a worker to checkpoint its point and return it (the sweep then resumes it with
+#: more threads); the worker itself goes on
+_HANDOVER_SIGNAL = signal.SIGUSR1
 
 
 def _worker_signal(signum, frame):
+    sim = _W["sim"]
+    if signum == _HANDOVER_SIGNAL:   # checkpoint and give the point back (it resumes with more threads)
+        if sim is not None:
+            sim.request_stop(signum)
+        return
     if _W["stop"] != signal.SIGTERM:
         _W["stop"] = signum
-    sim = _W["sim"]
     if sim is not None:
         sim.request_stop(signum)   # the Simulation checkpoints and raises Interrupted at its next check
     elif not _W["busy"] and signum == signal.SIGTERM:
@@ -462,6 +579,7 @@ def _init_worker(parent_pid: int, report):
     """
     signal.signal(signal.SIGINT, _worker_signal)
     signal.signal(signal.SIGTERM, _worker_signal)
+    signal.signal(_HANDOVER_SIGNAL, _worker_signal)
     r, w = os.pipe()
     os.set_blocking(r, False)
     os.set_blocking(w, False)
@@ -490,7 +608,7 @@ def _signals_received() -> set:
     return got
 
 
-def _pool_task(scene_dict: dict, folder: str) -> tuple:
+def _pool_task(scene_dict: dict, folder: str, threads: int = 0) -> tuple:
     _W["busy"] = True
 
     def register(sim):
@@ -499,7 +617,7 @@ def _pool_task(scene_dict: dict, folder: str) -> tuple:
             sim.request_stop(_W["stop"])
 
     try:
-        return run_point(scene_dict, folder, register, lambda: _W["stop"] is not None)
+        return run_point(scene_dict, folder, register, lambda: _W["stop"] is not None, threads)
     finally:
         _W["sim"] = None
         _W["busy"] = False
@@ -580,10 +698,28 @@ class _PoolRunner:
         self.reports, self.report_end = self.ctx.Pipe(duplex=False)
 
     def free(self) -> int:
-        return self.workers - len(self.running)
+        """Idle cores: the workers less the threads of the running points (one each, more when handed over)."""
+        return self.workers - sum(max(p.threads, 1) for p in self.running.values())
 
     def busy(self) -> bool:
         return bool(self.running)
+
+    def yield_point(self, point: Point) -> bool:
+        """Ask the worker running ``point`` (its pid in the point folder's ``.running`` marker) to write a
+        checkpoint and return the point (``_HANDOVER_SIGNAL``); False if the worker is not known yet."""
+        try:
+            pid = int((point.folder / ".running").read_text().split()[0])
+        except (OSError, ValueError, IndexError):
+            return False
+        self._track()
+        proc = self.children.get(pid)
+        if proc is None or proc.exitcode is not None:
+            return False
+        try:
+            os.kill(pid, _HANDOVER_SIGNAL)
+        except OSError:
+            return False
+        return True
 
     def _track(self):
         """Read the workers' pid reports; remember the Process object of every live child."""
@@ -604,7 +740,7 @@ class _PoolRunner:
                 self.ex = ProcessPoolExecutor(self.workers, mp_context=self.ctx, initializer=_init_worker,
                                               initargs=(os.getpid(), self.report_end))
             try:
-                fut = self.ex.submit(_pool_task, point.scene_dict, str(point.folder.resolve()))
+                fut = self.ex.submit(_pool_task, point.scene_dict, str(point.folder.resolve()), point.threads)
             except BrokenProcessPool:
                 if self.running:
                     return False       # wait() sorts out the running points of the broken pool
@@ -692,7 +828,7 @@ class _PoolRunner:
 
 
 class _DaskRunner:
-    """Points on a dask.distributed cluster; the cluster queues them (lowest I first by priority)."""
+    """Points on a dask.distributed cluster; the cluster queues them (costliest first, by priority)."""
 
     def __init__(self, address: str):
         try:
@@ -779,6 +915,7 @@ class SweepResult:
     unfinished: list = field(default_factory=list)  # folder names left by an interruption
     interrupted: bool = False
     forced: bool = False    # a second signal killed the workers without their final checkpoint
+    handed_over: list = field(default_factory=list)   # folder names resumed with more threads (idle cores)
     replicas: int | None = None   # K when every point ran as K replicas (skipped, ... then name replicas)
 
     @property
@@ -811,7 +948,8 @@ class _Lock:
 
 
 def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: str | None = None,
-              quiet: bool = True, sets=(), progress: bool | None = None, replicas: int | None = None) -> SweepResult:
+              quiet: bool = True, sets=(), progress: bool | None = None, replicas: int | None = None,
+              handover_min_n: int | None = HANDOVER_MIN_N) -> SweepResult:
     """Run ``scene`` at every point (see the module docstring); returns a :class:`SweepResult`.
 
     ``scene`` is a scene file, a parsed scene table (dict) or a Scene;
@@ -824,6 +962,12 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
     raised before anything runs. Points (or replicas) that fail are in
     ``.failures`` (and failures.json); an interruption raises
     :class:`SweepInterrupted` after writing sweep.json.
+
+    A point may carry ``run.target_error`` (``PER_POINT``): its own target, not part of its folder
+    name. The points start costliest first (:func:`point_cost`). Once nothing is left to start, an
+    idle worker's core goes to the costliest running point with at least ``handover_min_n`` flowing
+    grains (default ``HANDOVER_MIN_N``; ``None``: never): it checkpoints and goes on with more threads
+    (``.handed_over``; process pool only).
     """
     out = _check_out(out, workers)
     plan = plan_sweep(scene, points, out, sets, replicas)
@@ -831,7 +975,7 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
     header = {"scene": scene_path, "sets": list(sets or ()), "keys": list(plan[0].canon),
               **({"replicas": replicas} if replicas is not None else {}),
               "points": [{"point": p.canon, "folder": p.name, "scene": p.scene_dict} for p in plan]}
-    res = _run_plan(out, plan, replicas, workers, dask, quiet, progress, header)
+    res = _run_plan(out, plan, replicas, workers, dask, quiet, progress, header, handover_min_n)
     if res.interrupted:
         how = ("the running ones were killed: they continue from their last periodic checkpoint" if res.forced
                else "the running ones wrote a checkpoint")
@@ -877,7 +1021,8 @@ def _check_out(out, workers) -> Path:
     return out
 
 
-def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, progress, header) -> SweepResult:
+def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, progress, header,
+              handover_min_n: int | None = HANDOVER_MIN_N) -> SweepResult:
     """Run the tasks of a plan (its points, or their replicas) and collect the summaries.
 
     ``header`` (the sweep_points.json object) makes this a sweep: sweep_points.json, sweep.json and
@@ -902,14 +1047,14 @@ def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, prog
         with _Lock(out):
             if header is not None:
                 write_json(out / "sweep_points.json", header)
-            todo = sorted((t for t in tasks if t.status != "done"), key=lambda t: t.I)  # slowest (lowest I) first
+            todo = start_order([t for t in tasks if t.status != "done"])
             res.skipped = [t.name for t in tasks if t.status == "done"]
             finished = {t.name: t.summary for t in tasks if t.status == "done"}
             failures = []
             if todo and stop["sig"] is None:
                 runner = _DaskRunner(dask) if dask else _PoolRunner(min(workers or os.cpu_count() or 1, len(todo)))
                 try:
-                    _drive(runner, todo, tasks, finished, failures, res, progress, stop)
+                    _drive(runner, todo, tasks, finished, failures, res, progress, stop, handover_min_n)
                 finally:
                     runner.close()
             if stop["sig"] is not None:
@@ -948,8 +1093,32 @@ def _combine_points(plan: list[Point], finished: dict) -> dict:
     return out
 
 
-def _drive(runner, todo, plan, summaries, failures, res, progress, stop):
-    """Submit the points as workers free up, collect the outcomes, stop on a signal."""
+def _hand_over(runner, handed: dict, min_n: int | None) -> None:
+    """With nothing left to start and a core idle, give it to the costliest running point that has not
+    had one (its own scene's run.threads = 1, at least ``min_n`` flowing grains): the point checkpoints
+    and is resumed with ``1 + idle`` threads (at most the machine's CPUs) when it comes back."""
+    if min_n is None or not hasattr(runner, "yield_point"):
+        return
+    idle = runner.free()
+    if idle < 1:
+        return
+    cands = [p for p in runner.running.values()
+             if p.name not in handed and p.scene.run.threads == 1 and p.scene.n_flowing >= min_n]
+    if not cands:
+        return
+    point = max(cands, key=lambda p: point_cost(p.scene))
+    if runner.yield_point(point):
+        handed[point.name] = _handover_threads(idle)
+
+
+def _handover_threads(idle: int) -> int:
+    """The threads of a point handed ``idle`` more cores: its own and theirs, at most the CPUs."""
+    return min(1 + idle, os.cpu_count() or 1)
+
+
+def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handover_min_n=None):
+    """Submit the points as workers free up, collect the outcomes, stop on a signal; with
+    ``handover_min_n`` give idle cores to the last running points (:func:`_hand_over`)."""
     bar = None
     if progress:
         from tqdm import tqdm
@@ -960,6 +1129,7 @@ def _drive(runner, todo, plan, summaries, failures, res, progress, stop):
         bar.set_postfix_str("failed 0", refresh=True)
     pending = deque(todo)
     lost = {}
+    handed = {}     # point name -> the threads it is to resume with (once per point)
     killed = False
     try:
         while pending or runner.busy():
@@ -977,8 +1147,15 @@ def _drive(runner, todo, plan, summaries, failures, res, progress, stop):
                 if not runner.submit(point):
                     pending.appendleft(point)  # the pool just broke: wait() collects its points first
                     break
+            if not pending and stop["sig"] is None:
+                _hand_over(runner, handed, handover_min_n)
             for point, outcome in runner.wait(0.5):
                 kind = outcome[0]
+                if kind == "interrupted" and stop["sig"] is None and point.name in handed and point.threads == 0:
+                    point.threads = handed[point.name]   # it yielded to the handover: resume it threaded
+                    res.handed_over.append(point.name)
+                    pending.appendleft(point)
+                    continue
                 if kind == "ok":
                     summaries[point.name] = outcome[1]
                     if outcome[2] == "resumed":

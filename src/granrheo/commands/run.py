@@ -70,6 +70,11 @@ def run(args) -> int:
         return 3
     if not args.quiet:
         print(summary_line(summary))
+    bal = summary.get("balance")
+    if isinstance(bal, dict) and not bal.get("closes", True):
+        from ..dem.summary import balance_note
+
+        print(f"warning: {balance_note(bal)}", file=sys.stderr)
     print(f"wrote {out}")
     return 0
 
@@ -81,6 +86,10 @@ def summary_line(summary: dict) -> str:
     parts = [f"{k} = {value_with_error(summary[k], summary.get(k + '_err'), digits=4)}"
              for k in REPORTED if k in summary]
     parts.append(f"steady = {summary['steady']}")
+    if isinstance(summary.get("balance"), dict):
+        from ..sweep import balance_cell
+
+        parts.append(f"momentum balance {balance_cell(summary)}")
     parts.append(f"wall time {summary['wall_time_s']:.1f} s")
     parts.append(f"{summary['particle_steps_per_s']:.3g} particle-steps/s")
     return ", ".join(parts)

@@ -26,6 +26,9 @@ def add_parser(sub):
     p.add_argument("--over", action="append", default=[], metavar="KEY=v1,v2,...",
                    help="also sweep a scene key (dotted; repeatable), e.g. --over material.mu=0,0.4,0.8")
     add_run_options(p)
+    p.add_argument("--target-error", dest="target_errors", metavar="E[,E2,...]",
+                   help="average each point until the error of mu_eff is below E (without --strain: only as "
+                        "long as that needs); one value for every point, or one per --I value, in its order")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", type=int, metavar="N", help="worker processes (default: the number of CPUs)")
     g.add_argument("--dask", metavar="ADDRESS",
@@ -83,6 +86,30 @@ def parse_I(text: str) -> list[float]:
     return out
 
 
+def parse_targets(text: str | None, I: list[float] | None) -> list[float] | None:
+    """``--target-error E`` or ``E1,E2,...`` (one per ``--I`` value): the positive numbers."""
+    from ..config import ConfigError, parse_value
+
+    if text is None:
+        return None
+    out = []
+    for it in split_list(text):
+        v = parse_value(it) if it else None
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+            raise ConfigError(f"--target-error: {it!r} is not a positive number")
+        out.append(float(v))
+    if len(out) > 1 and (I is None or len(out) != len(I)):
+        raise ConfigError(f"--target-error: {len(out)} values, but --I has {len(I) if I else 0}: give one value "
+                          "for every point, or one per --I value")
+    return out
+
+
+def with_targets(points: list[dict], targets: list[float], I: list[float]) -> list[dict]:
+    """Each point with the target of its ``drive.I`` (the per-point key ``run.target_error``)."""
+    of = dict(zip(I, targets))
+    return [dict(p, **{"run.target_error": of[p["drive.I"]]}) for p in points]
+
+
 def parse_over(item: str) -> tuple[str, list]:
     """``--over KEY=v1,v2``: the dotted key and its values (TOML syntax, as ``--set``)."""
     from ..config import ConfigError, parse_value
@@ -103,13 +130,20 @@ def parse_over(item: str) -> tuple[str, list]:
 
 # --------------------------------------------------------------------------- call, report
 def run(args) -> int:
-    from ..sweep import SweepInterrupted, run_sweep, sweep_points
+    from ..sweep import SweepInterrupted, points_table, run_sweep, sweep_points
 
     I = parse_I(args.I) if args.I is not None else None
     points = sweep_points(I=I, over=[parse_over(item) for item in args.over])
+    targets = parse_targets(args.target_errors, I)
+    args.target_error = targets[0] if targets and len(targets) == 1 else None
+    sets = scene_overrides(args)
+    if targets and len(targets) > 1:
+        points = with_targets(points, targets, I)
+        if args.strain is None and not any(x.replace(" ", "").startswith("run.strain=") for x in args.sets):
+            sets.append("run.strain=0")   # as scene_overrides does for one target: the target sets the length
     try:
         res = run_sweep(args.scene, points, args.out, workers=args.workers, dask=args.dask, quiet=args.quiet,
-                        sets=scene_overrides(args), replicas=args.replicas)
+                        sets=sets, replicas=args.replicas)
     except SweepInterrupted as exc:
         _report_failures(exc.result)
         print(f"granrheo sweep: {exc}; rerun the same command to resume", file=sys.stderr)
@@ -123,9 +157,17 @@ def run(args) -> int:
             parts.append(f"{len(res.skipped)} {noun}already done")
         if res.resumed:
             parts.append(f"{len(res.resumed)} resumed from checkpoints ({', '.join(res.resumed)})")
+        if res.handed_over:
+            parts.append(f"{len(res.handed_over)} given an idle core ({', '.join(res.handed_over)})")
         parts.append(f"{len(res.failures)} failed")
         print("sweep: " + ", ".join(parts))
     _report_failures(res)
+    if not args.quiet and res.summaries:
+        print("\n".join(points_table(res.summaries)))
+    for summary in res.summaries:
+        note = _balance_warning(summary)
+        if note:
+            print(f"warning: point {summary['run_dir']}: {note}", file=sys.stderr)
     if res.replicas is not None:
         from ..replicas import warnings
 
@@ -134,6 +176,14 @@ def run(args) -> int:
                 print(f"warning: point {summary['run_dir']}: {line}", file=sys.stderr)
     print(f"wrote {res.out / 'sweep.json'}")
     return 1 if res.failures else 0
+
+
+def _balance_warning(summary: dict) -> str:
+    """The summary's warning when its momentum balance does not close ('' otherwise)."""
+    from ..dem.summary import balance_note
+
+    bal = summary.get("balance")
+    return balance_note(bal) if isinstance(bal, dict) and "closes" in bal else ""
 
 
 def _report_failures(res):

@@ -451,6 +451,10 @@ def summarize(sim) -> dict:
             localised = True
             notes.append(f"shear localised at the walls: central shear rate {gd:.3g} < 0.2 V/H = "
                          f"{0.2 * nominal:.3g}; I and mu_eff are not those of a uniform flow")
+    threads = int(s.features.threads)
+    if threads != sc.run.threads:   # a sweep gave the point an idle core (granrheo.sweep, handover)
+        notes.append(f"the run went on with {threads} threads from a checkpoint (run.threads = {sc.run.threads}): "
+                     "the same physics, not the same trajectory to the last digit")
     bal = out.get("balance")
     if bal and balance_note(bal):
         notes.append(balance_note(bal))
