@@ -371,9 +371,35 @@ def test_idle_core_is_handed_to_the_last_running_point(scene, tmp_path, monkeypa
     s = {x["run_dir"]: x for x in res.summaries}
     assert 0.5 < s[SLOW]["nu"] < 0.85 and s[SLOW]["mu_eff"] > 0.1
     assert s[SLOW]["strain_averaged_nominal"] >= 3.0 - 1e-9
-    # the default threshold keeps small cells on one thread (two threads are slower below n ~ 3000)
-    res = run_sweep(scene, pts, tmp_path / "default", workers=2, sets=["run.strain=3"])
-    assert res.handed_over == []
+
+
+def test_which_point_gets_the_idle_core(scene, tmp_path):
+    """The costliest running point with at least handover_min_n grains, once; none below the default
+    threshold (two threads are slower than one below n ~ 3000)."""
+    from granrheo.sweep import HANDOVER_MIN_N, _hand_over
+
+    class Runner:
+        def __init__(self, points, idle):
+            self.running, self.idle, self.asked = {k: p for k, p in enumerate(points)}, idle, []
+
+        def free(self):
+            return self.idle
+
+        def yield_point(self, point):
+            self.asked.append(point.name)
+            return True
+
+    plan = plan_sweep(scene, sweep_points(I=[0.2, 0.02, 0.05]), tmp_path / "s")
+    r, handed = Runner(plan, 1), {}
+    _hand_over(r, handed, 0)
+    assert r.asked == [SLOW] and handed == {SLOW: min(2, os.cpu_count() or 1)}
+    _hand_over(r, handed, 0)                      # once per point: the next costliest
+    assert r.asked == [SLOW, "I=0.05"]
+    r = Runner(plan, 1)
+    _hand_over(r, {}, HANDOVER_MIN_N)             # 80 grains: below the default threshold
+    _hand_over(Runner(plan, 0), {}, 0)            # no idle core
+    _hand_over(r, {}, None)                       # handover off
+    assert r.asked == [] and HANDOVER_MIN_N > plan[0].scene.n_flowing
 
 
 def test_a_point_resumed_with_threads_goes_on_threaded(scene, tmp_path):

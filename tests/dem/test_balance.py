@@ -139,3 +139,12 @@ def test_storage_term_of_a_trend_and_of_a_constant():
     assert rms < change
     assert summary.storage_term(np.full(50, 3.0), 5.0, 20.0) == (0.0, 0.0)
     assert all(math.isnan(x) for x in summary.storage_term(np.ones(1), 5.0, 20.0))
+
+
+def test_window_drift():
+    """The relative change between the last n window averages and the n before (a stationarity test of
+    the transient's central I for simulation._is_steady)."""
+    assert summary.window_drift([1.0] * 8) == 0.0
+    assert summary.window_drift([1.0] * 4 + [1.1] * 4) == pytest.approx(0.1 / 1.05)
+    assert summary.window_drift([5.0, 1.0, 1.0, 1.0, 1.0, 1.1, 1.1, 1.1, 1.1]) == pytest.approx(0.1 / 1.05)
+    assert math.isnan(summary.window_drift([1.0] * 7)) and math.isnan(summary.window_drift([1.0, math.nan] * 4))

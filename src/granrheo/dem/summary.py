@@ -245,6 +245,23 @@ def momentum_balance(sim, S, syy, ts: dict, avg) -> dict:
     return out
 
 
+def window_drift(values, n: int = 4) -> float:
+    """Relative change of a transient's window averages (one per unit of strain): ``|mean(last n) -
+    mean(the n before)| / |mean(both)|``; NaN with fewer than ``2 n`` finite values.
+
+    A stationarity test of the central I (or of any window quantity) for ``simulation._is_steady``: on
+    the reference cell the central I of consecutive windows drifts by 1.4 % (I = 0.23, seed 1, windows 3-6
+    against 7-10) to 5 % (seed 2, windows 1-8 against 9-16: the wall slip still growing after 16 strain),
+    with a window-to-window scatter of about 1.5 %.
+    """
+    x = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if x.size < 2 * n:
+        return math.nan
+    last, before = x[-n:].mean(), x[-2 * n:-n].mean()
+    both = 0.5 * (last + before)
+    return float(abs(last - before) / abs(both)) if both != 0 else math.nan
+
+
 def balance_note(bal: dict) -> str:
     """The warning of a momentum balance that does not close ('' when it closes)."""
     if bal.get("closes", True):
