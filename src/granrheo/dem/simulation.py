@@ -56,6 +56,16 @@ from .variant import features_of, parameters
 MIN_TARGET_SAMPLES = 100
 
 
+#: a gravity flow without a moving wall is "stopped" when the rms grain speed of REST_WINDOWS transient
+#: windows in a row is below REST_SPEED sqrt(g h) (``Simulation._has_stopped`` says why these values)
+REST_SPEED = 1e-3
+REST_WINDOWS = 2
+#: the bulk rate counting the strain of an incline or chute is floored at REST_RATE_FLOOR sqrt(g / h):
+#: a decelerating flow's windows then last at most 1 / (REST_RATE_FLOOR sqrt(g / h)) (10 sqrt(h / g));
+#: the flowing scenes' bulk rates are 0.2-1 sqrt(g / h), above it
+REST_RATE_FLOOR = 0.1
+
+
 class RunStopped(RuntimeError):
     """A run-time guard stopped the run (overlap, NaN, runaway wall, lost grains)."""
 
@@ -179,6 +189,7 @@ class RunState:
     strain_tr: float = 0.0          # strain sheared in the transient
     strain_avg: float = 0.0         # strain averaged so far
     steady: bool = False            # the transient ended in a steady state
+    stopped: bool = False           # a gravity flow came to rest in the transient (``_has_stopped``)
     stop_reason: str = ""           # why the run ended otherwise (a note in summary.json)
     t_prepare_end: float = 0.0      # time at which the preparation ended
     prep_last_H: float | None = None  # gap (or mean height) at the end of the last preparation chunk
@@ -642,11 +653,49 @@ class Simulation:
         elif not self.shear_only:
             gb = self._bulk_rate(mvx, m)
             st.gd_est = gb if math.isfinite(gb) and gb > 0 else self._nominal_rate()
-        if self._is_steady():
+            if sc.geometry.walls in ("base", "chute"):
+                # a decelerating flow: its bulk rate falls towards the noise of a packing at rest, and the
+                # windows (one unit of bulk strain each) would grow without bound
+                st.gd_est = max(st.gd_est, REST_RATE_FLOOR * self._rest_scale()[1])
+        if self._has_stopped():
+            st.stopped = True
+            st.stop_reason = (f"stopped: the flow came to rest in the transient (rms grain speed below "
+                              f"{REST_SPEED:g} sqrt(g h) in {REST_WINDOWS} windows in a row)")
+            self._start_averaging(steady=False)
+            st.gd_est = self._nominal_rate()  # the averaging of a packing at rest lasts run.strain / sqrt(g/d)
+        elif self._is_steady():
             self._start_averaging()
         elif st.strain_tr >= sc.run.max_transient_strain:
             st.stop_reason = "no steady state within run.max_transient_strain"
             self._start_averaging(steady=False)
+
+    def _rest_scale(self) -> tuple[float, float]:
+        """(sqrt(g h), sqrt(g / h)) of a gravity flow: h the depth (chute: its width), about n / L for a
+        free-surface layer at solid fraction ~0.8 of grains of mean area ~0.8 d^2."""
+        sc = self.scene
+        g = max(sc.geometry.gravity, 1e-12)
+        h = self.H if sc.has_top_wall else max(self.n / max(sc.geometry.L, 1.0), 1.0)
+        return math.sqrt(g * h), math.sqrt(g / h)
+
+    def _has_stopped(self) -> bool:
+        """A gravity flow without a moving wall (incline, chute) that has come to rest: the rms grain
+        speed ``sqrt(2 E / M)`` of each of the last ``REST_WINDOWS`` transient windows is below
+        ``REST_SPEED sqrt(g h)`` (``_rest_scale``).
+
+        Why this threshold: a flowing layer moves at ``u_mean / sqrt(g h) = beta h / h_stop >= beta``
+        (Pouliquen's flow rule, beta ~ 0.1-0.6; a steady flow does not exist slower than at h_stop), and
+        its rms speed is at least u_mean; a layer that jams loses its kinetic energy within a few collision
+        times (e = 0.1), down to the elastic vibrations of the packing, orders of magnitude below 1e-3.
+        Two windows in a row, each at least ``1 / (REST_RATE_FLOOR sqrt(g / h))`` long once the flow has
+        slowed, so that a flow passing through a slow instant is not taken for one at rest."""
+        sc, windows = self.scene, self.state.windows
+        if sc.geometry.walls not in ("base", "chute") or sc.geometry.gravity <= 0.0:
+            return False
+        if len(windows) < REST_WINDOWS:
+            return False
+        M = float(np.sum(self.sys.mass[: self.n]))
+        v_scale = self._rest_scale()[0]
+        return all(math.sqrt(2.0 * max(w["E"], 0.0) / M) < REST_SPEED * v_scale for w in windows[-REST_WINDOWS:])
 
     def _is_steady(self) -> bool:
         sc, windows = self.scene, self.state.windows
@@ -792,6 +841,7 @@ class Simulation:
         if self.out is not None:
             self.checkpoint()  # first, so that nothing is lost if the summary fails
         result = summary.summarize(self)
+        result["stopped"] = bool(st.stopped)  # a gravity flow that came to rest (``_has_stopped``)
         if self.out is not None:
             summary.write_outputs(self, result)
         return result
