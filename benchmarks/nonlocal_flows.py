@@ -32,8 +32,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "dem" / "thin_incline.toml"
 LAW = ROOT / "continuum" / "laws" / "dem_reference" / "LAW.json"
-ANGLES = (20.0, 18.0, 16.0, 15.0)
-N_GRID = (60, 90, 130, 190, 280, 400)
+ANGLES = (20.0, 18.0, 17.5, 17.0, 16.5, 16.0, 15.5, 15.0)
+N_GRID = (80, 110, 150, 210, 290, 400)
 FLOW_RULE_FACTORS = (1.5,)
 N_MAX = 420
 

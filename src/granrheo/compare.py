@@ -190,8 +190,12 @@ def _errors(a, b, scale, sel) -> dict:
 
 
 def compare_runs(dem_run, continuum_run, out=None, law=None, wall_zone: float = 3.0,
-                 figure: bool = True) -> dict:
-    """``granrheo compare``: errors of the continuum profiles against the DEM's; writes comparison.json."""
+                 figure: bool = True, nonlocal_run=None) -> dict:
+    """``granrheo compare``: errors of the continuum profiles against the DEM's; writes comparison.json.
+
+    ``nonlocal_run``: a second continuum solve of the same flow (the nonlocal model) compared on the same
+    points and zones (those of the local law, set by the DEM profiles); its errors go to
+    ``res["nonlocal_model"]`` and its profile into the same figure."""
     from .continuum.law import as_law
 
     dem_run, continuum_run = Path(dem_run), Path(continuum_run)
@@ -240,12 +244,28 @@ def compare_runs(dem_run, continuum_run, out=None, law=None, wall_zone: float = 
            # range (solution.json "extrapolation"), and every warning of the solve
            "extrapolation": sol.get("extrapolation"),
            "warnings": list(sol.get("warnings") or [])}
+    c_nl = None
+    if nonlocal_run is not None:
+        c_nl = _load_run(nonlocal_run, "continuum")
+        sol_nl = load_json(Path(nonlocal_run) / "solution.json")
+        u_nl = np.interp(y_c, np.asarray(c_nl["y"]), np.asarray(c_nl["u"])) + geo["u_base"]
+        nu_nl = np.interp(y_c, np.asarray(c_nl["y"]), np.asarray(c_nl["nu"]))
+        res["nonlocal_model"] = {
+            "continuum_run": str(nonlocal_run), "nonlocal": sol_nl.get("nonlocal"),
+            "errors": {"u": {"local": _errors(u_nl, u_dem, scale, local),
+                             "nonlocal": _errors(u_nl, u_dem, scale, nonlocal_),
+                             "all": _errors(u_nl, u_dem, scale, inside)},
+                       "nu": {"local": _errors(nu_nl, nu_dem, 1.0, local),
+                              "nonlocal": _errors(nu_nl, nu_dem, 1.0, nonlocal_),
+                              "all": _errors(nu_nl, nu_dem, 1.0, inside)}},
+            "warnings": list(sol_nl.get("warnings") or [])}
+        res["warnings"] += [f"nonlocal solve: {w}" for w in res["nonlocal_model"]["warnings"]]
     res["summary"] = summary_lines(res)
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         if figure:
-            _figure(out / "comparison.png", p, c, geo, y_c, local, res)
+            _figure(out / "comparison.png", p, c, geo, y_c, local, res, c_nl)
             res["figure"] = "comparison.png"
         write_json(out / "comparison.json", res)
     return res
@@ -264,7 +284,7 @@ def _ranges(y, sel) -> list:
     return out
 
 
-def _figure(path, p, c, geo, y_c, local, res):
+def _figure(path, p, c, geo, y_c, local, res, c_nl=None):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -281,6 +301,12 @@ def _figure(path, p, c, geo, y_c, local, res):
                         color="C0", alpha=0.3, lw=0)
     ax[0].plot(p["cg_u"][sel], yd[sel], "C0-", lw=1.5, label="DEM (coarse-grained, ±2σ)")
     ax[0].plot(c["u"] + geo["u_base"], y_c, "C3--", lw=1.5, label="continuum, local μ(I)")
+    if c_nl is not None:
+        A = (res["nonlocal_model"].get("nonlocal") or {}).get("A")
+        lab = "continuum, nonlocal" + (f" (A = {A:.3g})" if isinstance(A, (int, float)) else "")
+        ax[0].plot(np.asarray(c_nl["u"]) + geo["u_base"], c_nl["y"], "C2-", lw=1.5, label=lab)
+        ax[1].plot(c_nl["nu"], c_nl["y"], "C2-", lw=1.5)
+        ax[2].plot(np.abs(c_nl["mu"]), c_nl["y"], "C2-", lw=1.5)
     ax[0].set_xlabel(r"$u$ ($d\,\sqrt{P/m}$)")
     ax[0].set_ylabel(r"$y$ above the base ($d$)")
     ax[0].legend(fontsize=8, loc="best")
@@ -294,8 +320,13 @@ def _figure(path, p, c, geo, y_c, local, res):
     ax[2].set_xlim(0.0, 0.8)
     ax[2].legend(fontsize=8)
     e = res["errors"]["u"]["local"]
-    fig.suptitle(f"{geo['kind']}: DEM vs continuum (grey: zone where local μ(I) applies; "
-                 f"u error there: L2 {percent(e['l2_rel'])}, max {percent(e['max_rel'])})", fontsize=10)
+    title = (f"{geo['kind']}: DEM vs continuum (grey: zone where local μ(I) applies; "
+             f"u error there: L2 {percent(e['l2_rel'])}, max {percent(e['max_rel'])})")
+    if c_nl is not None:
+        ea, en = res["errors"]["u"]["all"], res["nonlocal_model"]["errors"]["u"]["all"]
+        title += (f"\nwhole layer u L2: local {percent(ea['l2_rel'])}, nonlocal {percent(en['l2_rel'])}; "
+                  f"max: local {percent(ea['max_rel'])}, nonlocal {percent(en['max_rel'])}")
+    fig.suptitle(title, fontsize=10)
     warns = res.get("warnings") or []
     if warns:  # the continuum solve's own warnings, one line each, under the panels
         fig.text(0.01, 0.01, "\n".join("continuum warning: " + w for w in warns), fontsize=6, va="bottom",
@@ -307,14 +338,21 @@ def _figure(path, p, c, geo, y_c, local, res):
 
 
 def error_lines(res: dict) -> list[str]:
-    """The u and nu errors of a comparison, one line per zone with points."""
+    """The u and nu errors of a comparison, one line per zone with points; with a nonlocal solve
+    (``res["nonlocal_model"]``) its errors on the same zones, ``[nonlocal model]``, and the whole layer
+    (``all``) for both."""
     out = []
-    for q in ("u", "nu"):
-        for zone in ("local", "nonlocal"):
-            e = res["errors"][q][zone]
-            if e["n_points"]:
-                out.append(f"{res['kind']} {q} {zone}: L2 {e['l2_rel']:.3g} max {e['max_rel']:.3g} "
-                           f"({e['n_points']} points)")
+    models = [("", res["errors"])]
+    if res.get("nonlocal_model"):
+        models.append((" [nonlocal model]", res["nonlocal_model"]["errors"]))
+    zones = ("local", "nonlocal", "all") if len(models) > 1 else ("local", "nonlocal")
+    for label, errs in models:
+        for q in ("u", "nu"):
+            for zone in zones:
+                e = errs[q][zone]
+                if e["n_points"]:
+                    out.append(f"{res['kind']} {q} {zone}{label}: L2 {e['l2_rel']:.3g} max {e['max_rel']:.3g} "
+                               f"({e['n_points']} points)")
     return out
 
 
@@ -324,12 +362,38 @@ def summary_lines(res: dict) -> list[str]:
     return error_lines(res) + [f"warning: {w}" for w in res.get("warnings") or []]
 
 
-def predict_and_compare(dem_run, law, out, wall_zone: float = 3.0, quiet: bool = True) -> dict:
-    """Set up the continuum case from the DEM run, solve it into ``out/continuum``, compare into ``out``."""
+def has_nonlocal(law) -> bool:
+    """Whether ``law`` (a LAW.json path or a law) carries a ``nonlocal`` block with an amplitude A."""
+    from .laws import load_law
+
+    lw = load_law(law) if isinstance(law, (str, Path)) else law
+    nl = getattr(lw, "nonlocal_", None)
+    return nl is not None and nl.A is not None
+
+
+def predict_and_compare(dem_run, law, out, wall_zone: float = 3.0, quiet: bool = True,
+                        model: str | None = None, nonlocal_table: dict | None = None) -> dict:
+    """Set up the continuum case from the DEM run, solve it into ``out/continuum``, compare into ``out``.
+
+    ``model``: ``"local"`` (local mu(I) only), ``"nonlocal"`` (local mu(I) and the nonlocal model side by
+    side: the second solve into ``out/continuum_nonlocal``, with ``solver.model = "nonlocal"`` and the
+    ``[nonlocal]`` keys of ``nonlocal_table`` over the law's block), or None: ``"nonlocal"`` when the law
+    has a ``nonlocal`` block with A, else ``"local"``."""
     from .continuum.solve import solve_case
 
+    if model is None:
+        model = "nonlocal" if (nonlocal_table or has_nonlocal(law)) else "local"
+    if model not in ("local", "nonlocal"):
+        raise ConfigError(f"--model {model!r}: choose local or nonlocal")
     out = Path(out)
     case, _ = continuum_case_for(dem_run, law)
     cdir = out / "continuum"
     solve_case(case, law, (), cdir, quiet=quiet)  # its solution.json records law_path
-    return compare_runs(dem_run, cdir, out, law=law, wall_zone=wall_zone)
+    nl_dir = None
+    if model == "nonlocal":
+        nl_case = {**case, "solver": {**case.get("solver", {}), "model": "nonlocal"}}
+        if nonlocal_table:
+            nl_case["nonlocal"] = dict(nonlocal_table)
+        nl_dir = out / "continuum_nonlocal"
+        solve_case(nl_case, law, (), nl_dir, quiet=quiet)
+    return compare_runs(dem_run, cdir, out, law=law, wall_zone=wall_zone, nonlocal_run=nl_dir)

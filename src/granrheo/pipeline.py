@@ -8,6 +8,10 @@
 4. **flows**: the DEM scenes with gravity (inclined plane, shear with gravity, vertical chute) at the
    preset's sizes -> ``OUT/flows/<scene>/`` (resumable like the sweep points);
 5. **compare**: each flow against the continuum case set up from its own parameters -> ``OUT/compare/<scene>/``;
+   with ``model = "nonlocal"`` (``granrheo pipeline --model nonlocal``) the nonlocal amplitude A is first
+   fitted (``granrheo fit --nonlocal``) on the preset's ``nonlocal_fit`` flows into
+   ``OUT/sweep/LAW_nonlocal.json``, and every flow is compared with local mu(I) and the nonlocal model
+   side by side (the report says which flows A was fitted on: the others are predictions);
 6. **report**: ``OUT/report.md`` (laws, figures, comparison table, timings) and ``OUT/pipeline.json``.
 
 Rerunning the same command resumes: finished sweep points and flows are kept, the cheap stages are
@@ -42,16 +46,19 @@ def _say(quiet, msg):
         print(msg, flush=True)
 
 
-def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, quiet=True) -> dict:
+def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, quiet=True,
+                 model: str = "local") -> dict:
     from .sweep import run_sweep, sweep_points
 
+    if model not in ("local", "nonlocal"):
+        raise ConfigError(f"--model {model!r}: choose local or nonlocal")
     pr = PR.preset(preset_name)
     out = Path(out) if out else Path("runs") / f"pipeline-{pr.name}"
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
     times, problems, warnings = {}, [], []
     state = {"preset": pr.name, "description": pr.description, "out": str(out), "times_s": times,
-             "problems": problems, "warnings": warnings}
+             "problems": problems, "warnings": warnings, "model": model}
 
     # bad input fails here, before any run: every scene of the preset is loaded and validated
     from .dem.scene import load_scene
@@ -141,12 +148,16 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
     _say(quiet, "[5/5] compare")
     from .compare import predict_and_compare
 
+    cmp_law = law_path
+    if model == "nonlocal" and law_path is not None:
+        cmp_law = _fit_nonlocal(pr, out, law_path, flows, state, problems)
     comps = {}
     for name, f in flows.items():
         if not f["ok"] or law_path is None:
             continue
         try:
-            r = predict_and_compare(out / "flows" / name, law_path, out / "compare" / name)
+            r = predict_and_compare(out / "flows" / name, cmp_law, out / "compare" / name,
+                                    model=model if cmp_law is not None else "local")
         except (ConfigError, RuntimeError) as exc:
             comps[name] = {"ok": False, "reason": str(exc).splitlines()[0]}
             problems.append(f"compare {name}: {comps[name]['reason']}")
@@ -155,6 +166,10 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
         comps[name] = {"ok": True, "errors": r["errors"], "errors_no_slip": r["errors_no_slip"],
                        "geometry": r["geometry"], "zones": r["zones"]["local_y"],
                        "dem_u_error_scale": r["dem_u_error_scale"], **solution_flags(sol)}
+        if r.get("nonlocal_model"):
+            comps[name]["nonlocal_errors"] = r["nonlocal_model"]["errors"]
+            comps[name]["warnings"] = list(comps[name]["warnings"]) + [
+                f"nonlocal solve: {w}" for w in r["nonlocal_model"]["warnings"]]
         warnings.extend(f"compare {name} (continuum): {w}" for w in comps[name]["warnings"])
     times["compare"] = time.perf_counter() - t0
     state["comparisons"] = comps
@@ -163,6 +178,28 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
     write_json(out / "pipeline.json", state)
     atomic_write_bytes(out / "report.md", render_report(state).encode())
     return state
+
+
+def _fit_nonlocal(pr, out: Path, law_path: Path, flows: dict, state: dict, problems: list):
+    """Fit A on the preset's ``nonlocal_fit`` flows into OUT/sweep/LAW_nonlocal.json; its path, or None
+    (a problem) when the fit cannot be made."""
+    from .fit.nonlocal_fit import fit_nonlocal, nonlocal_block, write_law
+
+    names = [n for n in pr.nonlocal_fit if flows.get(n, {}).get("ok")]
+    state["nonlocal_fit"] = {"flows": names}
+    if not names:
+        problems.append(f"nonlocal fit: none of the flows {', '.join(pr.nonlocal_fit)} finished")
+        return None
+    try:
+        res = fit_nonlocal([str(out / "flows" / n) for n in names], law_path)
+    except (ConfigError, RuntimeError) as exc:
+        problems.append(f"nonlocal fit: {str(exc).splitlines()[0]}")
+        return None
+    block = nonlocal_block(res, f"granrheo pipeline --preset {pr.name} --model nonlocal")
+    path = write_law(law_path, block, out / "sweep" / "LAW_nonlocal.json")
+    state["nonlocal_fit"].update({"A": res["A"], "A_err": res["A_err"], "chi2_dof": res["chi2_dof"],
+                                  "law": str(path)})
+    return path
 
 
 def solution_flags(sol: dict) -> dict:
@@ -300,10 +337,35 @@ def render_report(st: dict) -> str:
     if flagged:
         L += ["Warnings of the continuum solves of these comparisons:", ""]
         L += [f"- {name}: {w}" for name, ws in flagged for w in ws] + [""]
+    if st.get("model") == "nonlocal":
+        L += _nonlocal_section(st)
     for name, c in st["comparisons"].items():
         if c.get("ok"):
             L += [f"![{name}](compare/{name}/comparison.png)", ""]
     return "\n".join(L) + "\n"
+
+
+def _nonlocal_section(st: dict) -> list[str]:
+    """The local and the nonlocal prediction of every flow side by side (whole layer and both zones)."""
+    nf = st.get("nonlocal_fit") or {}
+    L = ["## Local mu(I) and nonlocal fluidity side by side", ""]
+    if nf.get("A") is None:
+        return L + ["No nonlocal amplitude could be fitted (see Problems).", ""]
+    L += [f"Nonlocal amplitude A = {value_with_error(nf['A'], nf['A_err'])} (Kamrin-Henann form, zero-flux "
+          f"walls), fitted by `granrheo fit --nonlocal` on: {', '.join(nf['flows'])} (chi2/dof "
+          f"{nf['chi2_dof']:.3g}); `sweep/LAW_nonlocal.json`. The other flows are predictions.", "",
+          "| flow | A fitted on it | u whole layer L2 / max, local | nonlocal | u local zone L2, local | nonlocal | "
+          "u nonlocal zone L2, local | nonlocal |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for name, c in st["comparisons"].items():
+        if not c.get("ok") or "nonlocal_errors" not in c:
+            continue
+        a, b = c["errors"]["u"], c["nonlocal_errors"]["u"]
+        L.append(f"| {name} | {'yes' if name in nf['flows'] else 'no'} | "
+                 f"{percent(a['all']['l2_rel'])} / {percent(a['all']['max_rel'])} | "
+                 f"{percent(b['all']['l2_rel'])} / {percent(b['all']['max_rel'])} | "
+                 f"{percent(a['local']['l2_rel'])} | {percent(b['local']['l2_rel'])} | "
+                 f"{percent(a['nonlocal']['l2_rel'])} | {percent(b['nonlocal']['l2_rel'])} |")
+    return L + [""]
 
 
 def _flows_only(st: dict) -> str:

@@ -26,6 +26,7 @@ class Preset:
     flows: dict = field(default_factory=dict)   # gravity scene -> --set overrides
     fit_law: str = "all"
     fit_include_unsteady: bool = False      # fit non-steady / intermittent points too (tiny test cells)
+    nonlocal_fit: tuple = ("vertical_chute",)  # flows the nonlocal amplitude A is fitted on (--model nonlocal)
     description: str = ""
 
 

@@ -1,6 +1,9 @@
-"""``granrheo fit SWEEPDIR``: fit the laws of a sweep, write LAW.json and the figures.
+"""``granrheo fit SWEEPDIR``: fit the laws of a sweep, write LAW.json and the figures;
+``granrheo fit --nonlocal RUN... --law LAW.json``: fit the nonlocal amplitude A on DEM flows (the local
+law kept); ``granrheo fit SWEEPDIR --nonlocal RUN...``: both, A on the law just fitted.
 
-Library: :func:`granrheo.calibrate` (``granrheo.fit.calibrate``; docs/fitting.md).
+Library: :func:`granrheo.calibrate` (``granrheo.fit.calibrate``) and
+:func:`granrheo.fit.nonlocal_fit.fit_nonlocal`; docs/fitting.md.
 """
 
 from __future__ import annotations
@@ -16,11 +19,23 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                      "mu = mu_min + b I on the dense range, the saturating mu(I), the Bagnold forms, "
                      "Z(I) and the fluctuation exponents; compare the friction forms (chi2/dof, AIC, BIC). "
                      "Writes LAW.json and SWEEPDIR/figures/ (PNG and PDF)."))
-    p.add_argument("sweepdir", metavar="SWEEPDIR", help="sweep folder holding sweep.json")
-    p.add_argument("--law", type=_friction_form, default="all", metavar="{linear,saturating,all}",
+    p.add_argument("sweepdir", metavar="SWEEPDIR", nargs="?", default=None,
+                   help="sweep folder holding sweep.json (optional with --nonlocal and a LAW.json as --law)")
+    p.add_argument("--law", default="all", metavar="{linear,saturating,all} | LAW.json",
                    help="friction form written to LAW.json: linear, saturating, or all (default: fit both, "
-                        "compare them, write the saturating law and keep the linear one as friction_linear)")
-    p.add_argument("--out", metavar="LAW.json", default=None, help="output file (default: SWEEPDIR/LAW.json)")
+                        "compare them, write the saturating law and keep the linear one as friction_linear); "
+                        "with --nonlocal and no SWEEPDIR: the LAW.json whose local law is kept")
+    p.add_argument("--out", metavar="LAW.json", default=None,
+                   help="output file (default: SWEEPDIR/LAW.json; --nonlocal without SWEEPDIR: required)")
+    p.add_argument("--nonlocal", nargs="+", metavar="RUN", default=None, dest="nonlocal_runs",
+                   help="DEM flow run folders (granrheo run) to fit the nonlocal amplitude A on "
+                        "(docs/fitting.md, 'Nonlocal amplitude'); writes the LAW.json 'nonlocal' block")
+    p.add_argument("--model", choices=("kamrin-henann", "kamrin-koval"), default="kamrin-henann",
+                   help="form of the fluidity equation fitted with --nonlocal (default kamrin-henann)")
+    p.add_argument("--wall", choices=("zero-flux", "fluidity"), default="zero-flux",
+                   help="fluidity condition at rough walls with --nonlocal (default zero-flux)")
+    p.add_argument("--wall-fluidity", type=float, default=None, metavar="G",
+                   help="with --wall fluidity: g at the walls (default: fitted with A)")
     p.add_argument("--include-unsteady", action="store_true",
                    help="use non-steady and intermittent points in the law fits (left out by default)")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
@@ -30,15 +45,67 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _friction_form(text: str) -> str:
-    """``--law``: one of the library's ``LAW_CHOICES`` (read when the option is given, not for --help)."""
+    """``--law`` with SWEEPDIR: one of the library's ``LAW_CHOICES``."""
+    from ..config import ConfigError
     from ..fit.calibrate import LAW_CHOICES
 
     if text not in LAW_CHOICES:
-        raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from {', '.join(LAW_CHOICES)})")
+        raise ConfigError(f"--law {text!r}: with SWEEPDIR choose from {', '.join(LAW_CHOICES)}")
     return text
 
 
 def run(args) -> int:
+    from ..config import ConfigError
+
+    if args.sweepdir is None:
+        if not args.nonlocal_runs:
+            raise ConfigError("give SWEEPDIR (fit the local laws) or --nonlocal RUN... --law LAW.json")
+        if args.out is None:
+            raise ConfigError("--nonlocal without SWEEPDIR: give --out NEW_LAW.json (the input LAW.json is "
+                              "not overwritten)")
+        return _run_nonlocal(args, args.law, args.out)
+    _friction_form(args.law)
+    path = _run_local(args)
+    if args.nonlocal_runs:
+        return _run_nonlocal(args, path, path)
+    return 0
+
+
+def _run_nonlocal(args, law_path, out) -> int:
+    import shlex
+    import sys
+    from pathlib import Path
+
+    from ..config import ConfigError
+    from ..fit.nonlocal_fit import figure, fit_nonlocal, nonlocal_block, write_law
+    from ..report import value_with_error
+
+    if not Path(law_path).is_file():
+        raise ConfigError(f"--law {law_path}: no such LAW.json")
+    if args.wall_fluidity is not None and args.wall != "fluidity":
+        raise ConfigError("--wall-fluidity is used only with --wall fluidity")
+    res = fit_nonlocal(args.nonlocal_runs, law_path, model=args.model, wall=args.wall,
+                       wall_fluidity=args.wall_fluidity)
+    source = "granrheo fit " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+    path = write_law(law_path, nonlocal_block(res, source), out)
+    if not args.quiet:
+        print(f"granrheo fit --nonlocal: {args.model}, wall {args.wall}: A = "
+              f"{value_with_error(res['A'], res['A_err'])} (chi2/dof {res['chi2_dof']:.3g}, "
+              f"{res['n_points']} points, {res['n_solves']} solves)")
+        if "wall_fluidity_err" in res:
+            print(f"  wall_fluidity = {value_with_error(res['wall_fluidity'], res['wall_fluidity_err'])}")
+        for r in res["runs"]:
+            print(f"  {r['run']}: u L2 nonlocal {100 * r['u_nonlocal']['l2_rel']:.2f} % "
+                  f"(local {100 * r['u_local']['l2_rel']:.2f} %), max {100 * r['u_nonlocal']['max_rel']:.2f} % "
+                  f"(local {100 * r['u_local']['max_rel']:.2f} %)")
+    if not args.no_figures:
+        fig = figure(res, law_path, Path(path).parent / "figures" / "nonlocal_fit.png")
+        print(f"granrheo fit: figure {fig}")
+    print(f"granrheo fit: wrote {path}")
+    return 0
+
+
+def _run_local(args):
     import math
     from pathlib import Path
 
@@ -68,4 +135,4 @@ def run(args) -> int:
     print(f"granrheo fit: wrote {out['path']}")
     if out["figures"]:
         print(f"granrheo fit: figures in {Path(out['figures'][0]).parent}")
-    return 0
+    return out["path"]

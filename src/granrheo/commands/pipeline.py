@@ -22,6 +22,9 @@ def add_parser(sub):
     p.add_argument("--out", help="output folder (default runs/pipeline-PRESET)")
     p.add_argument("--workers", type=int, help="processes for the sweep (default: all cores)")
     p.add_argument("--dask", help="run the sweep on this Dask scheduler instead")
+    p.add_argument("--model", choices=("local", "nonlocal"), default="local",
+                   help="nonlocal: also fit the nonlocal amplitude A on the preset's chute and compare every "
+                        "flow with local mu(I) and nonlocal fluidity side by side (default local)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=run)
     return p
@@ -38,7 +41,8 @@ def run(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers {args.workers}: must be at least 1")
     try:
-        st = run_pipeline(args.preset, args.out, workers=args.workers, dask=args.dask, quiet=args.quiet)
+        st = run_pipeline(args.preset, args.out, workers=args.workers, dask=args.dask, quiet=args.quiet,
+                          model=args.model)
     except (KeyboardInterrupt, SweepInterrupted) as exc:
         detail = f" ({exc})" if isinstance(exc, SweepInterrupted) else ""
         print(f"granrheo pipeline: interrupted{detail}; rerun the same command to resume", file=sys.stderr)
