@@ -686,8 +686,10 @@ class Simulation:
         (Pouliquen's flow rule, beta ~ 0.1-0.6; a steady flow does not exist slower than at h_stop), and
         its rms speed is at least u_mean; a layer that jams loses its kinetic energy within a few collision
         times (e = 0.1), down to the elastic vibrations of the packing, orders of magnitude below 1e-3.
-        Two windows in a row, each at least ``1 / (REST_RATE_FLOOR sqrt(g / h))`` long once the flow has
-        slowed, so that a flow passing through a slow instant is not taken for one at rest."""
+        Two windows in a row (each one unit of bulk strain: ``1 / (REST_RATE_FLOOR sqrt(g / h)) = 10
+        sqrt(h / g)`` once the bulk rate has fallen to its floor, several times the time a grain takes to
+        fall its own depth), so that a flow passing through a slow instant is not taken for one at rest.
+        Incline and chute only: a moving wall drives its layer, which cannot come to rest."""
         sc, windows = self.scene, self.state.windows
         if sc.geometry.walls not in ("base", "chute") or sc.geometry.gravity <= 0.0:
             return False
