@@ -78,10 +78,19 @@ def report(out: Path, law_path: Path, figures: Path) -> dict:
            "dem": {str(k): v for k, v in table.items()}, "flow_rule": rule, "runs": rows,
            "nonlocal": nl.to_dict() if nl is not None else None}
     if nl is not None and nl.A is not None:
+        import dataclasses
+
+        # the same A with g = 0 at the base (wall = fluidity, wall_fluidity = 0): the condition under which
+        # the Kamrin-Henann form has a stopping depth (MODEL.md; with zero flux at the base the rest state
+        # is unstable at any depth once tan(theta) > mu_s)
+        law_g0 = dataclasses.replace(law, nonlocal_=dataclasses.replace(nl, wall="fluidity", wall_fluidity=0.0))
         for a, row in table.items():
             row["ngf_h_stop"] = ngf_hstop(law, a)
-            if row["h_stop"] and row["ngf_h_stop"]:
-                row["ngf_rel_error"] = row["ngf_h_stop"] / row["h_stop"] - 1.0
+            row["ngf_g0_h_stop"] = ngf_hstop(law_g0, a)
+            for key in ("ngf", "ngf_g0"):
+                h = row[f"{key}_h_stop"]
+                if row["h_stop"]:
+                    row[f"{key}_rel_error"] = (h / row["h_stop"] - 1.0) if h and math.isfinite(h) else -1.0
         # the model's flow rule: u_mean / sqrt(g h) at the DEM's flowing depths
         for r in rows:
             if not r["stopped"]:
@@ -105,14 +114,15 @@ def report(out: Path, law_path: Path, figures: Path) -> dict:
     ax[0].axhline(math.degrees(math.atan(mu_s)), color="C3", ls="--",
                   label=r"local $\mu(I)$: flows at any depth above atan $\mu_s$")
     if nl is not None and nl.A is not None:
-        hs = [(a, table[a].get("ngf_h_stop")) for a in angles]
+        if all(table[a].get("ngf_h_stop") is None for a in angles):
+            ax[0].plot([], [], " ", label=f"nonlocal, {nl.wall} base (A = {nl.A:.3g}): flows at every depth")
+        hs = [(a, table[a].get("ngf_g0_h_stop")) for a in angles]
         hs = [(a, h) for a, h in hs if h and math.isfinite(h)]
         if hs:
-            ax[0].plot([h for _, h in hs], [a for a, _ in hs], "C2s-", label=f"nonlocal (A = {nl.A:.3g})")
+            ax[0].plot([h for _, h in hs], [a for a, _ in hs], "C2s-", label=f"nonlocal, g = 0 at the base (A = {nl.A:.3g})")
         th = np.linspace(math.degrees(math.atan(mu_s)) + 0.2, max(angles) + 1, 100)
-        if nl.wall == "fluidity" and not nl.wall_fluidity:
-            hl = (math.pi / 2) * nl.A / np.sqrt(np.tan(np.radians(th)) - mu_s)
-            ax[0].plot(hl, th, "C2:", label=r"linearised: $\tan\theta = \mu_s + (\pi A / 2h)^2$")
+        hl = (math.pi / 2) * nl.A / np.sqrt(np.tan(np.radians(th)) - mu_s)
+        ax[0].plot(hl, th, "C2:", label=r"linearised, g = 0 at the base: $\tan\theta = \mu_s + (\pi A / 2h)^2$")
     ax[0].set_xlabel(r"$h_{stop}$ ($d$)")
     ax[0].set_ylabel(r"$\theta$ (deg)")
     ax[0].set_xscale("log")
@@ -138,6 +148,6 @@ def report(out: Path, law_path: Path, figures: Path) -> dict:
     for a in angles:
         t = table[a]
         print(f"hstop_table angle={a:g} h_lo={t['h_lo']} h_hi={t['h_hi']} h_stop={t['h_stop']} "
-              f"ngf={t.get('ngf_h_stop')} rel={t.get('ngf_rel_error')}")
+              f"ngf={t.get('ngf_h_stop')} ngf_g0={t.get('ngf_g0_h_stop')} rel_g0={t.get('ngf_g0_rel_error')}")
     print(f"flow_rule beta={rule['beta']} beta_err={rule['beta_err']} n={rule['n_runs']} cpu_s={res['cpu_s']:.1f}")
     return res

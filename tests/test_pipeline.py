@@ -6,7 +6,9 @@ a minute; its numbers are not physics, the orchestration is what is tested: the 
 solved cases and one comparison row per flow, and a second run reuses the finished DEM runs (no point
 and no flow is run again). A stage that fails (here the fit, given a single sweep point) is reported as
 a problem, in pipeline.json and report.md, with exit status 1, and the stages that need its output are
-skipped.
+skipped. A third run with ``--model nonlocal`` reuses the DEM runs, fits A on the preset's
+``nonlocal_fit`` flow into sweep/LAW_nonlocal.json and reports local mu(I) and the nonlocal model side
+by side.
 """
 
 import json
@@ -24,6 +26,7 @@ TINY = Preset(
     flows={"inclined_plane": ("geometry.L=10", "geometry.n=120", "run.strain=2", "run.transient_strain=1",
                               "run.max_transient_strain=6")},
     fit_include_unsteady=True,  # 100-grain cells are flagged intermittent; the fit is not the point here
+    nonlocal_fit=("inclined_plane",),
     description="tiny test preset")
 
 
@@ -58,6 +61,17 @@ def test_pipeline_runs_every_stage_and_resumes(tiny, tmp_path, capsys):
     assert sorted(st2["sweep"]["skipped"]) == sorted(s["run_dir"] for s in sweep)
     assert st2["flows"]["inclined_plane"]["how"] == "done"
     assert st2["times_s"]["sweep"] + st2["times_s"]["flows"] < 0.5 * t_first
+    # the nonlocal model beside the local one, on the same DEM runs
+    rc3 = cli.main(["pipeline", "--preset", "tiny", "--out", str(out), "--quiet", "--model", "nonlocal"])
+    st3 = json.loads((out / "pipeline.json").read_text())
+    assert st3["problems"] == [] and rc3 == 0, st3["problems"]
+    assert st3["nonlocal_fit"]["flows"] == ["inclined_plane"] and st3["nonlocal_fit"]["A"] > 0
+    law3 = json.loads((out / "sweep" / "LAW_nonlocal.json").read_text())
+    assert law3["nonlocal"]["fitted_on"] == [str(out / "flows" / "inclined_plane")]
+    assert law3["friction"] == law["friction"]  # the local law is kept
+    cmp3 = json.loads((out / "compare" / "inclined_plane" / "comparison.json").read_text())
+    assert cmp3["nonlocal_model"]["errors"]["u"]["all"]["n_points"] == cmp3["errors"]["u"]["all"]["n_points"]
+    assert "## Local mu(I) and nonlocal fluidity side by side" in (out / "report.md").read_text()
 
 
 def test_a_failed_stage_is_reported_as_a_failure(monkeypatch, tmp_path, capsys):

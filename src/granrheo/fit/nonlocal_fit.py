@@ -30,7 +30,9 @@ import numpy as np
 from ..config import ConfigError, load_json
 
 #: the grid of A that brackets the minimum before the Gauss-Newton refinement
-A_GRID = (0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0, 1.3, 1.7, 2.2)
+A_GRID = (0.05, 0.1, 0.2, 0.35, 0.6, 1.0, 1.7, 2.5)
+#: residual of every point where the trial solve is refused (a steep wall for the refinement)
+FAILED_RESIDUAL = 1e4
 
 
 @dataclass
@@ -121,33 +123,42 @@ def fit_nonlocal(run_dirs, law, model: str = "kamrin-henann", wall: str = "zero-
         raise ConfigError("--wall-fluidity is used only with --wall fluidity")
     n_eval = [0]
 
+    n_res = sum(fd.y.size for fd in flows)
+    failed = []
+
     def residuals(x):
+        """Normalised residuals at ``x``; where the solve is refused (no flowing solution, no
+        convergence) every residual is FAILED_RESIDUAL, so that the refinement steps back."""
         n_eval[0] += 1
         t = _table(names, x, fixed)
         out = []
-        for fd in flows:
-            u, _ = predict(fd, law, t)
-            out.append((u - fd.u) / fd.u_err)
+        try:
+            for fd in flows:
+                u, _ = predict(fd, law, t)
+                out.append((u - fd.u) / fd.u_err)
+        except (ConfigError, RuntimeError, ValueError, FloatingPointError) as exc:
+            failed.append((list(map(float, x)), str(exc).splitlines()[0]))
+            return np.full(n_res, FAILED_RESIDUAL)
         return np.concatenate(out)
 
     def chi2_at(x):
-        try:
-            return float(np.sum(residuals(x) ** 2))
-        except (ConfigError, RuntimeError, ValueError, FloatingPointError):
-            return math.inf
+        r = residuals(x)
+        return math.inf if np.all(r == FAILED_RESIDUAL) else float(np.sum(r**2))
 
     # bracket A on a grid (the wall fluidity, if fitted, starts at a tenth of the runs' median g scale)
-    wf0 = []
+    # bracket on a grid: A, and the wall fluidity (if fitted) on multiples of the runs' bulk shear rate
     if "wall_fluidity" in names:
-        wf0 = [0.1 * float(np.median([fd.scale / max(fd.y.max(), 1.0) for fd in flows]))]
-    grid = [(A, chi2_at([A, *wf0])) for A in A_GRID]
-    finite = [(A, c) for A, c in grid if math.isfinite(c)]
+        rate = float(np.median([fd.scale / max(fd.y.max(), 1.0) for fd in flows]))
+        starts = [(A, f * rate) for A in A_GRID for f in (0.5, 1.0, 2.0, 4.0)]
+    else:
+        starts = [(A,) for A in A_GRID]
+    grid = [(x, chi2_at(list(x))) for x in starts]
+    finite = [(x, c) for x, c in grid if math.isfinite(c)]
     if not finite:
-        raise ConfigError("the nonlocal solve failed for every A of the grid "
-                          f"({', '.join(f'{a:g}' for a in A_GRID)}) on these runs")
-    A0 = min(finite, key=lambda t: t[1])[0]
-    lo = np.array([1e-3] + [0.0] * len(wf0))
-    x0 = np.array([A0, *wf0])
+        raise ConfigError("the nonlocal solve failed at every start of the grid "
+                          f"(A in {', '.join(f'{a:g}' for a in A_GRID)}) on these runs: {failed[-1][1]}")
+    x0 = np.array(min(finite, key=lambda t: t[1])[0], dtype=float)
+    lo = np.array([1e-3] + [0.0] * (len(names) - 1))
     fit = least_squares(residuals, x0, bounds=(lo, np.inf), x_scale=np.maximum(np.abs(x0), 1e-2),
                         diff_step=1e-3, xtol=1e-6)
     r = fit.fun
@@ -160,7 +171,8 @@ def fit_nonlocal(run_dirs, law, model: str = "kamrin-henann", wall: str = "zero-
     except np.linalg.LinAlgError:
         errs = np.full(len(names), math.nan)
     res = {"model": model, "wall": wall, "chi2_dof": chi2 / dof, "n_points": int(r.size),
-           "n_solves": n_eval[0], "grid": [[A, c] for A, c in grid], "runs": []}
+           "n_solves": n_eval[0], "grid": [[*x, c] for x, c in grid], "runs": [],
+           "refused": len(failed)}
     for k, name in enumerate(names):
         res[name] = float(fit.x[k])
         res[name + "_err"] = float(errs[k])
