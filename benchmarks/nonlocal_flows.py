@@ -118,19 +118,22 @@ def load_rows(out: Path) -> list[dict]:
 
 
 def hstop_table(rows: list[dict]) -> dict:
-    """angle -> {h_lo, h_hi, h_stop, h_stop_err} from the deepest stopped and shallowest flowing layer."""
+    """angle -> {h_lo, h_hi, h_stop, h_stop_err, bistable} from the deepest stopped and the shallowest
+    flowing layer. When a layer flows that is thinner than one that stopped (``bistable``: near h_stop
+    the outcome depends on the deposition, the hysteresis between h_stop and h_start), the band between
+    them is the bracket. h_stop is the geometric mean of the bracket, its error half the bracket."""
     out = {}
     for angle in sorted({r["angle_deg"] for r in rows}):
         rs = [r for r in rows if r["angle_deg"] == angle]
         st = [r["h"] for r in rs if r["stopped"]]
         fl = [r["h"] for r in rs if not r["stopped"]]
-        lo = max(st) if st else None
-        hi = min(fl) if fl else None
-        row = {"h_lo": lo, "h_hi": hi, "h_stop": None, "h_stop_err": None,
-               "consistent": not (st and fl and min(fl) < max(st))}
-        if lo is not None and hi is not None and hi > lo:
-            row["h_stop"] = math.sqrt(lo * hi)
-            row["h_stop_err"] = 0.5 * (hi - lo)
+        a = max(st) if st else None
+        b = min(fl) if fl else None
+        row = {"h_lo": a, "h_hi": b, "h_stop": None, "h_stop_err": None,
+               "bistable": bool(st and fl and b < a)}
+        if a is not None and b is not None:
+            lo, hi = min(a, b), max(a, b)
+            row.update(h_lo=lo, h_hi=hi, h_stop=math.sqrt(lo * hi), h_stop_err=0.5 * (hi - lo))
         out[angle] = row
     return out
 

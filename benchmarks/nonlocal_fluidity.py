@@ -46,7 +46,7 @@ def analyse(runs, law_path, figures: Path) -> dict:
         run = Path(run)
         with np.load(run / "profiles.npz") as z:
             p = {key: z[key] for key in z.files}
-        name = run.name
+        name = run.name if not run.parent.name.startswith("a") else f"incline {run.parent.name[1:]} deg {run.name}"
         fp = F.fluidity_profile(p)
         ok = (fp["nu"] > 0.5) & np.isfinite(fp["g"]) & (fp["g"] > 2 * fp["g_err"])
         col = f"C{k % 10}"
@@ -67,6 +67,12 @@ def analyse(runs, law_path, figures: Path) -> dict:
             ax[2].plot(zk["nu"], zk["gd_over_dv"], ".", color=col, ms=3, label=name)
         except Exception as exc:  # noqa: BLE001 - a run without fluctuation profiles is reported, not fatal
             row["zhang_kamrin"] = f"not available: {exc}"
+        summ = json.loads((run / "summary.json").read_text())
+        geo = summ["scene"]["geometry"]
+        if geo["walls"] == "shear" and geo.get("gravity", 0.0) > 0:  # the creep tail below the shear zone
+            row["creep"] = F.creep_tail(p, law)
+            print(f"fluidity_creep run={name} decades={row['creep'].get('decades')} xi={row['creep'].get('xi')} "
+                  f"A_creep={row['creep'].get('A_creep')} A_creep_err={row['creep'].get('A_creep_err')}")
         table.append(row)
         print(f"fluidity run={name} A={la['A']} A_err={la['A_err']} points={la['n_points']}", flush=True)
     col = F.collapse(groups) if groups else {}

@@ -50,12 +50,50 @@ def creep_target(run: Path, cmp: dict, law) -> dict:
             continue
         with np.load(Path(crun) / "profiles.npz") as z:
             uc = np.interp(yd[sel] - yb, z["y"], z["u"]) + cmp["geometry"]["u_base"]
+            fig_y = yd[(yd >= yb) & (yd < y1 + 8)]
+            fig_u = np.interp(fig_y - yb, z["y"], z["u"]) + cmp["geometry"]["u_base"] - tail["u_base"]
         z_ = (uc - u) / ue
+        out.setdefault("curves", {})[label] = (fig_y, fig_u)  # DEM heights
         out[label] = {"within_2sigma": float(np.mean(np.abs(z_) < 2.0)), "rms_z": float(np.sqrt(np.mean(z_**2))),
                       "n_points": int(sel.sum()),
                       "ratio_at_yield": float((uc[-1] - tail["u_base"]) / max(u[-1] - tail["u_base"], 1e-30)),
                       "ratio_at_bottom": float((uc[0] - tail["u_base"]) / max(u[0] - tail["u_base"], 1e-30))}
     return out
+
+
+def creep_figure(run: Path, cr: dict, path: Path) -> None:
+    """u - u_base against depth below the shear zone, log scale: DEM (+-2 sigma), local, nonlocal."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with np.load(run / "profiles.npz") as z:
+        y, u, ue, nu = z["cg_y"], z["cg_u"], z["cg_u_err"], z["cg_nu"]
+    t = cr["tail"]
+    ok = (nu > 0.5) & (y < t["y_yield"] + 8)
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    du = u[ok] - t["u_base"]
+    ax.fill_between(y[ok], np.maximum(du - 2 * ue[ok], 1e-5), du + 2 * ue[ok], color="C0", alpha=0.3, lw=0)
+    ax.plot(y[ok], du, "C0-", label=r"DEM $u - u_{base}$ (±2σ)")
+    for label, style in (("local", "C3--"), ("nonlocal", "C2-")):
+        if label in cr.get("curves", {}):
+            yy, uu = cr["curves"][label]
+            ax.plot(yy, np.maximum(uu, 1e-6), style,
+                    label=f"{'local μ(I)' if label == 'local' else 'nonlocal'}: "
+                          f"{100 * cr[label]['within_2sigma']:.0f} % of points within 2σ")
+    ax.axhline(2 * t["noise_floor"], color="0.5", ls=":", label=f"twice the noise floor {t['noise_floor']:.2g}")
+    ax.axvline(t["y_yield"], color="0.7", lw=0.8)
+    ax.set_yscale("log")
+    ax.set_ylim(1e-4, None)
+    ax.set_xlabel(r"DEM $y$ ($d$; $S/P < \mu_s$ left of the grey line)")
+    ax.set_ylabel(r"$u - u_{base}$ ($d\sqrt{P/m}$)")
+    ax.set_title(f"creep below the shear zone: {t['decades']:.2f} decades resolved", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def main(argv=None) -> int:
@@ -66,6 +104,7 @@ def main(argv=None) -> int:
     ap.add_argument("--incline")
     ap.add_argument("--hstop")
     ap.add_argument("--out", default="runs/nonlocal/targets")
+    ap.add_argument("--figures", default=None, help="folder for nonlocal_creep.png (default: none)")
     a = ap.parse_args(argv)
     from granrheo.compare import predict_and_compare
     from granrheo.laws import load_law
@@ -86,8 +125,11 @@ def main(argv=None) -> int:
         print(f"target name={key} u_L2_all local={e_l['l2_rel']:.4f} nonlocal={e_n['l2_rel']:.4f} "
               f"max local={e_l['max_rel']:.4f} nonlocal={e_n['max_rel']:.4f}", flush=True)
         if key == "deep":
-            res["creep"] = creep_target(Path(run), c, law)
-            cr = res["creep"]
+            cr = creep_target(Path(run), c, law)
+            if a.figures:
+                creep_figure(Path(run), cr, Path(a.figures) / "nonlocal_creep.png")
+            cr.pop("curves", None)
+            res["creep"] = cr
             print(f"target name=creep decades={cr['tail'].get('decades')} floor={cr['tail'].get('noise_floor')} "
                   f"within2sigma local={cr.get('local', {}).get('within_2sigma')} "
                   f"nonlocal={cr.get('nonlocal', {}).get('within_2sigma')} rms_z local="

@@ -189,10 +189,12 @@ def creep_tail(p: dict, law, u_ref: float | None = None, side: str = "below") ->
     own standard error: the *noise floor* is the median error of the averaged velocity over the tail
     (the block-averaging error of each point, ``cg_u_err``); the tail is resolved down to where
     ``u - u_base`` falls to twice the floor, and ``decades`` is ``log10`` of the ratio of the velocity at
-    the yield height to that level. The decay length ``xi`` is the weighted least-squares slope of
-    ``ln g`` against ``y`` over the resolved tail, and ``A_creep = xi sqrt(<mu_s - mu>)``: the amplitude
-    of the linearised fluidity equation ``A^2 g'' = (mu_s - mu) g`` (MODEL.md) whose exponential decays
-    over that length (an estimate: mu varies along the tail).
+    the yield height to that level. The decay length ``xi`` is the inverse of the weighted least-squares
+    slope of ``ln(u - u_base)`` against ``y`` over the resolved tail (one point per kernel width; an
+    exponential fluidity ``g ~ exp(y / xi)`` gives a velocity with the same exponent), and
+    ``A_creep = xi sqrt(<mu_s - mu>)``: the amplitude of the linearised fluidity equation
+    ``A^2 g'' = (mu_s - mu) g`` (MODEL.md) whose solution decays over that length (an estimate: mu varies
+    along the tail).
     """
     from ..continuum.fluidity import friction_of
 
@@ -227,17 +229,14 @@ def creep_tail(p: dict, law, u_ref: float | None = None, side: str = "below") ->
     out = {"y_yield": float(y[iy]), "u_yield": u_y, "u_base": u_base, "noise_floor": floor,
            "y_resolved_down_to": float(y[low]), "u_ref": u_ref,
            "decades": float(math.log10(u_y / level)) if u_y > level else 0.0, "resolved": bool(u_y > level)}
-    fp = fluidity_profile(p)
-    g, ge = fp["g"], fp["g_err"]
+    _, k = _kernel_step(p)
     sel = np.arange(low, iy + 1)
-    sel = sel[np.isfinite(g[sel]) & (g[sel] > 2 * ge[sel])]
-    k = fp["step"]
-    sel = sel[:: max(k, 1)]
+    sel = sel[du[sel] > level][:: max(k, 1)]
     if sel.size >= 3:
-        w = (g[sel] / ge[sel]) ** 2
-        c, cov = np.polyfit(y[sel], np.log(g[sel]), 1, w=np.sqrt(w), cov="unscaled")
+        w = (du[sel] / ue[sel]) ** 2
+        c, cov = np.polyfit(y[sel], np.log(du[sel]), 1, w=np.sqrt(w), cov="unscaled")
         slope, slope_err = float(c[0]), float(math.sqrt(cov[0, 0]))
-        out.update({"ln_g_slope": slope, "ln_g_slope_err": slope_err})
+        out.update({"ln_u_slope": slope, "ln_u_slope_err": slope_err, "n_fit_points": int(sel.size)})
         if slope > 0:
             xi = 1.0 / slope
             dm = float(np.mean(mu_s - mu[sel]))
