@@ -156,3 +156,43 @@ def test_continuum_warnings_reach_the_comparison(tmp_path, law):
     saved = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
     assert saved["warnings"] == res["warnings"] and saved["summary"] == summary_lines(res)
     assert any(line.startswith("warning: the law is extrapolated") for line in saved["summary"])
+
+
+def test_local_and_nonlocal_side_by_side(tmp_path, repo_root):
+    """A synthetic chute made with the nonlocal solver (A = 0.6): compared with ``--model nonlocal`` and
+    that A, the nonlocal prediction has zero error (to the interpolation error of the 0.02 d grid, 2e-3)
+    on the same points as the local one, which misses the creeping plug by more than 2 %; both are in one
+    figure and in the error lines."""
+    from granrheo.compare import error_lines
+    from granrheo.continuum.solve import solve_in_memory
+
+    law = repo_root / "continuum" / "laws" / "dem_reference" / "LAW.json"
+    lw = as_law(law)
+    W, g, yb, ub = 15.0, 0.058, 0.5, 0.3
+    case = {"flow": {"kind": "vertical_chute", "W": W, "P_wall": 1.0, "gravity": g},
+            "density": {"mode": "dilatancy"}, "mesh": {"n": 96, "order": 2, "grading": "graded"},
+            "solver": {"model": "nonlocal", "delta": 1e-9}, "nonlocal": {"A": 0.6}}
+    _, c = solve_in_memory(case, law)
+    y = np.linspace(-1.0, W + 2 * yb + 1.0, 900)
+    yc = np.clip(y - yb, 0.0, W)
+    inside = (y - yb >= 0) & (y - yb <= W)
+    nu = np.interp(yc, c["y"], c["nu"])
+    prof = {"u": np.interp(yc, c["y"], c["u"]) + ub, "nu": np.where(inside, nu, 0.0),
+            "rho": np.where(inside, lw.grain_density * nu, 0.0), "mu": np.interp(yc, c["y"], c["mu"]),
+            "I": np.interp(yc, c["y"], c["I"]), "sigma_yy": np.interp(yc, c["y"], c["P"]),
+            "sigma_xy": -np.interp(yc, c["y"], c["S"])}
+    dem = tmp_path / "dem"
+    _fake_dem_run(dem, {"geometry": {"walls": "chute", "gravity": g, "angle_deg": 90.0, "L": 20.0},
+                        "drive": {"P": 1.0}}, y, prof, {"H_mean": W + 2 * yb, "P_wall": 1.0})
+    res = predict_and_compare(dem, law, tmp_path / "cmp", model="nonlocal", nonlocal_table={"A": 0.6})
+    e_nl = res["nonlocal_model"]["errors"]["u"]["all"]
+    e_loc = res["errors"]["u"]["all"]
+    assert e_nl["n_points"] == e_loc["n_points"] > 100
+    assert e_nl["max_rel"] < 2e-3, e_nl
+    assert e_loc["l2_rel"] > 0.02, e_loc
+    assert res["nonlocal_model"]["nonlocal"]["A"] == 0.6
+    assert any("[nonlocal model]" in line for line in error_lines(res))
+    assert (tmp_path / "cmp" / "comparison.png").exists()
+    # without a nonlocal block or table the default is local only
+    res_loc = predict_and_compare(dem, law, tmp_path / "cmp_local")
+    assert "nonlocal_model" not in res_loc
