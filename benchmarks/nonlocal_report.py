@@ -99,7 +99,7 @@ def report(out: Path, law_path: Path, figures: Path) -> dict:
     res["cpu_s"] = time.process_time() - t0
     (out / "hstop.json").write_text(json.dumps(res, indent=1, default=float))
 
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig, ax = plt.subplots(1, 2, figsize=(11, 5.8))
     angles = sorted(table)
     for a in angles:
         t = table[a]
@@ -126,7 +126,7 @@ def report(out: Path, law_path: Path, figures: Path) -> dict:
     ax[0].set_xlabel(r"$h_{stop}$ ($d$)")
     ax[0].set_ylabel(r"$\theta$ (deg)")
     ax[0].set_xscale("log")
-    ax[0].legend(fontsize=7)
+    ax[0].legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13))
     x = np.asarray(rule.get("x") or [])
     if x.size:
         ax[1].plot(x, rule["y"], "C0o", label="DEM")
@@ -140,7 +140,7 @@ def report(out: Path, law_path: Path, figures: Path) -> dict:
             ax[1].plot(xs, [r["Fr_local"] for r in fl], "C3x", label=r"local $\mu(I)$, same h, θ")
     ax[1].set_xlabel(r"$h / h_{stop}(\theta)$ (DEM $h_{stop}$)")
     ax[1].set_ylabel(r"$u_{mean} / \sqrt{g h}$")
-    ax[1].legend(fontsize=7)
+    ax[1].legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13))
     fig.tight_layout()
     figures.mkdir(parents=True, exist_ok=True)
     fig.savefig(figures / "nonlocal_hstop.png", dpi=120)
