@@ -196,3 +196,24 @@ def test_local_and_nonlocal_side_by_side(tmp_path, repo_root):
     # without a nonlocal block or table the default is local only
     res_loc = predict_and_compare(dem, law, tmp_path / "cmp_local")
     assert "nonlocal_model" not in res_loc
+
+
+def test_compare_cli_refuses_bad_nonlocal_options(tmp_path, capsys, repo_root):
+    """``--set`` takes only ``nonlocal.KEY=VALUE``, and not with ``--model local`` or a CONTINUUMRUN; each
+    refusal is one line naming the option (exit code 2)."""
+    from granrheo.cli import main
+
+    law = str(repo_root / "continuum" / "laws" / "dem_reference" / "LAW.json")
+    dem = tmp_path / "dem"
+    y = np.linspace(0, 10, 50)
+    one = np.ones_like(y)
+    _fake_dem_run(dem, _scene("base", 0.05, 24.0), y,
+                  {"u": y, "nu": 0.8 * one, "rho": one, "mu": 0.4 * one, "I": 0.1 * one,
+                   "sigma_yy": one, "sigma_xy": -0.4 * one})
+    cases = [(["--law", law, "--set", "solver.delta=1"], "nonlocal.KEY=VALUE"),
+             (["--law", law, "--set", "nonlocal.A=0.5", "--model", "local"], "--model local"),
+             ([str(tmp_path), "--law", law, "--model", "nonlocal"], "CONTINUUMRUN")]
+    for extra, word in cases:
+        assert main(["compare", str(dem), *extra, "--out", str(tmp_path / "o")]) == 2, extra
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and word in err[0], (extra, err)
