@@ -473,7 +473,7 @@ def run_point(scene_dict: dict, folder: str, register=None, stopped=None, thread
     threads (``System.variant``; the sweep's handover of an idle core). A
     finished point whose scene differs only in the length of the averaging
     (``run.strain``, ``run.target_error``, ``run.max_strain``) is continued
-    from its checkpoint (:func:`_reopen`). Returns ``("ok", summary, how)``
+    from its checkpoint (``Simulation.resume``). Returns ``("ok", summary, how)``
     with ``how`` one of ``"done"`` (already finished), ``"resumed"``,
     ``"new"``; ``("interrupted", message)``; or ``("failed", one-line
     reason)`` (with the traceback in ``folder/error.txt``).
@@ -503,7 +503,6 @@ def run_point(scene_dict: dict, folder: str, register=None, stopped=None, thread
                 (folder / "error.txt").unlink(missing_ok=True)
                 if (folder / "checkpoint.npz").exists():
                     sim, how = Simulation.resume(folder, scene, quiet=True), "resumed"
-                    _reopen(sim)
                     if threads > 0 and sim.sys.features.threads != threads:
                         sim.sys = sim.sys.variant(threads=threads)
                 else:
@@ -523,17 +522,6 @@ def run_point(scene_dict: dict, folder: str, register=None, stopped=None, thread
         except OSError:
             pass
         return ("failed", reason)
-
-
-def _reopen(sim) -> None:
-    """A finished run asked for a target error it has not met: back to averaging (up to run.max_strain).
-
-    ``Simulation.resume`` reopens a finished run only for a longer ``run.strain``; a tighter
-    ``run.target_error`` must reopen it too (the run then stops at the first sample that meets it)."""
-    r = sim.scene.run
-    if sim.phase == "done" and r.target_error > 0 and sim.state.strain_avg < r.max_strain - 1e-9 \
-            and not sim.target_reached():
-        sim.state.phase = "average"
 
 
 # process-pool workers: signal handling and the parent watchdog

@@ -85,7 +85,8 @@ def summary_line(summary: dict) -> str:
 
     parts = [f"{k} = {value_with_error(summary[k], summary.get(k + '_err'), digits=4)}"
              for k in REPORTED if k in summary]
-    parts.append(f"steady = {summary['steady']}")
+    # a gravity flow that came to rest is a result (h_stop), not an unsteady run
+    parts.append("stopped (the flow came to rest)" if summary.get("stopped") else f"steady = {summary['steady']}")
     if isinstance(summary.get("balance"), dict):
         from ..sweep import balance_cell
 

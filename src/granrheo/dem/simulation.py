@@ -320,7 +320,9 @@ class Simulation:
 
         If ``scene`` is given it must equal the checkpoint's scene except for
         the length of the averaging (``run.strain``, ``run.target_error``,
-        ``run.max_strain``, ``run.checkpoint_every_s``), which may be extended.
+        ``run.max_strain``, ``run.checkpoint_every_s``), which may be extended: a finished run
+        goes back to averaging for a longer ``run.strain`` or a ``run.target_error`` it has not met
+        (up to ``run.max_strain``).
         """
         out = Path(out_dir)
         saved, system, samples, state = load_run(out / "checkpoint.npz")
@@ -339,8 +341,10 @@ class Simulation:
             scene = saved
         self = cls.__new__(cls)
         self._attach(scene, out, quiet, progress, system, samples, state)
-        if state.phase == "done" and scene.run.strain > state.strain_avg + 1e-9:
-            state.phase = "average"  # extend a finished run
+        r = scene.run
+        if state.phase == "done" and (r.strain > state.strain_avg + 1e-9 or (
+                r.target_error > 0 and state.strain_avg < r.max_strain - 1e-9 and not self.target_reached())):
+            state.phase = "average"  # extend a finished run: a longer run.strain or an unmet run.target_error
         return self
 
     # ------------------------------------------------------------ properties
@@ -414,7 +418,7 @@ class Simulation:
     def _record_ts(self, wall: dict):
         L = self.scene.geometry.L
         fy = wall["Fy_top"]
-        self.samples.add_ts(t=self.sys.time, H=wall["y_top"], P_wall=fy / L,
+        self.samples.add_ts(t=self.sys.time, H=wall["y_top"], P_wall=fy / L, P_bottom=-wall["Fy_bot"] / L,
                             mu_wall=(-wall["Fx_top"] / fy) if fy > 0 else math.nan,
                             mu_bottom=(wall["Fx_bot"] / -wall["Fy_bot"]) if wall["Fy_bot"] < 0 else math.nan,
                             E_kin=self.sys.kinetic_energy(), V=self.state.V,
