@@ -518,7 +518,7 @@ class Law:
         return d
 
 
-# ``Law.nonlocal`` as NGF_API names it; ``nonlocal`` is a keyword, so only getattr reaches it
+# ``Law.nonlocal`` (the name of the LAW.json block); ``nonlocal`` is a keyword, so only getattr reaches it
 setattr(Law, "nonlocal", property(lambda self: self.nonlocal_,
                                   doc="The LAW.json nonlocal block (same as ``nonlocal_``)."))
 

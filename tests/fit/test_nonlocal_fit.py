@@ -9,7 +9,7 @@ linear interpolation of the solver's P2 profile onto the 0.025 d "DEM" grid and 
 and layer width re-measured from those profiles; a wrong A by a few per cent fails);
 with Gaussian noise of 0.5 % of the largest velocity on every point (the DEM's own statistical error is
 0.3-0.8 %, docs/validation.md), A must be within 3 of its own standard errors of 0.6 and that error must
-be below 0.1 (the fitted A is then informative), and the law written must carry the block of NGF_API.md.
+be below 0.1 (the fitted A is then informative), and the law written must carry the `nonlocal` block of docs/continuum.md.
 """
 
 import json

@@ -27,7 +27,7 @@ the partial derivatives with respect to ``mu`` and ``P`` that exact Newton tange
 
 :class:`Nonlocal` is the ``nonlocal`` table (case ``[nonlocal]``, LAW.json ``"nonlocal"``), checked key
 by key; it lives in :mod:`granrheo.laws` with the rest of LAW.json (the fit writes it without importing
-the continuum solver) and is named here too, where the nonlocal interface (NGF_API) puts it.
+the continuum solver) and is named here too, beside the rest of the nonlocal model.
 :func:`resolve_nonlocal` merges a case table over the law's block and records where each key came from.
 """
 

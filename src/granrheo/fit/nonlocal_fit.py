@@ -194,7 +194,7 @@ def _errs(u, fd: FlowData) -> dict:
 
 
 def nonlocal_block(res: dict, source: str) -> dict:
-    """The LAW.json ``nonlocal`` block of a fit (NGF_API.md)."""
+    """The LAW.json ``nonlocal`` block of a fit (docs/continuum.md, "Nonlocal granular fluidity": Keys)."""
     return {"model": res["model"], "A": res["A"], "A_err": res["A_err"], "wall": res["wall"],
             "wall_fluidity": res.get("wall_fluidity"), "surface": "zero-flux",
             "fitted_on": [r["run"] for r in res["runs"]], "source": source}
