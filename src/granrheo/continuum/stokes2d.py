@@ -41,9 +41,11 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 from skfem import (Basis, BilinearForm, ElementTriP1, ElementTriP2, ElementVector, FacetBasis, LinearForm,
                    MeshTri)
-from skfem.helpers import ddot, div, dot, sym_grad
+from skfem.helpers import ddot, div, dot, grad, sym_grad
 
 from .. import __version__
+from ..config import ConfigError
+from .fluidity import source
 from .law import SolverError, SolverLaw
 
 
@@ -116,7 +118,7 @@ class Stokes2D:
     def set_periodic(self, L: float):
         """Identify the dofs at ``x = L`` with those at ``x = 0`` (same component, same y)."""
         target = np.arange(self.N)
-        for basis, offset, comps in ((self.ub, 0, self.ub.split_indices()), (self.pb, self.Nu, [np.arange(self.Np)])):
+        for basis, offset, comps in self._blocks():
             loc = basis.doflocs
             for idx in comps:
                 xs = loc[0, idx]
@@ -135,12 +137,16 @@ class Stokes2D:
         red = np.searchsorted(keep, target)
         self.T = sp.csr_matrix((np.ones(self.N), (np.arange(self.N), red)), shape=(self.N, keep.size))
 
+    def _blocks(self):
+        """``(basis, offset in x, list of dof index sets)`` of each field, for the periodic identification."""
+        return [(self.ub, 0, self.ub.split_indices()), (self.pb, self.Nu, [np.arange(self.Np)])]
+
     def set_pressure_gauge(self, facets, mean_p: float):
         """Impose ``int_facets p ds = mean_p |facets|`` with a Lagrange multiplier."""
         fb = FacetBasis(self.mesh, ElementTriP1(), facets=facets)
         c = LinearForm(lambda q, w: q).assemble(fb)
         length = float(c.sum())
-        self.gauge = (np.concatenate([np.zeros(self.Nu), c]), mean_p * length)
+        self.gauge = (np.concatenate([np.zeros(self.Nu), c, np.zeros(self.N - self.Nu - self.Np)]), mean_p * length)
 
     def set_source(self, exact_fn):
         """Manufactured solution ``exact_fn(x) -> (u (2, ...), grad u (2, 2, ...), p (...))``: its stress is the source."""
@@ -283,6 +289,10 @@ class Stokes2D:
             s = min(s, float(np.min(bound[big] / dg[big])))
         return s
 
+    def _correction(self, x, dx) -> float:
+        """The convergence measure of a Newton correction: ``|du|_inf / |u|_inf``."""
+        return float(np.max(np.abs(dx[:self.Nu])) / max(np.max(np.abs(x[:self.Nu])), 1e-300))
+
     def newton(self, x, lam, rtol: float, max_newton: int):
         """Newton with the consistent tangent, the step limit of :meth:`_step_limit` and backtracking
         on the residual norm. Returns ``(x, lam, iterations, |R|, |du|/|u|)``; raises SolverError."""
@@ -295,7 +305,7 @@ class Stokes2D:
             dx, dlam = self._step(x, J, r, lam)
             if not np.all(np.isfinite(dx)):
                 raise SolverError(f"2D Newton: non-finite correction at delta = {self.slaw.delta:.3g}")
-            rel_full = float(np.max(np.abs(dx[:self.Nu])) / max(np.max(np.abs(x[:self.Nu])), 1e-300))
+            rel_full = self._correction(x, dx)
             if rel_full <= rtol:  # the correction is negligible already (the residual may be at round-off)
                 xn = x + dx
                 rn_new, _ = self._full_residual(xn, lam + dlam)
@@ -314,7 +324,7 @@ class Stokes2D:
                                       f"{self.slaw.delta:.3g} (|R| = {rn:.3g})")
             x, lam, r, fl, rn = xn, lam + step * dlam, rn_new, fln, nn
             scale = max(np.max(np.abs(x[:self.Nu])), 1e-300)
-            rel = float(np.max(np.abs(dx[:self.Nu])) / scale)
+            rel = self._correction(x, dx)
             if not np.isfinite(rn):
                 raise SolverError(f"2D Newton: non-finite residual at delta = {self.slaw.delta:.3g}")
             if scale > 1e8 * u_scale0:
@@ -412,6 +422,261 @@ class Stokes2D:
                 "p_L2": float(np.sqrt(np.sum(ep**2 * dx)))}
 
 
+# ------------------------------------------------------------------ nonlocal granular fluidity
+@BilinearForm
+def _n_up(p, v, w):  # trial p, test v
+    return 2.0 * w["eta_p"] * p * ddot(w["Dk"], sym_grad(v)) - p * div(v)
+
+
+@BilinearForm
+def _n_ug(g, v, w):  # trial g, test v
+    return 2.0 * w["eta_g"] * g * ddot(w["Dk"], sym_grad(v))
+
+
+@BilinearForm
+def _n_gu(u, phi, w):  # trial u, test phi
+    return w["F_D"] * ddot(w["Dk"], sym_grad(u)) * phi
+
+
+@BilinearForm
+def _n_gp(p, phi, w):  # trial p, test phi
+    return w["F_p"] * p * phi
+
+
+@BilinearForm
+def _n_gg(g, phi, w):
+    return w["A2"] * dot(grad(g), grad(phi)) + w["F_gg"] * g * phi
+
+
+@LinearForm
+def _rn_g(phi, w):
+    return w["A2"] * dot(w["dg"] - w["dg_e"], grad(phi)) + (w["F"] - w["F_e"]) * phi
+
+
+class NonlocalStokes2D(Stokes2D):
+    """The 2D flow coupled with the nonlocal granular fluidity ``g`` (MODEL.md, "Nonlocal granular fluidity").
+
+    Unknowns ``(u, p, g)``: velocity P2 (vector), pressure P1, fluidity P2 (scalar). Equations::
+
+        -div(2 eta D(u)) + grad p = f,   div u = 0,   eta = P_e / g_r,   g_r = sqrt(g^2 + delta^2),
+        A^2 laplacian(g) = F(g; mu, P_e),   mu = |tau| / P_e = |gamma_dot| / g_r,   |gamma_dot| = sqrt(2 D:D),
+
+    ``F`` the Kamrin-Henann (``(mu_s - mu) g + c(mu, P) g^2``) or Kamrin-Koval (``|mu - mu_s| (g - g_loc)``)
+    right-hand side of :func:`granrheo.continuum.fluidity.source`, ``|tau| = sqrt(tau:tau / 2)`` of the deviatoric
+    stress ``tau = 2 eta D``, and ``P_e`` the floored pressure of :class:`SolverLaw`. So ``|tau| = mu P_e`` and
+    ``|gamma_dot| = mu g_r``: the stress ``2 (P/g) D`` of the model, with the fluidity regularised by ``delta``
+    as the local solver regularises the shear rate. Weak form, tests ``(v, q, phi)``::
+
+        R_u = int 2 eta D(u):D(v) - p div v - f.v,      R_p = -int q div u,
+        R_g = int A^2 grad g . grad phi + F phi          (zero flux where g is not imposed).
+
+    Newton's tangent is exact: the stress is linear in ``D`` at fixed ``(p, g)``, so
+    ``J_uu = int 2 eta D(du):D(v)``, ``J_up = int 2 (dP_e/dp / g_r) dp D(u):D(v) - dp div v``,
+    ``J_ug = -int 2 (P_e g / g_r^3) dg D(u):D(v)``; and with ``dmu/dD = 2 D / (|gamma_dot| g_r)``,
+    ``dmu/dg = -|gamma_dot| g / g_r^3``: ``J_gu = int F_mu 2 D(u):D(du) / (|gamma_dot| g_r) phi``,
+    ``J_gp = int F_P dP_e/dp dp phi``, ``J_gg = int A^2 grad dg . grad phi + (F_g + F_mu dmu/dg) dg phi``.
+    ``|gamma_dot|`` is not differentiable where ``D = 0``; there (a set of measure zero at the quadrature
+    points) ``J_gu`` is taken as 0.
+
+    A cold start (:meth:`solve` with ``x0 = None``) solves the local problem with the same data
+    (:class:`Stokes2D`: Stokes guess, Picard, Newton through the continuation in ``delta``), takes as ``g`` the
+    L2 projection of the local fluidity ``|gamma_dot| / mu`` (floored at ``delta``), and runs Newton on the
+    coupled system at the final ``delta``; where Newton fails, a continuation in ``A`` from the local limit.
+    """
+
+    def __init__(self, mesh: MeshTri, slaw: SolverLaw, nl, body_force=None, intorder: int = 4):
+        super().__init__(mesh, slaw, body_force=body_force, intorder=intorder)
+        if nl.A is None:
+            raise ConfigError("nonlocal.A is missing: a nonlocal solve needs the amplitude A")
+        self.nl = nl
+        self.A = float(nl.A)
+        self.local = Stokes2D(mesh, slaw, body_force=body_force, intorder=intorder)
+        self.gb = self.ub.with_element(ElementTriP2())
+        self.Ng = self.gb.N
+        self.N = self.Nu + self.Np + self.Ng
+        self.T = sp.identity(self.N, format="csr")
+        self.src_g = None
+
+    # --- constraints: u and p go to the local problem of the cold start as well
+    def _blocks(self):
+        return super()._blocks() + [(self.gb, self.Nu + self.Np, [np.arange(self.Ng)])]
+
+    def set_dirichlet(self, dofs, values):
+        super().set_dirichlet(dofs, values)
+        if np.all(np.asarray(dofs) < self.Nu):
+            self.local.set_dirichlet(dofs, values)
+
+    def set_fluidity_dirichlet(self, gdofs, values):
+        """Impose ``g`` at the fluidity dofs ``gdofs`` (a wall fluidity, or the data of a manufactured solution)."""
+        gdofs = np.asarray(gdofs, dtype=int)
+        super().set_dirichlet(gdofs + self.Nu + self.Np, np.broadcast_to(np.asarray(values, float), gdofs.shape))
+
+    def set_periodic(self, L: float):
+        super().set_periodic(L)
+        self.local.set_periodic(L)
+
+    def set_pressure_gauge(self, facets, mean_p: float):
+        super().set_pressure_gauge(facets, mean_p)
+        self.local.set_pressure_gauge(facets, mean_p)
+
+    def set_source(self, exact_fn):
+        """Manufactured solution ``exact_fn(x) -> (u, grad u, p, g, grad g)``: the sources of both equations.
+
+        The momentum source is the weak divergence of the exact stress ``2 (P_e / g_r) D - p I``, the fluidity
+        source ``int A^2 grad g_e . grad phi + F(g_e; mu_e, P_e) phi`` (so that the natural boundary
+        conditions are the exact traction and the exact flux)."""
+        x = np.asarray(self.ub.global_coordinates())
+        u_e, G_e, p_e, g_e, dg_e = exact_fn(x)
+        D_e = 0.5 * (G_e + np.swapaxes(G_e, 0, 1))
+        gd_e = np.sqrt(2.0 * np.einsum("ij...,ij...->...", D_e, D_e))
+        Pe, _ = self.slaw.P_eff(p_e)
+        gr = np.sqrt(g_e**2 + self.slaw.delta**2)
+        self.src = 2.0 * (Pe / gr) * D_e - p_e * np.eye(2)[:, :, None, None]
+        F_e = source(self.slaw.law, self.nl.model, gd_e / gr, Pe, g_e)[0]
+        self.src_g = (F_e, dg_e)
+        self.exact = exact_fn
+        self.local.set_source(lambda X: exact_fn(X)[:3])
+
+    # --- assembly
+    def split3(self, x):
+        return x[:self.Nu], x[self.Nu:self.Nu + self.Np], x[self.Nu + self.Np:]
+
+    def _fields(self, x, p_min=None, eta_const=None):
+        u, p, g = self.split3(x)
+        uk = self.ub.interpolate(u)
+        pk = self.pb.interpolate(p)
+        gk = self.gb.interpolate(g)
+        Dk = sym_grad(uk)
+        g2 = np.asarray(2.0 * ddot(Dk, Dk))
+        gd = np.sqrt(g2)
+        Pe, dPe = self.slaw.P_eff(np.asarray(pk))
+        gv = np.asarray(gk)
+        gr = np.sqrt(gv * gv + self.slaw.delta**2)
+        mu = gd / gr
+        F, F_g, F_mu, F_P = source(self.slaw.law, self.nl.model, mu, Pe, gv)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            F_D = np.where(gd > 0, 2.0 * F_mu / (gd * gr), 0.0)
+        return dict(Dk=Dk, pk=pk, gk=gk, g2=g2, divu=div(uk), eta=Pe / gr, eta_p=dPe / gr,
+                    eta_g=-Pe * gv / gr**3, mu=mu, P_e=Pe, F=F, F_D=F_D, F_p=F_P * dPe,
+                    F_gg=F_g - F_mu * gd * gv / gr**3)
+
+    def residual(self, x, fl=None):
+        fl = fl or self._fields(x)
+        shape = np.asarray(fl["eta"]).shape
+        src = self.src if self.src is not None else np.zeros((2, 2) + shape)
+        F_e, dg_e = self.src_g if self.src_g is not None else (np.zeros(shape), np.zeros((2,) + shape))
+        ru = _r_u.assemble(self.ub, Dk=fl["Dk"], eta=fl["eta"], pk=fl["pk"], f=self.f, sig=src)
+        rp = _r_p.assemble(self.pb, divu=fl["divu"])
+        rg = _rn_g.assemble(self.gb, A2=self.A**2, dg=fl["gk"].grad, dg_e=dg_e, F=fl["F"], F_e=F_e)
+        return np.concatenate([ru, rp, rg]), fl
+
+    def jacobian(self, fl, picard=False):
+        ub, pb, gb = self.ub, self.pb, self.gb
+        Juu = _a_uu_picard.assemble(ub, eta=fl["eta"])  # (eta does not depend on u)
+        Jup = _n_up.assemble(pb, ub, Dk=fl["Dk"], eta_p=fl["eta_p"])
+        Jug = _n_ug.assemble(gb, ub, Dk=fl["Dk"], eta_g=fl["eta_g"])
+        Jpu = _a_pu.assemble(ub, pb)
+        Jgu = _n_gu.assemble(ub, gb, Dk=fl["Dk"], F_D=fl["F_D"])
+        Jgp = _n_gp.assemble(pb, gb, F_p=fl["F_p"])
+        Jgg = _n_gg.assemble(gb, A2=self.A**2, F_gg=fl["F_gg"])
+        return sp.bmat([[Juu, Jup, Jug], [Jpu, None, None], [Jgu, Jgp, Jgg]], format="csr")
+
+    def _correction(self, x, dx) -> float:
+        """``max(|du|_inf / |u|_inf, |dg|_inf / |g|_inf)``."""
+        o = self.Nu + self.Np
+        rel_g = float(np.max(np.abs(dx[o:])) / max(np.max(np.abs(x[o:])), 1e-300))
+        return max(super()._correction(x, dx), rel_g)
+
+    def _step_limit(self, x, dx, fl) -> float:
+        """The pressure limit of :meth:`Stokes2D._step_limit`, and the same for ``g``: it may fall by at most
+        75 % where it is not already near zero (the fluidity equation has the spurious root ``g = g_loc < 0``
+        below yield; a positive ``g`` stays positive)."""
+        s = 1.0
+        for lo, hi in ((self.Nu, self.Nu + self.Np), (self.Nu + self.Np, self.N)):
+            v, dv = x[lo:hi], dx[lo:hi]
+            vmax = float(np.max(np.abs(v)))
+            sel = (v > 1e-3 * vmax) & (dv < 0)
+            if np.any(sel):
+                s = min(s, float(np.min(0.75 * v[sel] / -dv[sel])))
+        return s
+
+    # --- the solve
+    def initial_fluidity(self, x_local):
+        """``g`` from a local solution: the L2 projection of ``|gamma_dot| / mu`` (``mu = |tau| / P_e`` of the local
+        stress, i.e. ``g_r / mu(I)``), floored at ``delta``."""
+        u, p = x_local[:self.Nu], x_local[self.Nu:self.Nu + self.Np]
+        D = sym_grad(self.ub.interpolate(u))
+        g2 = np.asarray(2.0 * ddot(D, D))
+        gr = np.sqrt(g2 + self.slaw.delta**2)
+        Pe, _ = self.slaw.P_eff(np.asarray(self.pb.interpolate(p)))
+        g_q = gr / self.slaw.mu(gr / np.sqrt(Pe))
+        M = BilinearForm(lambda a, b, w: a * b).assemble(self.gb)
+        rhs = LinearForm(lambda v, w: w["q"] * v).assemble(self.gb, q=g_q)
+        g = spsolve(M.tocsc(), rhs)
+        return np.maximum(g, max(self.slaw.delta, 1e-12))
+
+    def solve(self, x0=None, deltas=(None,), picard: int = 6, rtol: float = 1e-10, max_newton: int = 50,
+              log=None, max_refinements: int = 6):
+        """Solve the coupled system. ``x0 = None``: the cold start of the class docstring (the local problem
+        through ``deltas``, ``picard``); otherwise Newton from ``x0`` (``u, p, g``). Newton runs at the final
+        ``delta``; when it fails at ``A``, the continuation ``A_k`` from the last converged amplitude (0: the
+        local solution) halves the step, up to ``max_refinements`` times. Raises SolverError."""
+        log = [] if log is None else log
+        base = self.slaw
+        d_final = base.delta if deltas[-1] is None else float(deltas[-1])
+        total = 0
+        if x0 is None:
+            xl = self.local.solve(None, deltas=deltas, picard=picard, rtol=max(rtol, 1e-8), max_newton=max_newton)
+            total += self.local.iterations
+            log.extend(dict(e, problem="local") for e in self.local.log)
+            self.slaw = base.with_delta(d_final)
+            x = np.concatenate([xl, self.initial_fluidity(xl)])
+            lam = self.local.lam
+        else:
+            self.slaw = base.with_delta(d_final)
+            x, lam = np.array(x0, dtype=float), 0.0
+        x[self.D] = self.Dval
+        A_target, A_done, queue = self.A, 0.0 if x0 is None else None, [self.A]
+        refinements = 0
+        try:
+            while queue:
+                self.A = queue[0]
+                try:
+                    xn, lamn, it, rn, rel = self.newton(x, lam, rtol, max_newton)
+                except SolverError as exc:
+                    log.append({"A": self.A, "delta": d_final, "failed": str(exc)})
+                    if A_done is None or refinements >= max_refinements:
+                        raise SolverError(f"2D nonlocal Newton did not converge at nonlocal.A = {A_target:g} "
+                                          f"({exc}; continuation in A refined {refinements} times; try a smaller "
+                                          "nonlocal.A, a larger solver.delta or more elements, mesh.n)") from None
+                    refinements += 1
+                    queue.insert(0, 0.5 * (A_done + self.A))
+                    continue
+                total += it
+                x, lam, A_done = xn, lamn, self.A
+                queue.pop(0)
+                log.append({"A": self.A, "delta": d_final, "iterations": it, "residual": rn, "correction": rel})
+        finally:
+            self.slaw = base
+            self.A = A_target
+        self.iterations = total
+        self.log = log
+        self.lam = lam
+        return x
+
+    # --- post-processing
+    def errors_against(self, x, exact_fn):
+        """The errors of :meth:`Stokes2D.errors_against` and ``g_L2``, ``g_H1`` (seminorm) of the fluidity."""
+        err = super().errors_against(x, lambda X: exact_fn(X)[:3])
+        X = np.asarray(self.ub.global_coordinates())
+        _, _, _, g_e, dg_e = exact_fn(X)
+        gh = self.gb.interpolate(self.split3(x)[2])
+        dx = self.gb.dx
+        err["g_L2"] = float(np.sqrt(np.sum((np.asarray(gh) - g_e) ** 2 * dx)))
+        err["g_H1"] = float(np.sqrt(np.sum(np.sum((np.asarray(gh.grad) - dg_e) ** 2, axis=0) * dx)))
+        return err
+
+
 # ------------------------------------------------------------------ manufactured solution
 def manufactured_exact(amplitude: float = 1.0):
     """Divergence-free ``u = A (sin(pi x) cos(pi y), -cos(pi x) sin(pi y))``, ``p = 2 + x y`` (positive)."""
@@ -429,35 +694,70 @@ def manufactured_exact(amplitude: float = 1.0):
     return fn
 
 
+def manufactured_nonlocal_exact(amplitude: float = 0.1, shear: float = 0.5):
+    """The manufactured solution of the nonlocal problem: ``u = (s y, 0) + A (sin(pi x) cos(pi y),
+    -cos(pi x) sin(pi y))`` (divergence free; the simple shear ``s`` keeps ``|gamma_dot| >= s > 0``, so that
+    ``mu = |gamma_dot| / g`` is smooth), ``p = 2 + x y``, ``g = 2 + x y + 0.5 sin(pi x) sin(pi y / 2)``.
+    With the defaults ``mu`` spans 0.15-0.40 (both sides of ``mu_s = 0.25`` of the reference law).
+    Returns ``fn(X) -> (u, grad u, p, g, grad g)``."""
+    A, s, pi = amplitude, shear, math.pi
+    base = manufactured_exact(amplitude)
+
+    def fn(X):
+        x, y = X[0], X[1]
+        u, G, p = base(X)
+        u = u + np.array([s * y, 0.0 * y])
+        G = G + np.array([[0.0 * x, s + 0.0 * x], [0.0 * x, 0.0 * x]])
+        g = 2.0 + x * y + 0.5 * np.sin(pi * x) * np.sin(0.5 * pi * y)
+        dg = np.array([y + 0.5 * pi * np.cos(pi * x) * np.sin(0.5 * pi * y),
+                       x + 0.25 * pi * np.sin(pi * x) * np.cos(0.5 * pi * y)])
+        return u, G, p, g, dg
+
+    return fn
+
+
+def _component_values(basis, fn_u, dofs):
+    """Values of a vector field ``fn_u(x) -> (2, ...)`` at the vector dofs ``dofs`` of a P2 basis."""
+    comp = np.zeros(basis.N, dtype=int)
+    comp[basis.split_indices()[1]] = 1
+    u_e = fn_u(basis.doflocs[:, dofs][:, None, :])
+    return u_e[comp[dofs], 0, np.arange(dofs.size)]
+
+
 def solve_manufactured(slaw: SolverLaw, n: int, amplitude: float = 0.2, picard: int = 6, rtol: float = 1e-10,
-                       warm: bool = False, deltas=(None,)):
+                       warm: bool = False, deltas=(None,), nl=None):
     """Unit square, ``n x n`` cells (2 triangles each); u imposed on the left, right and bottom sides, the
     exact traction on the top side (so the pressure level is fixed by the flow itself).
 
-    ``warm = False`` (default): a cold start (Stokes guess, Picard, Newton; see :meth:`Stokes2D.solve`);
-    ``warm = True``: Newton from the nodal interpolant of the exact solution (to check the discretisation
-    error alone)."""
+    ``nl`` (a :class:`granrheo.continuum.fluidity.Nonlocal`): the nonlocal problem with the solution of
+    :func:`manufactured_nonlocal_exact` (``amplitude`` its vortex amplitude), ``g`` imposed on the same three
+    sides and the exact flux on the top. ``warm = False`` (default): a cold start (:meth:`Stokes2D.solve`,
+    :meth:`NonlocalStokes2D.solve`); ``warm = True``: Newton from the nodal interpolant of the exact solution
+    (to check the discretisation error alone)."""
     mesh = MeshTri.init_tensor(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1))
-    prob = Stokes2D(mesh, slaw)
-    ex = manufactured_exact(amplitude)
+    if nl is None:
+        prob = Stokes2D(mesh, slaw)
+        ex = manufactured_exact(amplitude)
+    else:
+        prob = NonlocalStokes2D(mesh, slaw, nl)
+        ex = manufactured_nonlocal_exact(amplitude)
     prob.set_source(ex)
-    dofs = prob.ub.get_dofs(lambda x: np.isclose(x[0], 0) | np.isclose(x[0], 1) | np.isclose(x[1], 0)).all()
-    loc = prob.ub.doflocs[:, dofs]
-    u_e, _, _ = ex(loc[:, None, :])
-    comp = np.zeros(prob.Nu, dtype=int)
-    comp[prob.ub.split_indices()[1]] = 1
-    vals = u_e[comp[dofs], 0, np.arange(dofs.size)]
-    prob.set_dirichlet(dofs, vals)
+
+    def on_dirichlet(x):
+        return np.isclose(x[0], 0) | np.isclose(x[0], 1) | np.isclose(x[1], 0)
+
+    dofs = prob.ub.get_dofs(on_dirichlet).all()
+    prob.set_dirichlet(dofs, _component_values(prob.ub, lambda X: ex(X)[0], dofs))
+    if nl is not None:
+        gd = prob.gb.get_dofs(on_dirichlet).all()
+        prob.set_fluidity_dirichlet(gd, ex(prob.gb.doflocs[:, gd][:, None, :])[3][0])
     x0 = None
     if warm:
-        x0 = np.zeros(prob.N)
         allu = np.arange(prob.Nu)
-        ue_all, _, pe = ex(prob.ub.doflocs[:, None, :])
-        comp_all = np.zeros(prob.Nu, dtype=int)
-        comp_all[prob.ub.split_indices()[1]] = 1
-        x0[:prob.Nu] = ue_all[comp_all, 0, allu]
-        _, _, pe = ex(prob.pb.doflocs[:, None, :])
-        x0[prob.Nu:] = pe[0]
+        x0 = [_component_values(prob.ub, lambda X: ex(X)[0], allu), ex(prob.pb.doflocs[:, None, :])[2][0]]
+        if nl is not None:
+            x0.append(ex(prob.gb.doflocs[:, None, :])[3][0])
+        x0 = np.concatenate(x0)
     t0 = time.perf_counter()
     x = prob.solve(x0=x0, picard=0 if warm else picard, rtol=rtol, deltas=deltas)
     wall = time.perf_counter() - t0
