@@ -298,6 +298,7 @@ class Stokes2D:
         on the residual norm. Returns ``(x, lam, iterations, |R|, |du|/|u|)``; raises SolverError."""
         r, fl = self._full_residual(x, lam)
         rn = self._res_norm(r)
+        self.history = [rn]  # |R| after each Newton step (the rate of convergence)
         u_scale0 = max(np.max(np.abs(x[:self.Nu])), 1e-300)
         rel = np.inf
         for it in range(1, max_newton + 1):
@@ -323,6 +324,7 @@ class Stokes2D:
                     raise SolverError(f"2D Newton: no decrease of the residual along the correction at delta = "
                                       f"{self.slaw.delta:.3g} (|R| = {rn:.3g})")
             x, lam, r, fl, rn = xn, lam + step * dlam, rn_new, fln, nn
+            self.history.append(rn)
             scale = max(np.max(np.abs(x[:self.Nu])), 1e-300)
             rel = self._correction(x, dx)
             if not np.isfinite(rn):
@@ -776,11 +778,13 @@ def strip_nodes(H, n, surface_power=None):
 def solve_strip(slaw: SolverLaw, kind: str, L: float, H: float, n: int, nx: int = 2, angle_deg: float = 24.0,
                 V: float = 3.0, P_wall: float = 1.0, gravity: float = 1.0, nu: float = 0.8,
                 deltas=(1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6), grading_power=None, rtol=1e-10, picard=6,
-                cold=True):
+                cold=True, nl=None):
     """A layer flow on the periodic strip ``[0, L] x [0, H]`` (y across, flow along x).
 
     ``cold = True`` (default): a cold start (u = 0, the Stokes guess, Picard, Newton); ``False``: Newton from
-    u = 0 and the hydrostatic pressure."""
+    u = 0 and the hydrostatic pressure. ``nl`` (a :class:`~granrheo.continuum.fluidity.Nonlocal`): the nonlocal
+    problem (always a cold start), ``g = nl.wall_fluidity`` on the walls with ``nl.wall = "fluidity"``, zero
+    flux otherwise and at the free surface."""
     rho = slaw.grain_density * nu
     if kind == "strip_inclined_plane":
         th = math.radians(angle_deg)
@@ -796,11 +800,12 @@ def solve_strip(slaw: SolverLaw, kind: str, L: float, H: float, n: int, nx: int 
     def body(X):
         return np.array([np.full(X.shape[1:], rho * g[0]), np.full(X.shape[1:], rho * g[1])])
 
-    prob = Stokes2D(mesh, slaw, body_force=body)
+    prob = Stokes2D(mesh, slaw, body_force=body) if nl is None else NonlocalStokes2D(mesh, slaw, nl, body_force=body)
     prob.set_periodic(L)
     bottom = prob.ub.get_dofs(lambda x: np.abs(x[1]) <= 1e-12 * H).all()
     prob.set_dirichlet(bottom, np.zeros(bottom.size))
-    x0 = np.zeros(prob.N)
+    walls = [lambda x: np.abs(x[1]) <= 1e-12 * H]
+    x0 = np.zeros(prob.Nu + prob.Np)
     ploc = prob.pb.doflocs
     if kind == "strip_inclined_plane":
         x0[prob.Nu:] = rho * gravity * math.cos(math.radians(angle_deg)) * (H - ploc[1]) + 1e-3
@@ -811,9 +816,29 @@ def solve_strip(slaw: SolverLaw, kind: str, L: float, H: float, n: int, nx: int 
         prob.set_dirichlet(tall, np.where(comp1, V, 0.0))
         prob.set_pressure_gauge(mesh.facets_satisfying(lambda x: np.abs(x[1] - H) <= 1e-12 * H), P_wall)
         x0[prob.Nu:] = P_wall + rho * (-g[1]) * (H - ploc[1])
+        walls.append(lambda x: np.abs(x[1] - H) <= 1e-12 * H)
+    if nl is not None:
+        _wall_fluidity(prob, nl, walls)
     t0 = time.perf_counter()
-    x = prob.solve(x0=None if cold else x0, deltas=deltas, picard=picard, rtol=rtol)
+    x = prob.solve(x0=None if (cold or nl is not None) else x0, deltas=deltas, picard=picard, rtol=rtol)
     return prob, x, time.perf_counter() - t0
+
+
+def _wall_fluidity(prob, nl, walls):
+    """``g = nl.wall_fluidity`` at the dofs on the walls (indicators ``walls``) when ``nl.wall = "fluidity"``."""
+    if nl.wall_value is None:
+        return
+    for on_wall in walls:
+        dofs = prob.gb.get_dofs(on_wall).all()
+        prob.set_fluidity_dirichlet(dofs, nl.wall_value)
+
+
+def line_values(basis, values, x_line: float = 0.0):
+    """``(y, values)`` at the dofs of a scalar ``basis`` on the line ``x = x_line``, sorted by y."""
+    loc = basis.doflocs
+    sel = np.isclose(loc[0], x_line)
+    o = np.argsort(loc[1, sel])
+    return loc[1, sel][o], np.asarray(values)[sel][o]
 
 
 def strip_profile(prob: Stokes2D, x, L: float):
@@ -1025,14 +1050,17 @@ def bump_mesh(L, H, h_b, w_b, n, nx):
     return MeshTri(np.array([X, Y]), m.t)
 
 
-def solve_bump(slaw, fl, n, nx, nu=0.8, deltas=(1e-1, 1e-2, 1e-3, 1e-4), rtol=1e-10, picard=6, cold=True):
+def solve_bump(slaw, fl, n, nx, nu=0.8, deltas=(1e-1, 1e-2, 1e-3, 1e-4), rtol=1e-10, picard=6, cold=True,
+               nl=None):
+    """Shear over the bump (:func:`bump_mesh`); ``nl``: the nonlocal problem (as in :func:`solve_strip`, both
+    walls rough)."""
     mesh = bump_mesh(fl.L, fl.H, fl.bump_height, fl.bump_width, n, nx)
     rho = slaw.grain_density * nu
 
     def body(X):
         return np.array([np.zeros(X.shape[1:]), np.full(X.shape[1:], -rho * fl.gravity)])
 
-    prob = Stokes2D(mesh, slaw, body_force=body)
+    prob = Stokes2D(mesh, slaw, body_force=body) if nl is None else NonlocalStokes2D(mesh, slaw, nl, body_force=body)
     prob.set_periodic(fl.L)
     H = fl.H
     bottom_f = mesh.facets_satisfying(lambda x: x[1] < H * 0.5 + 0 * x[0], boundaries_only=True)
@@ -1043,8 +1071,10 @@ def solve_bump(slaw, fl, n, nx, nu=0.8, deltas=(1e-1, 1e-2, 1e-3, 1e-4), rtol=1e
     comp1 = np.isin(top, prob.ub.split_indices()[0])
     prob.set_dirichlet(top, np.where(comp1, fl.V, 0.0))
     prob.set_pressure_gauge(top_f, fl.P_wall)
-    x0 = np.zeros(prob.N)
+    if nl is not None:
+        _wall_fluidity(prob, nl, [bottom_f, top_f])
+    x0 = np.zeros(prob.Nu + prob.Np)
     x0[prob.Nu:] = fl.P_wall + rho * fl.gravity * (H - prob.pb.doflocs[1])
     t0 = time.perf_counter()
-    x = prob.solve(x0=None if cold else x0, deltas=deltas, picard=picard, rtol=rtol)
+    x = prob.solve(x0=None if (cold or nl is not None) else x0, deltas=deltas, picard=picard, rtol=rtol)
     return prob, x, time.perf_counter() - t0
