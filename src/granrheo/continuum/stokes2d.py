@@ -408,6 +408,12 @@ class Stokes2D:
     def split(self, x):
         return x[:self.Nu], x[self.Nu:self.Nu + self.Np]
 
+    def viscosity(self, x):
+        """``eta`` at the quadrature points (the regularised mu(I) viscosity of :class:`SolverLaw`)."""
+        u, p = self.split(x)
+        D = sym_grad(self.ub.interpolate(u))
+        return self.slaw.eta(np.sqrt(2.0 * np.asarray(ddot(D, D))), np.asarray(self.pb.interpolate(p)))
+
     def errors_against(self, x, exact_fn):
         """L2 errors of u and p and H1 seminorm of u against an exact solution (quadrature of the bases)."""
         u, p = self.split(x)
@@ -638,8 +644,8 @@ class NonlocalStokes2D(Stokes2D):
             self.slaw = base.with_delta(d_final)
             x, lam = np.array(x0, dtype=float), 0.0
         x[self.D] = self.Dval
-        A_target, A_done, queue = self.A, 0.0 if x0 is None else None, [self.A]
-        refinements = 0
+        A_target, A_done, queue = self.A, 0.0 if x0 is None else None, [self.A] if self.A > 0 else []
+        refinements = 0  # (A = 0: the local limit, the local solution and its fluidity, no Newton)
         try:
             while queue:
                 self.A = queue[0]
@@ -667,6 +673,11 @@ class NonlocalStokes2D(Stokes2D):
         return x
 
     # --- post-processing
+    def viscosity(self, x):
+        """``eta = P_e / g_r`` at the quadrature points."""
+        Pe, _ = self.slaw.P_eff(np.asarray(self.pb.interpolate(self.split3(x)[1])))
+        return Pe / np.sqrt(np.asarray(self.gb.interpolate(self.split3(x)[2])) ** 2 + self.slaw.delta**2)
+
     def errors_against(self, x, exact_fn):
         """The errors of :meth:`Stokes2D.errors_against` and ``g_L2``, ``g_H1`` (seminorm) of the fluidity."""
         err = super().errors_against(x, lambda X: exact_fn(X)[:3])
@@ -857,7 +868,11 @@ def strip_profile(prob: Stokes2D, x, L: float):
 
 
 # ------------------------------------------------------------------ case driver
-def solve_case_2d(c, slaw: SolverLaw, out_dir=None, quiet=True, t0=None, law_path=None, figure=True):
+def solve_case_2d(c, slaw: SolverLaw, out_dir=None, quiet=True, t0=None, law_path=None, figure=True, nonlocal_=None):
+    """A 2D case: solution.json's content (and the files in ``out_dir``). ``nonlocal_``: ``(Nonlocal, origin)``
+    of :func:`granrheo.continuum.solve.case_nonlocal` for ``solver.model = "nonlocal"`` (None: the local law);
+    the nonlocal solution has no ``error``/``exact`` against the local layer flows, except for the manufactured
+    case (its own exact solution)."""
     from .exact import inclined_plane, plane_shear, shear_gravity
 
     t0 = time.perf_counter() if t0 is None else t0
@@ -866,12 +881,18 @@ def solve_case_2d(c, slaw: SolverLaw, out_dir=None, quiet=True, t0=None, law_pat
 
     flow_rec = dict(to_table(fl), grain_density=slaw.grain_density, density_mode="constant", nu=c.density.nu,
                     bulk_density=slaw.grain_density * c.density.nu)
-    sol = {"case": c.to_table(), "kind": c.kind, "dimension": 2, "flow": flow_rec, "law": slaw.describe()}
+    nl = None if nonlocal_ is None else nonlocal_[0]
+    sol = {"case": c.to_table(), "kind": c.kind, "dimension": 2, "model": "local" if nl is None else "nonlocal",
+           "flow": flow_rec, "law": slaw.describe()}
+    if nl is not None:
+        from .solve import nonlocal_record
+
+        sol["nonlocal"] = nonlocal_record(*nonlocal_)
     nd = c.density.nu
     deltas = _deltas(c)
     if c.kind == "manufactured":
         prob, x, err, wall = solve_manufactured(slaw, c.mesh.n, fl.amplitude, picard=c.solver.picard,
-                                                rtol=max(c.solver.rtol, 1e-12))
+                                                rtol=max(c.solver.rtol, 1e-12), nl=nl)
         sol["error"] = err
         ex_prof = None
     elif c.kind.startswith("strip_"):
@@ -879,7 +900,7 @@ def solve_case_2d(c, slaw: SolverLaw, out_dir=None, quiet=True, t0=None, law_pat
         prob, x, wall = solve_strip(slaw, c.kind, fl.L, H, c.mesh.n, nx=c.mesh.n_x or 2, angle_deg=fl.angle_deg,
                                     V=fl.V, P_wall=fl.P_wall, gravity=fl.gravity, nu=nd, deltas=deltas,
                                     grading_power=c.mesh.power if c.mesh.grading == "graded" else None,
-                                    rtol=max(c.solver.rtol, 1e-12), picard=c.solver.picard)
+                                    rtol=max(c.solver.rtol, 1e-12), picard=c.solver.picard, nl=nl)
         y, ux, yp, pp = strip_profile(prob, x, fl.L)
         if c.kind == "strip_inclined_plane":
             ex = inclined_plane(slaw, H, fl.angle_deg, fl.gravity, "constant", nd)
@@ -894,9 +915,12 @@ def solve_case_2d(c, slaw: SolverLaw, out_dir=None, quiet=True, t0=None, law_pat
                         "P_max_rel": p_err, "p_max_rel": p_err}  # (p_max_rel: the name before P_max_rel)
         sol["exact"] = {k: v for k, v in ex.info.items()}
         ex_prof = ex.profiles(np.linspace(0, H, 300))
+        if nl is not None:  # the exact layer flows are the local law's
+            del sol["error"], sol["exact"]
+            ex_prof = None
     elif c.kind == "shear_bump":
         prob, x, wall = solve_bump(slaw, fl, c.mesh.n, c.mesh.n_x, nu=nd, deltas=deltas,
-                                   rtol=max(c.solver.rtol, 1e-12), picard=c.solver.picard)
+                                   rtol=max(c.solver.rtol, 1e-12), picard=c.solver.picard, nl=nl)
         ex_prof = None
     else:
         raise ValueError(f"unknown 2D kind {c.kind}")
@@ -909,7 +933,15 @@ def solve_case_2d(c, slaw: SolverLaw, out_dir=None, quiet=True, t0=None, law_pat
     np.add.at(area, prob.mesh.t.ravel(), np.repeat(tri_area[None, :], 3, axis=0).ravel())
     area /= 3.0
     flowing = (pf["mu_norm"] > slaw.mu_s) & (pf["P"] > 0)
-    extra = extrapolation_record(slaw, pf["I"], flowing, area, c.density.mode, "area")
+    if nl is None:
+        extra = extrapolation_record(slaw, pf["I"], flowing, area, c.density.mode, "area")
+    else:  # the law enters the fluidity equation at I(mu), mu = |tau| / P_e at the quadrature points
+        mu_q = np.asarray(prob._fields(x)["mu"]).ravel()
+        fq = mu_q > slaw.mu_s
+        top = np.nextafter(slaw.mu_2, 0.0) if math.isfinite(slaw.mu_2) else np.inf
+        I_q = np.where(fq, np.asarray(slaw.friction.I_of_mu(np.minimum(np.where(fq, mu_q, slaw.mu_s), top)),
+                                      dtype=float), 0.0)
+        extra = extrapolation_record(slaw, I_q, fq, np.asarray(prob.ub.dx).ravel(), c.density.mode, "area")
     n_tri = int(prob.mesh.t.shape[1])
     sol.update({"mesh": {"elements": n_tri, "triangles": n_tri, "element": "P2/P1 Taylor-Hood",
                          "dofs": int(prob.N)},
@@ -918,6 +950,12 @@ def solve_case_2d(c, slaw: SolverLaw, out_dir=None, quiet=True, t0=None, law_pat
                 "u_max": float(np.max(np.hypot(pf["u"], pf["v"]))), "delta": float(deltas[-1]),
                 "yield_points": None, "creep_rel": None, "regularisation_error": None, "error_estimate": None,
                 "extrapolation": extra, "warnings": list(extra["warnings"]), "version": __version__})
+    if nl is not None:
+        g_max = float(np.max(pf["g"]))
+        sol["at_rest"] = bool(g_max <= 10.0 * prob.slaw.delta)
+        if sol["at_rest"]:
+            sol["warnings"].append(f"the flow is at rest: max g = {g_max:.3g} <= 10 solver.delta (the fluidity "
+                                   "vanishes everywhere; the velocity is the creep of the regularisation)")
     if law_path is not None:
         sol["law_path"] = law_path
     from .solve import report_warnings
@@ -957,7 +995,7 @@ def _point_fields(prob: Stokes2D, x):
     D = sym_grad(uk)
     g2 = 2.0 * np.asarray(ddot(D, D))
     pk = np.asarray(prob.pb.interpolate(p))
-    eta = prob.slaw.eta(np.sqrt(g2), pk)
+    eta = prob.viscosity(x)
     G = np.asarray(uk.grad)
 
     def project(q):
@@ -974,8 +1012,17 @@ def _point_fields(prob: Stokes2D, x):
     with np.errstate(divide="ignore", invalid="ignore"):
         mu_norm = np.sqrt(tau_xy**2 + 0.25 * (tau_xx - tau_yy) ** 2) / pv
         mu = np.where(pv > 0, tau_xy / np.where(pv > 0, pv, 1.0), np.nan)
-    return dict(u=ux, v=uy, P=pv, gamma_dot=dudy, gamma_dot_norm=gv, I=I, S=tau_xy, tau_xx=tau_xx, tau_yy=tau_yy,
-                mu=mu, mu_norm=mu_norm)
+    out = dict(u=ux, v=uy, P=pv, gamma_dot=dudy, gamma_dot_norm=gv, I=I, S=tau_xy, tau_xx=tau_xx, tau_yy=tau_yy,
+               mu=mu, mu_norm=mu_norm)
+    if isinstance(prob, NonlocalStokes2D):
+        from .fluidity import g_loc
+
+        out["g"] = prob.split3(x)[2][prob.gb.nodal_dofs[0]]
+        top = np.nextafter(prob.slaw.mu_2, 0.0) if math.isfinite(prob.slaw.mu_2) else np.inf
+        with np.errstate(divide="ignore", invalid="ignore"):  # (g_loc is inf at and above mu_2: NaN there)
+            gl = g_loc(prob.slaw.law, np.where(mu_norm < top, mu_norm, np.nan), Pe)
+        out["g_loc"] = np.where(np.isfinite(gl), gl, np.nan)
+    return out
 
 
 def _profiles_2d(prob, pf, c):
@@ -1001,6 +1048,9 @@ def _profiles_2d(prob, pf, c):
             "mu": on(pf["mu"]), "mu_norm": on(pf["mu_norm"]), "I": on(pf["I"]), "gamma_dot": on(pf["gamma_dot"]),
             "gamma_dot_norm": on(pf["gamma_dot_norm"]), "nu": np.full_like(y, c.density.nu),
             "x_line": np.array(x_line), "y_wall": np.array(y[0])}
+    for k in ("g", "g_loc"):  # a nonlocal solve
+        if k in pf:
+            prof[k] = on(pf[k])
     return prof
 
 
@@ -1008,7 +1058,8 @@ def _vtu_2d(prob, pf):
     """field.vtu of a 2D solve: the profile names as point data at the vertices, ``velocity``, and ``p``
     (the name of the pressure before ``P``)."""
     vel = np.column_stack([pf["u"], pf["v"], np.zeros_like(pf["u"])])
-    data = {k: pf[k] for k in ("u", "v", "P", "S", "mu", "mu_norm", "I", "gamma_dot", "gamma_dot_norm")}
+    data = {k: pf[k] for k in ("u", "v", "P", "S", "mu", "mu_norm", "I", "gamma_dot", "gamma_dot_norm", "g", "g_loc")
+            if k in pf}
     data.update(velocity=vel, p=pf["P"], sigma_xy=-pf["S"], sigma_xx=pf["P"] - pf["tau_xx"],
                 sigma_yy=pf["P"] - pf["tau_yy"])
     return prob.mesh.p.T, [("triangle", prob.mesh.t.T)], data
