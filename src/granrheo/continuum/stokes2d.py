@@ -624,46 +624,62 @@ class NonlocalStokes2D(Stokes2D):
         return np.maximum(g, max(self.slaw.delta, 1e-12))
 
     def solve(self, x0=None, deltas=(None,), picard: int = 6, rtol: float = 1e-10, max_newton: int = 50,
-              log=None, max_refinements: int = 6):
-        """Solve the coupled system. ``x0 = None``: the cold start of the class docstring (the local problem
-        through ``deltas``, ``picard``); otherwise Newton from ``x0`` (``u, p, g``). Newton runs at the final
-        ``delta``; when it fails at ``A``, the continuation ``A_k`` from the last converged amplitude (0: the
-        local solution) halves the step, up to ``max_refinements`` times. Raises SolverError."""
+              log=None, max_refinements: int = 8):
+        """Solve the coupled system through the continuation ``deltas`` (None: the law's delta).
+
+        ``x0 = None``: the cold start of the class docstring, the local problem solved at the first ``delta``
+        (Stokes guess, ``picard`` Picard iterations, Newton) and its fluidity; otherwise Newton from ``x0``
+        (``u, p, g``). Then Newton at each ``delta``; where it fails at a later ``delta`` the continuation goes
+        back to the last converged one and inserts the geometric mean, up to ``max_refinements`` times. Newton
+        at the first ``delta`` failing, the amplitude is continued from the local limit instead (``A_k``
+        halfway between the last converged amplitude, 0 at first, and ``A``). ``A = 0`` is the local limit
+        itself: the local solution and its fluidity. Raises SolverError (naming the keys to change)."""
         log = [] if log is None else log
         base = self.slaw
-        d_final = base.delta if deltas[-1] is None else float(deltas[-1])
+        queue = [base.delta if d is None else float(d) for d in deltas]
         total = 0
         if x0 is None:
-            xl = self.local.solve(None, deltas=deltas, picard=picard, rtol=max(rtol, 1e-8), max_newton=max_newton)
+            xl = self.local.solve(None, deltas=queue if self.A == 0 else queue[:1], picard=picard,
+                                  rtol=max(rtol, 1e-8), max_newton=max_newton)
             total += self.local.iterations
             log.extend(dict(e, problem="local") for e in self.local.log)
-            self.slaw = base.with_delta(d_final)
+            self.slaw = base.with_delta(self.local.slaw.delta if self.A == 0 else queue[0])
             x = np.concatenate([xl, self.initial_fluidity(xl)])
+            self.slaw = base
             lam = self.local.lam
+            if self.A == 0:
+                queue = []
         else:
-            self.slaw = base.with_delta(d_final)
             x, lam = np.array(x0, dtype=float), 0.0
         x[self.D] = self.Dval
-        A_target, A_done, queue = self.A, 0.0 if x0 is None else None, [self.A] if self.A > 0 else []
-        refinements = 0  # (A = 0: the local limit, the local solution and its fluidity, no Newton)
+        A_target, d_done, A_done, refinements = self.A, None, 0.0, 0
         try:
             while queue:
-                self.A = queue[0]
+                d = queue[0]
+                self.slaw = base.with_delta(d)
+                final = len(queue) == 1
                 try:
-                    xn, lamn, it, rn, rel = self.newton(x, lam, rtol, max_newton)
+                    xn, lamn, it, rn, rel = self.newton(x, lam, rtol if final else max(rtol, 1e-6), max_newton)
                 except SolverError as exc:
-                    log.append({"A": self.A, "delta": d_final, "failed": str(exc)})
-                    if A_done is None or refinements >= max_refinements:
-                        raise SolverError(f"2D nonlocal Newton did not converge at nonlocal.A = {A_target:g} "
-                                          f"({exc}; continuation in A refined {refinements} times; try a smaller "
-                                          "nonlocal.A, a larger solver.delta or more elements, mesh.n)") from None
+                    log.append({"A": self.A, "delta": d, "failed": str(exc)})
+                    if refinements >= max_refinements:
+                        raise SolverError(f"2D nonlocal Newton did not converge at nonlocal.A = {A_target:g} ({exc}; "
+                                          f"continuation refined {refinements} times; try a larger solver.delta or "
+                                          "solver.delta_start, more elements (mesh.n), or a smaller nonlocal.A)") from None
                     refinements += 1
-                    queue.insert(0, 0.5 * (A_done + self.A))
+                    if d_done is None:  # the first delta: continuation in A from the local limit
+                        self.A = 0.5 * (A_done + self.A)
+                    else:
+                        queue.insert(0, math.sqrt(d * d_done))
                     continue
                 total += it
-                x, lam, A_done = xn, lamn, self.A
+                x, lam = xn, lamn
+                log.append({"A": self.A, "delta": d, "iterations": it, "residual": rn, "correction": rel})
+                if self.A < A_target:  # (continuation in A at the first delta)
+                    A_done, self.A = self.A, A_target
+                    continue
+                d_done = d
                 queue.pop(0)
-                log.append({"A": self.A, "delta": d_final, "iterations": it, "residual": rn, "correction": rel})
         finally:
             self.slaw = base
             self.A = A_target
