@@ -29,6 +29,11 @@ consistent solution since ``int div u = 0``).
 
 Cases: ``manufactured`` (verification, observed orders), ``strip_*`` (the layer flows on a
 periodic strip), ``shear_bump`` (plane shear over a bump on the bottom wall).
+
+Nonlocal granular fluidity (``solver.model = "nonlocal"``): :class:`NonlocalStokes2D` adds the
+fluidity ``g`` (P2) as a third field, the viscosity ``P_e / sqrt(g^2 + delta^2)`` and the fluidity
+equation of :mod:`granrheo.continuum.fluidity`, solved by Newton with the exact tangent of
+``(u, p, g)`` (docs/continuum.md, "Nonlocal granular fluidity in the 2D solver").
 """
 
 from __future__ import annotations
@@ -665,7 +670,8 @@ class NonlocalStokes2D(Stokes2D):
                     if refinements >= max_refinements:
                         raise SolverError(f"2D nonlocal Newton did not converge at nonlocal.A = {A_target:g} ({exc}; "
                                           f"continuation refined {refinements} times; try a larger solver.delta or "
-                                          "solver.delta_start, more elements (mesh.n), or a smaller nonlocal.A)") from None
+                                          "solver.delta_start, more elements (mesh.n), or a smaller "
+                                          "nonlocal.A)") from None
                     refinements += 1
                     if d_done is None:  # the first delta: continuation in A from the local limit
                         self.A = 0.5 * (A_done + self.A)
@@ -729,7 +735,7 @@ def manufactured_nonlocal_exact(amplitude: float = 0.1, shear: float = 0.5):
     ``mu = |gamma_dot| / g`` is smooth), ``p = 2 + x y``, ``g = 2 + x y + 0.5 sin(pi x) sin(pi y / 2)``.
     With the defaults ``mu`` spans 0.15-0.40 (both sides of ``mu_s = 0.25`` of the reference law).
     Returns ``fn(X) -> (u, grad u, p, g, grad g)``."""
-    A, s, pi = amplitude, shear, math.pi
+    s, pi = shear, math.pi
     base = manufactured_exact(amplitude)
 
     def fn(X):
@@ -1010,7 +1016,6 @@ def _point_fields(prob: Stokes2D, x):
     uk = prob.ub.interpolate(u)
     D = sym_grad(uk)
     g2 = 2.0 * np.asarray(ddot(D, D))
-    pk = np.asarray(prob.pb.interpolate(p))
     eta = prob.viscosity(x)
     G = np.asarray(uk.grad)
 
