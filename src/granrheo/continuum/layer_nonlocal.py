@@ -28,7 +28,7 @@ sparse LU and two right-hand sides), a backtracking line search on ``|R|``.
 In dilatancy mode the solid fraction is the local law's at the same stress, ``nu = nu(I(|mu|))``, as
 the local solver takes it (:mod:`.layer_stress`): the statics then needs nothing of ``g`` but ``S_0``, and
 the density is a fixed point around Newton only through ``S_0`` and the body force of the chute
-(Anderson-accelerated, converged to a relative change of ``P`` and of the body force below 1e-12). The
+(converged to a relative change of ``P`` and of the body force below 1e-12). The
 NGF of Kamrin & Henann is incompressible and says nothing of the density; the flow's own
 ``I = g |mu| / sqrt(P)`` is not used for it because at a free surface, where ``P -> 0`` while ``g``
 stays finite, it diverges within a fraction of a grain of the surface, where the dilatancy law has no
@@ -58,14 +58,14 @@ from . import fluidity as fl
 from .layer_fem import LayerFEM
 from .layer_mesh import layer_nodes
 from .layer_result import LayerResult
-from .law import NoSteadyFlow, SolverError, SolverLaw
+from .law import SolverError, SolverLaw
 
-#: the relative error of u and of its flux a nonlocal layer solve aims at (the estimate: the difference from
-#: the solve on the mesh refined twice); above it a warning asks for a larger mesh.n
-ERROR_TARGET = 1e-6
+#: above this estimate of the relative error of u or of its flux (the difference from the solve on the mesh
+#: refined twice) a warning asks for a larger mesh.n: the local layer solver's target
+ERROR_TARGET = 1e-4
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
 
-__all__ = ["ERROR_TARGET", "NonlocalLayerResult", "solve_layer_nonlocal"]
+__all__ = ["ERROR_TARGET", "FluidityProblem", "NonlocalLayerResult", "solve_layer_nonlocal"]
 
 
 class NonlocalLayerResult:
@@ -200,8 +200,59 @@ class NonlocalLayerResult:
                 "nu": nu, "g": g, "g_loc": gl}
 
 
-class _Problem:
-    """The discrete fluidity equation on one mesh: residual, tangent, Newton, rest stability."""
+class _Quadrature:
+    """The basis at the quadrature points of the fluidity equation: the mesh's Gauss points, except in the
+    element at a free surface, where ``y = a + h (1 - (1 - x)^2)`` maps them (the Jacobian ``2 h (1 - x)``
+    takes out the ``(depth - y)^(-1/2)`` of ``c ~ 1 / sqrt(P)``, which Gauss points integrate to only
+    ``O(h^(1/2))``; the incline's Kamrin-Henann solution then converges at the order of the elements)."""
+
+    def __init__(self, fem: LayerFEM):
+        self.fem = fem
+        self.phi, self.dphi, self.dxq, self.yq = fem.phi, fem.dphi, fem.dxq, fem.yq
+        self.surface = bool(fem.setup.free_surface and fem.order == 2)
+        if not self.surface:
+            return
+        xq = fem.basis.quadrature[0][0]
+        wq = fem.basis.quadrature[1]
+        x = 1.0 - (1.0 - xq) ** 2
+        a, h = fem.nodes[-2], fem.nodes[-1] - fem.nodes[-2]
+        phi, dphi = self.phi.copy(), self.dphi.copy()
+        # scikit-fem ElementLineP2: vertex 0, vertex 1, midpoint
+        phi[0, -1], phi[1, -1], phi[2, -1] = (1 - x) * (1 - 2 * x), x * (2 * x - 1), 4 * x * (1 - x)
+        dphi[0, -1], dphi[1, -1], dphi[2, -1] = (4 * x - 3) / h, (4 * x - 1) / h, (4 - 8 * x) / h
+        self.phi, self.dphi = phi, dphi
+        self.dxq = fem.dxq.copy()
+        self.dxq[-1] = h * wq * 2.0 * (1.0 - xq)
+        self.yq = fem.yq.copy()
+        self.yq[-1] = a + h * x
+        from .layer_fem import _lagrange_integration_matrix
+
+        self._Mint = _lagrange_integration_matrix(xq, x)  # int_x^1 of the Lagrange basis on the Gauss points
+
+    def value(self, u):
+        return np.einsum("ie,ieq->eq", u[self.fem.edofs], self.phi)
+
+    def grad(self, u):
+        return np.einsum("ie,ieq->eq", u[self.fem.edofs], self.dphi)
+
+    def surface_pressure(self, P_q, nu_q):
+        """``P`` at these points: the mesh's, with the surface element's from the same density polynomial."""
+        if not self.surface:
+            return P_q
+        fem = self.fem
+        rho = fem.rho_s * (np.asarray(nu_q) * np.ones_like(fem.yq))[-1]
+        out = P_q.copy()
+        h = fem.nodes[-1] - fem.nodes[-2]
+        out[-1] = fem.setup.P_top + fem.setup.normal_gravity * h * (self._Mint @ rho)
+        return out
+
+
+class FluidityProblem:
+    """The discrete fluidity equation on one mesh: residual, tangent, Newton, rest stability.
+
+    ``forcing``: None, or a function of ``y`` (at the quadrature points) subtracted from ``f``, i.e. the
+    equation ``A^2 d^2 g'' = f(g; mu, P) - forcing(y)``: the source of a manufactured solution.
+    """
 
     def __init__(self, fem: LayerFEM, slaw: SolverLaw, nl: Nonlocal, case):
         self.fem, self.slaw, self.nl, self.case = fem, slaw, nl, case
@@ -221,7 +272,9 @@ class _Problem:
         nloc = e.shape[0]
         self.rows = np.repeat(e[:, None, :], nloc, axis=1).ravel()
         self.cols = np.repeat(e[None, :, :], nloc, axis=0).ravel()
-        self.stiff = np.einsum("eq,ieq,jeq->ije", fem.dxq, fem.dphi, fem.dphi)
+        self.q = q = _Quadrature(fem)
+        self.stiff = np.einsum("eq,ieq,jeq->ije", q.dxq, q.dphi, q.dphi)
+        self.forcing = None
 
     # --- the stress for a density field and S_0
     def stress(self, nu_q, S0):
@@ -229,6 +282,7 @@ class _Problem:
         P_q, P_nodes, f_q, F_nodes = self.fem.fields(nu_q)
         s = self.s
         if s.free_surface:
+            P_q = self.q.surface_pressure(P_q, nu_q)
             mu_q = np.full_like(P_q, s.along_gravity / s.normal_gravity)
         else:
             mu_q = (S0 - self.fem._F_q) / P_q
@@ -238,27 +292,29 @@ class _Problem:
         return 0.5 * float(F_nodes[-1])  # S(W/2) = 0: half the body force of the layer (symmetric density)
 
     def residual(self, g, S0, P_q, mu_q, with_tangent=True):
-        fem = self.fem
-        gq, dgq = fem.value(g), fem.grad(g)
+        fem, q = self.fem, self.q
+        gq, dgq = q.value(g), q.grad(g)
         m = np.abs(mu_q)
         f, f_g, f_mu, _ = fl.source(self.slaw, self.nl.model, m, P_q, gq)
-        loc = self.A2 * np.einsum("eq,ieq->ie", dgq * fem.dxq, fem.dphi) + np.einsum("eq,ieq->ie", f * fem.dxq,
-                                                                                    fem.phi)
+        if self.forcing is not None:
+            f = f - self.forcing(q.yq)
+        loc = self.A2 * np.einsum("eq,ieq->ie", dgq * q.dxq, q.dphi) + np.einsum("eq,ieq->ie", f * q.dxq,
+                                                                                    q.phi)
         R = np.bincount(fem.edofs.ravel(), weights=loc.ravel(), minlength=fem.basis.N)
         out = {"R": R}
         if self.has_S0:
-            out["rc"] = float(np.sum(gq * mu_q * fem.dxq)) - self.s.top_value
+            out["rc"] = float(np.sum(gq * mu_q * q.dxq)) - self.s.top_value
         if not with_tangent:
             return out
-        mass = np.einsum("eq,ieq,jeq->ije", f_g * fem.dxq, fem.phi, fem.phi)
+        mass = np.einsum("eq,ieq,jeq->ije", f_g * q.dxq, q.phi, q.phi)
         out["K"] = (self.A2 * self.stiff + mass).ravel()
         if self.has_S0:
             sgn = np.sign(mu_q)
-            out["b"] = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", f_mu * sgn / P_q * fem.dxq,
-                                                                         fem.phi).ravel(), minlength=fem.basis.N)
-            out["c"] = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", mu_q * fem.dxq,
-                                                                         fem.phi).ravel(), minlength=fem.basis.N)
-            out["d"] = float(np.sum(gq / P_q * fem.dxq))
+            out["b"] = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", f_mu * sgn / P_q * q.dxq,
+                                                                         q.phi).ravel(), minlength=fem.basis.N)
+            out["c"] = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", mu_q * q.dxq,
+                                                                         q.phi).ravel(), minlength=fem.basis.N)
+            out["d"] = float(np.sum(gq / P_q * q.dxq))
         return out
 
     def _matrix(self, K):
@@ -302,6 +358,9 @@ class _Problem:
                     sol = lu.solve(np.column_stack([-r["R"][free], r["b"][free]]))
                     x1, x2 = sol[:, 0], sol[:, 1]
                     den = r["d"] - float(r["c"][free] @ x2)
+                    if not (math.isfinite(den) and den != 0.0):
+                        raise SolverError("nonlocal Newton: singular tangent (u(H) does not depend on S_0 at "
+                                          "this fluidity)")
                     dS = (-r["rc"] - float(r["c"][free] @ x1)) / den
                     dg_f = x1 - x2 * dS
                 else:
@@ -345,72 +404,117 @@ class _Problem:
         raise SolverError(f"nonlocal Newton did not converge in {max_iter} iterations (last |dg|/|g| = {rel:.3g}, "
                           f"|R| = {rn:.3g}); raise solver.max_newton or mesh.n")
 
+    def branch_amplitude(self, lam: float, mode, nu_q) -> float:
+        """The amplitude ``eps`` of the flowing branch ``g ~ eps v`` near the onset of flow (Lyapunov-Schmidt:
+        the residual ``eps lam M v + eps^2 int c v^2 w`` projected on ``v``): ``eps = -lam v.M.v / int c v^3``."""
+        q = self.q
+        P_q, mu_q, _ = self.stress(nu_q, 0.0)
+        c = fl.c_coef(self.slaw, np.abs(mu_q), P_q)
+        vq = q.value(mode)
+        num = float(np.sum(vq * vq * q.dxq))
+        den = float(np.sum(c * vq**3 * q.dxq))
+        return -lam * num / den if den > 0 else 0.0
+
     def rest_stability(self, nu_q):
-        """The lowest eigenvalue of the linearisation about rest, ``A^2 K + M(mu_s - |mu|)`` against ``M``
-        (in 1/length^2 units of ``A^2``: negative when rest is unstable), and its eigenvector (>= 0)."""
-        from scipy.linalg import eigh
+        """The lowest eigenvalue ``lam`` of the linearisation about rest, ``A^2 int v' w' + int (mu_s - |mu|) v w``
+        against the mass matrix (negative: rest is unstable), and its eigenvector (>= 0, max 1).
+
+        Inverse iteration shifted to the lower bound ``min(mu_s - |mu|)`` of ``lam`` (the gap to the second
+        eigenvalue makes it converge by a factor of about 9 per step in a layer), then Rayleigh-quotient
+        iteration: ``lam`` to round-off of its terms (a dense eigensolver's error is of the order of
+        1e-16 times the largest eigenvalue, ``A^2 / h_min^2`` on a mesh graded towards a free surface, which
+        blurs the onset of flow at the 1e-6 level).
+        Kamrin-Koval: rest (``g = 0``) is a solution only where ``mu <= mu_s`` everywhere, and then the only one.
+        """
+        from scipy.sparse.linalg import splu
 
         if self.has_S0:
             return -math.inf, None  # a moving wall: the layer cannot be at rest
         P_q, mu_q, _ = self.stress(nu_q, self.chute_S0(self.fem.fields(nu_q)[3]))
-        fem = self.fem
+        fem, q = self.fem, self.q
         m = np.abs(mu_q)
-        lin = np.abs(m - self.slaw.mu_s) if self.nl.model == "kamrin-koval" else self.slaw.mu_s - m
-        if self.nl.model == "kamrin-koval":  # KK's rest state is g = g_loc, not 0: unstable wherever mu > mu_s
+        if self.nl.model == "kamrin-koval":
             return (-math.inf if np.any(m > self.slaw.mu_s) else math.inf), None
-        Kl = (self.A2 * self.stiff + np.einsum("eq,ieq,jeq->ije", lin * fem.dxq, fem.phi, fem.phi)).ravel()
-        Ml = np.einsum("eq,ieq,jeq->ije", fem.dxq, fem.phi, fem.phi).ravel()
-        Kd = self._matrix(Kl).toarray()
-        Md = self._matrix(Ml).toarray()
-        w, v = eigh(Kd, Md, subset_by_index=[0, 0])
+        lin = self.slaw.mu_s - m
+        K = self._matrix((self.A2 * self.stiff + np.einsum("eq,ieq,jeq->ije", lin * q.dxq, q.phi,
+                                                            q.phi)).ravel())
+        M = self._matrix(np.einsum("eq,ieq,jeq->ije", q.dxq, q.phi, q.phi).ravel())
+        scale = float(np.max(np.abs(lin))) + self.A2 / self.s.L**2
+        shift = float(np.min(lin)) - 1e-3 * scale
+        v = np.ones(K.shape[0])
+        lam = math.inf
+        lu = splu((K - shift * M).tocsc())
+        for k in range(200):
+            w = lu.solve(M @ v)
+            v = w / np.linalg.norm(w)
+            new = float(v @ (K @ v)) / float(v @ (M @ v))
+            done = abs(new - lam) <= 1e-6 * abs(new - shift)
+            lam = new
+            if done:
+                break
+        for _ in range(3):  # Rayleigh-quotient iteration from there
+            try:
+                w = splu((K - lam * M).tocsc()).solve(M @ v)
+            except RuntimeError:  # exactly singular: lam is an eigenvalue to round-off
+                break
+            if not np.all(np.isfinite(w)):
+                break
+            v = w / np.linalg.norm(w)
+            lam = float(v @ (K @ v)) / float(v @ (M @ v))
         vec = np.zeros(fem.basis.N)
-        vec[self.free] = np.abs(v[:, 0])
-        return float(w[0]), vec / max(float(np.max(vec)), 1e-300)
+        vec[self.free] = np.abs(v)
+        return lam, vec / max(float(np.max(vec)), 1e-300)
 
 
-def _nodes(case, setup) -> np.ndarray:
+def _nodes(case, setup, breakpoints=()) -> np.ndarray:
     m = case.mesh
-    return layer_nodes(setup.L, m.n, m.grading, m.power, setup.free_surface)
+    return layer_nodes(setup.L, m.n, m.grading, m.power, setup.free_surface, breakpoints)
 
 
-def _initial(prob: _Problem, case, slaw: SolverLaw, nu_q):
-    """The local law as the first guess: ``S_0`` of the local solution, ``g = g_loc(mu, P)`` at the dofs."""
+def _initial(prob: FluidityProblem, case, slaw: SolverLaw, nu_q, S0=None):
+    """The local law as the first guess: ``S_0`` of the local solution (unless given), ``g = g_loc(mu, P)``
+    at the dofs."""
     s = prob.s
     fl_ = case.flow
-    S0 = 0.0
-    if s.kind == "plane_shear":
-        nu = float(np.mean(nu_q))
+    if S0 is not None:
+        pass
+    elif s.kind == "plane_shear":
         S0 = float(slaw.mu(fl_.V / (fl_.H * math.sqrt(fl_.P_wall)))) * fl_.P_wall
-        del nu
     elif s.kind == "shear_gravity":
         from .layer_stress import shear_gravity_stress
 
         nu = None if case.density.mode == "dilatancy" else case.density.nu
         S0 = float(shear_gravity_stress(slaw, fl_.H, fl_.V, fl_.P_wall, fl_.gravity, nu)[0])
+    else:
+        S0 = 0.0
     P_q, mu_q, F_nodes = prob.stress(nu_q, S0)
     if s.kind == "vertical_chute":
         S0 = prob.chute_S0(F_nodes)
         P_q, mu_q, _ = prob.stress(nu_q, S0)
     # g_loc at the quadrature points, projected on the P2 space (a lumped L2 projection: positive)
-    fem = prob.fem
+    fem, q = prob.fem, prob.q
     gl = np.nan_to_num(fl.g_loc(slaw, np.abs(mu_q), P_q), posinf=0.0)
-    num = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", gl * fem.dxq, np.abs(fem.phi)).ravel(),
+    num = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", gl * q.dxq, np.abs(q.phi)).ravel(),
                       minlength=fem.basis.N)
-    den = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", fem.dxq, np.abs(fem.phi)).ravel(),
+    den = np.bincount(fem.edofs.ravel(), weights=np.einsum("eq,ieq->ie", q.dxq, np.abs(q.phi)).ravel(),
                       minlength=fem.basis.N)
-    return num / den, S0
+    g = num / den
+    if prob.has_S0:  # scaled so that u(H) = int g mu = V (uniform where the local shear zone is unresolved)
+        flux = float(np.sum(q.value(g) * mu_q * q.dxq))
+        g = g * (s.top_value / flux) if flux > 0 else np.full_like(g, s.top_value / float(np.sum(mu_q * q.dxq)))
+    return g, S0
 
 
 def _solve_on(case, slaw: SolverLaw, nl: Nonlocal, setup, nodes, g0=None, S0=None, nu0=None):
-    """Solve on one mesh; returns ``(result, log)``."""
+    """Solve on one mesh (from ``g0(y)``, ``S0`` and the density ``nu0`` when given, else from the local law):
+    a :class:`NonlocalLayerResult`, flowing or at rest."""
     o = case.solver
     fem = LayerFEM(setup, nodes, case.mesh.order, slaw, case.density, o)
-    prob = _Problem(fem, slaw, nl, case)
+    prob = FluidityProblem(fem, slaw, nl, case)
     dil = case.density.mode == "dilatancy"
     nu_q = (np.full_like(fem.yq, float(slaw.nu(0.0))) if nu0 is None else nu0) if dil else case.density.nu
-    guess, S_guess = _initial(prob, case, slaw, nu_q)
+    guess, S0 = _initial(prob, case, slaw, nu_q, S0)
     g = guess if g0 is None else g0(fem.basis.doflocs[0])
-    S0 = S_guess if S0 is None else S0
     log = []
     total = 0
     lam = None
@@ -418,12 +522,12 @@ def _solve_on(case, slaw: SolverLaw, nl: Nonlocal, setup, nodes, g0=None, S0=Non
     why = "the solution has g <= 0"
 
     def solve_fixed(g, S0, nu_q):
-        g, S0, it, rn, rel = prob.newton(g, S0, nu_q, o.rtol, o.max_newton)
-        return g, S0, it, rn, rel
+        return prob.newton(g, S0, nu_q, o.rtol, o.max_newton)
 
     def flowing(g):
-        scale = max(float(np.max(np.abs(g))), 1e-300)
-        return float(np.max(g)) > 0 and float(np.min(g)) >= -1e-8 * scale
+        # g > 0 dominates (a P2 undershoot below 0 in an unresolved boundary layer is warned about, not
+        # refused); the other branch of the Kamrin-Henann form near the onset of flow has g <= 0 everywhere
+        return float(np.max(g)) > 0 and float(np.max(g)) >= -float(np.min(g))
 
     try:
         g, S0, it, rn, rel = solve_fixed(g, S0, nu_q)
@@ -433,16 +537,19 @@ def _solve_on(case, slaw: SolverLaw, nl: Nonlocal, setup, nodes, g0=None, S0=Non
         ok, why = False, str(exc)
     if not ok and not prob.has_S0:
         lam, mode = prob.rest_stability(nu_q)
-        if lam >= 0:  # rest is stable: the layer stops
+        # at the onset the flowing branch has an amplitude of order |lam|: within round-off of the terms
+        # of lam, rest and flow are the same solution
+        if lam >= -REST_TOL * (prob.slaw.mu_s + 1.0):  # rest is stable: the layer stops
             at_rest, ok = True, True
             g = np.zeros_like(g)
             if prob.D.size:
                 g[prob.D] = nl.wall_value
             rn = rel = 0.0
         elif mode is not None:  # rest is unstable: the flowing branch from the unstable mode
-            for amp in (1.0, 1e-2, 1e-4):
+            eps = prob.branch_amplitude(lam, mode, nu_q)
+            for start in [eps * mode] + [amp * float(np.max(guess)) * mode for amp in (1.0, 1e-2, 1e-4)]:
                 try:
-                    g, S0, it, rn, rel = solve_fixed(amp * float(np.max(guess)) * mode, S0, nu_q)
+                    g, S0, it, rn, rel = solve_fixed(start, S0, nu_q)
                     total += it
                 except SolverError as exc:
                     why = str(exc)
@@ -452,7 +559,8 @@ def _solve_on(case, slaw: SolverLaw, nl: Nonlocal, setup, nodes, g0=None, S0=Non
                     break
     if not ok:
         raise SolverError(f"the nonlocal fluidity equation did not converge to a flowing solution (nonlocal.A = "
-                          f"{nl.A:g}, nonlocal.model = {nl.model!r}): {why}")
+                          f"{nl.A:g}, nonlocal.model = {nl.model!r}): {why}; raise mesh.n (the mesh must resolve "
+                          "boundary layers as thin as the cooperativity length)")
     log.append({"iterations": total, "residual": float(rn), "correction": float(rel)})
     if dil and not at_rest:
         g, S0, nu_q, its = _density_fixed_point(prob, g, S0, nu_q, log)
@@ -470,21 +578,15 @@ def _solve_on(case, slaw: SolverLaw, nl: Nonlocal, setup, nodes, g0=None, S0=Non
     return res
 
 
-#: Anderson acceleration of the density fixed point: this many previous iterates (5-7 updates to 1e-12 in
-#: the chute and shear with gravity of continuum/, against about 30 for the plain iteration)
-ANDERSON_DEPTH = 5
-import os
-BETA = float(os.environ.get("BETA", "1"))
+#: rest is taken as stable when its lowest eigenvalue is above -REST_TOL (mu_s + 1) (round-off of its terms)
+REST_TOL = 1e-12
 
-
-def _density_fixed_point(prob: _Problem, g, S0, nu_q, log):
+def _density_fixed_point(prob: FluidityProblem, g, S0, nu_q, log):
     """``nu = nu(I(|mu|))``, the local law's solid fraction at the stress of that ``nu`` (and of the ``S_0``
-    of the solution): Anderson-accelerated fixed point, converged when the relative change of ``P`` and of
-    the body force is below 1e-12."""
+    of the solution): a fixed point around Newton, converged when the relative change of ``P`` and of the
+    body force is below 1e-12 (7 updates in the chute and shear with gravity of continuum/)."""
     fem, slaw, o = prob.fem, prob.slaw, prob.case.solver
     nu_min = slaw.DENSE_FRACTION * float(slaw.nu(0.0))
-    nu_max = float(slaw.nu(0.0))
-    X, F = [], []
     total = 0
     change = math.inf
     for k in range(100):
@@ -501,17 +603,7 @@ def _density_fixed_point(prob: _Problem, g, S0, nu_q, log):
                      if np.any(cur[3]) else 0.0)
         if change < 1e-12:
             return g, S0, nu_q, total
-        X.append(nu_q.ravel().copy())
-        F.append(mapped.ravel().copy())
-        X, F = X[-(ANDERSON_DEPTH + 1):], F[-(ANDERSON_DEPTH + 1):]
-        nxt = F[-1]
-        if len(X) > 1:
-            res = [f - x for f, x in zip(F, X)]
-            dR = np.column_stack([res[i + 1] - res[i] for i in range(len(res) - 1)])
-            dF = np.column_stack([F[i + 1] - F[i] for i in range(len(F) - 1)])
-            gamma, *_ = np.linalg.lstsq(dR, res[-1], rcond=None)
-            nxt = F[-1] - dF @ gamma
-        nu_q = np.clip(nxt, nu_min, nu_max).reshape(fem.yq.shape)
+        nu_q = mapped
         g, S0, it, rn, rel = prob.newton(g, S0, nu_q, o.rtol, o.max_newton)
         total += it
         log.append({"density_update": k + 1, "change": change, "iterations": it, "residual": float(rn),
@@ -535,27 +627,71 @@ def solve_layer_nonlocal(case, slaw: SolverLaw, nl: Nonlocal) -> NonlocalLayerRe
     setup = layer_setup(case, slaw)
     if nl.A == 0:
         return _local_limit(case, slaw, nl, setup, solve_layer(case, slaw), t0)
-    nodes = _nodes(case, setup)
+    nodes = _nodes(case, setup, _initial_kinks(case, slaw, setup, nl))
     res = _solve_on(case, slaw, nl, setup, nodes)
+    for _ in range(MESH_PASSES):  # nodes onto the points where the equation is not smooth, once they are known
+        kinks = _kinks(res, nl)
+        if case.mesh.grading != "graded" or all(np.min(np.abs(nodes - k)) <= 1e-9 * setup.L for k in kinks):
+            break
+        nodes = _nodes(case, setup, kinks)
+        res = _solve_on(case, slaw, nl, setup, nodes, g0=res.fluidity, S0=res.S0, nu0=_density_on(res, nodes))
     fine_nodes = np.sort(np.concatenate([nodes, 0.5 * (nodes[1:] + nodes[:-1])]))
-    fine = _solve_on(case, slaw, nl, setup, fine_nodes, g0=res.fluidity, S0=res.S0,
-                     nu0=None if case.density.mode != "dilatancy" else _refine_q(res, fine_nodes))
+    fine = _solve_on(case, slaw, nl, setup, fine_nodes, g0=res.fluidity, S0=res.S0, nu0=_density_on(res, fine_nodes))
     res.error_estimate = _difference(res, fine)
     res.warnings.extend(_warnings(res))
     res.wall_time_s = time.perf_counter() - t0
     return res
 
 
-def _refine_q(res: NonlocalLayerResult, fine_nodes):
-    """The density of ``res`` at the quadrature points of the refined mesh (interpolated)."""
-    fem = res.fem
-    yq = fem.yq.ravel()
-    order = np.argsort(yq)
+def _density_on(res: NonlocalLayerResult, nodes):
+    """The density of ``res`` at the quadrature points of a mesh with ``nodes`` (interpolated), or None
+    with a constant density."""
+    if np.ndim(res.nu_q) < 2:
+        return None
     from skfem import Basis, ElementLineP2, MeshLine
 
-    b = Basis(MeshLine(fine_nodes), ElementLineP2(), intorder=2 * res.order + 4)
+    yq = res.fem.yq.ravel()
+    order = np.argsort(yq)
+    b = Basis(MeshLine(np.asarray(nodes, dtype=float)), ElementLineP2(), intorder=2 * res.order + 4)
     yf = np.asarray(b.global_coordinates())[0]
     return np.interp(yf, yq[order], np.asarray(res.nu_q).ravel()[order])
+
+
+#: graded meshes: solves with the nodes moved onto the points where the equation is not smooth
+MESH_PASSES = 2
+
+
+def _initial_kinks(case, slaw: SolverLaw, setup, nl: Nonlocal) -> list[float]:
+    """The points where ``f(g; mu, P)`` is not smooth in ``y``, from the statics before solving: the chute's
+    centre (``|mu|`` has a kink at ``mu = 0``) and, for Kamrin-Koval (whose ``|mu - mu_s|`` and ``g_loc`` have
+    kinks at ``mu_s``), the yield points of a chute of constant density (exact before solving: its stress
+    does not depend on the flow; otherwise they depend on ``S_0`` or the density and are placed after the
+    first solve)."""
+    if case.mesh.grading != "graded":
+        return []
+    out = [0.5 * setup.L] if setup.kind == "vertical_chute" else []
+    if nl.model == "kamrin-koval" and setup.kind == "vertical_chute" and case.density.mode == "constant":
+        # S = rho_s nu g (W/2 - y), P = P_wall: |mu| = mu_s at W/2 -+ mu_s P_wall / (rho_s nu g)
+        d = slaw.mu_s * case.flow.P_wall / (slaw.grain_density * case.density.nu * case.flow.gravity)
+        out += [0.5 * setup.L - d, 0.5 * setup.L + d] if d < 0.5 * setup.L else []
+    return sorted(out)
+
+
+def _kinks(res: NonlocalLayerResult, nl: Nonlocal) -> list[float]:
+    """:func:`_initial_kinks` from the solution's own stress (its ``S_0`` and density)."""
+    from scipy.optimize import brentq
+
+    s = res.setup
+    out = [0.5 * s.L] if s.kind == "vertical_chute" else []
+    if nl.model != "kamrin-koval" or s.free_surface:
+        return out
+    mu_s = res.slaw.mu_s
+    y = res.sample_points(16)
+    m = np.abs(res.friction(y)) - mu_s
+    f = lambda t: float(np.abs(res.friction(np.array([t])))[0]) - mu_s  # noqa: E731
+    for i in np.nonzero(m[:-1] * m[1:] < 0)[0]:
+        out.append(brentq(f, y[i], y[i + 1], xtol=1e-13 * s.L))
+    return sorted(out)
 
 
 def _difference(res: NonlocalLayerResult, fine: NonlocalLayerResult) -> dict:
@@ -581,6 +717,12 @@ def _warnings(res: NonlocalLayerResult) -> list[str]:
     if e > ERROR_TARGET:
         out.append(f"the error estimate of the nonlocal solution (difference from the mesh refined twice) is {e:.1e} "
                    f"of max |u| or of the flux, above {ERROR_TARGET:g}: raise mesh.n")
+    g_max, g_min = float(np.max(res.g_dofs)), float(np.min(res.g_dofs))
+    if not res.at_rest and g_min < -1e-6 * g_max:
+        xi_min = float(res.nonlocal_.A / np.sqrt(np.max(np.abs(np.abs(res.friction(res.doflocs)) - res.slaw.mu_s))))
+        out.append(f"the fluidity undershoots to {g_min / g_max:.2g} of its maximum (negative g: a boundary layer "
+                   f"thinner than the mesh, whose smallest cooperativity length is {xi_min:.3g} d against "
+                   f"elements of {float(np.max(np.diff(res.nodes))):.3g} d); raise mesh.n")
     if res.at_rest:
         out.append(f"the layer is at rest: rest is linearly stable under the nonlocal fluidity equation (lowest "
                    f"eigenvalue {res.rest_eigenvalue:.3g} >= 0; nonlocal.A = {res.nonlocal_.A:g}), so no flowing "
@@ -597,7 +739,8 @@ def _local_limit(case, slaw, nl, setup, local, t0) -> NonlocalLayerResult:
     with np.errstate(divide="ignore", invalid="ignore"):
         mu = np.where(P > 0, np.abs(S) / np.where(P > 0, P, 1.0), 0.0)
         g = np.where(mu > 0, np.abs(local.recovered_shear_rate(x)) / np.where(mu > 0, mu, 1.0), 0.0)
-    res = NonlocalLayerResult(fem, g, local.tau_nodes[0], local.nu_q, slaw, nl, at_rest=False)
+    res = NonlocalLayerResult(fem, g, local.tau_nodes[0], local.nu_q, slaw, nl,
+                              at_rest=bool((local.error_estimate or {}).get("at_rest", False)))
     res.iterations, res.residual, res.correction = local.iterations, local.residual, local.correction
     res.continuation = list(local.continuation)
     res.error_estimate = dict(local.error_estimate or {}, method="the local solver's estimate (A = 0)")
@@ -605,9 +748,8 @@ def _local_limit(case, slaw, nl, setup, local, t0) -> NonlocalLayerResult:
     res.yield_points = list(local.yield_points)
     res.wall_time_s = time.perf_counter() - t0
     res._local = local
-    res._local_flux = local.equilibrium_error and float(np.sum(fem.value(local.u_dofs) * fem.dxq))
+    res._local_flux = float(np.sum(fem.value(local.u_dofs) * fem.dxq))
     res.u_dofs = local.u_dofs
     return res
 
 
-__all__ += ["NoSteadyFlow"]
