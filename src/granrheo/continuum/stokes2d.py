@@ -988,7 +988,8 @@ def solve_case_2d(c, slaw: SolverLaw, out_dir=None, quiet=True, t0=None, law_pat
 
         prof = _profiles_2d(prob, pf, c)
         write_outputs(out_dir, sol, prof, _vtu_2d(prob, pf),
-                      (lambda: _figure_2d(prob, pf, prof, ex_prof, f"{c.name}: {c.kind}")) if figure else None, t0)
+                      (lambda: _figure_2d(prob, pf, prof, ex_prof, f"{c.name}: {c.kind}" + (
+                          "" if nl is None else f" (nonlocal, A = {nl.A:g})"))) if figure else None, t0)
     return sol
 
 
@@ -1092,7 +1093,14 @@ def _figure_2d(prob, pf, prof, ex_prof, title):
     from .output import figure_backend
 
     plt = figure_backend()
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [2.2, 1]})
+    nonlocal_ = "g" in prof
+    fig, ax = plt.subplots(1, 3 if nonlocal_ else 2, figsize=(15.5 if nonlocal_ else 12, 4.5),
+                           gridspec_kw={"width_ratios": [2.2, 1, 1] if nonlocal_ else [2.2, 1]})
+    if nonlocal_:  # the fluidity on the line and the local law's at the same stress (log scale: the creep)
+        ax[2].semilogx(np.where(prof["g"] > 0, prof["g"], np.nan), prof["y"], lw=2, label="g (nonlocal)")
+        ax[2].semilogx(np.where(prof["g_loc"] > 0, prof["g_loc"], np.nan), prof["y"], "k--", lw=1, label="g_loc")
+        ax[2].set_xlabel("fluidity g = gamma_dot / mu")
+        ax[2].legend()
     tri = Triangulation(prob.mesh.p[0], prob.mesh.p[1], prob.mesh.t.T)
     speed = np.hypot(pf["u"], pf["v"])
     cs = ax[0].tripcolor(tri, speed, shading="gouraud", cmap="viridis")
