@@ -158,3 +158,31 @@ def test_refusals(ref_law):
         prob.solve(x0=x * 1.5, max_newton=1, max_refinements=0)
     msg = str(exc.value)
     assert "\n" not in msg and "nonlocal.A" in msg and "solver.delta" in msg and "mesh.n" in msg
+
+
+def test_bump_rigid_zones_creep(tmp_path):
+    """Shear over the bump (continuum/shear_bump.toml, delta = 1e-4), A = 0.6: where the local solution is rigid
+    (mu_norm < mu_s) within 2.5 d of the flat base, the local velocity is the creep of the regularisation while
+    the nonlocal fluidity is set by its diffusion from the shear band, far above delta. Measured there (30
+    nodes): g from 3.6e-3 (36 delta) up, u_nonlocal / u_local from 6.1 to 24 at the nodes off the wall. Bounds:
+    g > 20 delta, ratio > 3. The periodic copies (x = 0 and x = L) of g agree exactly: the projected fluidity of
+    the cold start is made periodic before Newton (without it the corner node kept g = 2.4e-4 at x = L against
+    9.8e-3 at x = 0)."""
+    import meshio
+
+    fields = {}
+    for model, over in (("local", []), ("nonlocal", ["nonlocal.A=0.6"])):
+        solve_case(CASES / "shear_bump.toml", REFERENCE_LAW, over, out_dir=tmp_path / model, figure=False,
+                   model=model)
+        fields[model] = meshio.read(tmp_path / model / "field.vtu")
+    loc, nl = fields["local"], fields["nonlocal"]
+    x, y = loc.points[:, 0], loc.points[:, 1]
+    g = nl.point_data["g"]
+    left, right = np.flatnonzero(x == 0.0), np.flatnonzero(x == 40.0)
+    np.testing.assert_array_equal(g[left[np.argsort(y[left])]], g[right[np.argsort(y[right])]])
+    rigid = (loc.point_data["mu_norm"] < 0.25) & (y <= 2.5)
+    assert rigid.sum() >= 20
+    assert np.min(g[rigid]) > 20 * 1e-4
+    off = rigid & (loc.point_data["u"] > 0)
+    assert off.sum() >= 10
+    assert np.min(nl.point_data["u"][off] / loc.point_data["u"][off]) > 3.0

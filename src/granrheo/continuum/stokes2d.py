@@ -656,6 +656,9 @@ class NonlocalStokes2D(Stokes2D):
                 queue = []
         else:
             x, lam = np.array(x0, dtype=float), 0.0
+        # periodic copies equal (the corrections are T dx_reduced, so they stay equal): the projected fluidity of
+        # the cold start is not periodic by construction, its copies are averaged
+        x = self.T @ ((self.T.T @ x) / (self.T.T @ np.ones(self.N)))
         x[self.D] = self.Dval
         A_target, d_done, A_done, refinements = self.A, None, 0.0, 0
         try:
