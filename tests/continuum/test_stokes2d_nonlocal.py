@@ -76,7 +76,7 @@ def test_tangent_is_exact(ref_law):
 
 def test_local_limit_strip(ref_law):
     """A -> 0 reproduces the local 2D solution: A = 0 exactly (the local solution and its fluidity); on the
-    incline the difference falls with A (measured max |du| / max |u| = 3.6e-4, 6.0e-5, 1.2e-5 at A = 0.1, 0.03,
+    incline the difference falls with A (measured max |du| / max |u| = 3.6e-4, 5.9e-5, 1.2e-5 at A = 0.1, 0.03,
     0.01: about A^1.45, the zero-flux surface layer of width ~A); in plane shear (mu uniform) g = g_loc solves
     the nonlocal equation for any A, and the solutions agree to round-off."""
     law = SolverLaw(ref_law, delta=1e-6, P_floor=1e-8)
@@ -104,11 +104,11 @@ def layer_1d(wall):
     return solve_in_memory(CASES / "inclined_plane.toml", REFERENCE_LAW, over, model="nonlocal")[1]
 
 
-@pytest.mark.parametrize("wall, bound_u, bound_g", [("zero-flux", 1e-4, 2e-3), ("fluidity", 1.3e-3, 2.5e-2)])
+@pytest.mark.parametrize("wall, bound_u, bound_g", [("zero-flux", 1e-4, 1.6e-3), ("fluidity", 1.3e-3, 2.5e-2)])
 def test_strip_matches_1d_nonlocal_incline(ref_law, wall, bound_u, bound_g):
     """The incline on the periodic strip (n = 16, 32 cells across, graded towards the surface) against the 1D
     nonlocal layer solver: the difference is the 2D discretisation error and falls with the mesh. Measured max
-    errors relative to max u, max g at n = 16, 32: zero flux u 1.2e-4, 4.9e-5, g 2.6e-3, 9.4e-4 (the free
+    errors relative to max u, max g at n = 16, 32: zero flux u 1.2e-4, 5.0e-5, g 2.6e-3, 7.9e-4 (the free
     surface, where c ~ P^(-1/2)); g = 0 at the base u 9.0e-3, 6.5e-4, g 6.9e-2, 1.3e-2 (the base layer of width
     xi = A / sqrt(mu - mu_s) = 1.4 d is resolved only at n = 32). Bounds: twice the n = 32 values."""
     law = SolverLaw(ref_law, delta=1e-6, P_floor=1e-8)
