@@ -672,9 +672,9 @@ class NonlocalStokes2D(Stokes2D):
                     log.append({"A": self.A, "delta": d, "failed": str(exc)})
                     if refinements >= max_refinements:
                         raise SolverError(f"2D nonlocal Newton did not converge at nonlocal.A = {A_target:g} ({exc}; "
-                                          f"continuation refined {refinements} times; try a larger solver.delta or "
-                                          "solver.delta_start, more elements (mesh.n), or a smaller "
-                                          "nonlocal.A)") from None
+                                          f"continuation refined {refinements} times; try more elements, mesh.n, "
+                                          "to resolve xi = A d / sqrt|mu - mu_s|, or a larger solver.delta or "
+                                          "solver.delta_start)") from None
                     refinements += 1
                     if d_done is None:  # the first delta: continuation in A from the local limit
                         self.A = 0.5 * (A_done + self.A)
