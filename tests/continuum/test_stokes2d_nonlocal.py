@@ -186,3 +186,20 @@ def test_bump_rigid_zones_creep(tmp_path):
     off = rigid & (loc.point_data["u"] > 0)
     assert off.sum() >= 10
     assert np.min(nl.point_data["u"][off] / loc.point_data["u"][off]) > 3.0
+
+
+def test_thin_incline_stops_below_the_linearised_stopping_angle(ref_law):
+    """A layer of depth h = 8 d with g = 0 at the base and zero flux at the surface: linearised about rest the
+    Kamrin-Henann equation flows only if ``tan theta > mu_s + (pi A / (2 h))^2`` (MODEL.md), theta_stop = 14.78
+    degrees for A = 0.6. On the strip (n = 16): 0.1 degree below, the solve ends at rest (g = 0 to round-off,
+    u the creep of delta = 1e-6: measured 2.1e-6); 0.1 degree above, it flows (measured max g = 7.2e-3, u max =
+    9.9e-3). Bounds: at rest g < 10 delta, flowing g > 1e-3."""
+    law = SolverLaw(ref_law, delta=1e-6, P_floor=1e-8)
+    h, A = 8.0, 0.6
+    th_stop = np.degrees(np.arctan(0.25 + (np.pi * A / (2 * h)) ** 2))
+    g_max = []
+    for th in (th_stop - 0.1, th_stop + 0.1):
+        prob, x, _ = S.solve_strip(law, "strip_inclined_plane", 2.0, h, 16, nx=1, angle_deg=th, grading_power=2.5,
+                                   nl=Nonlocal(A=A, wall="fluidity"))
+        g_max.append(float(np.max(prob.split3(x)[2])))
+    assert g_max[0] < 10 * 1e-6 and g_max[1] > 1e-3

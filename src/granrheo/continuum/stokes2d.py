@@ -595,9 +595,10 @@ class NonlocalStokes2D(Stokes2D):
         return sp.bmat([[Juu, Jup, Jug], [Jpu, None, None], [Jgu, Jgp, Jgg]], format="csr")
 
     def _correction(self, x, dx) -> float:
-        """``max(|du|_inf / |u|_inf, |dg|_inf / |g|_inf)``."""
+        """``max(|du|_inf / |u|_inf, |dg|_inf / max(|g|_inf, delta))``: below ``delta`` the fluidity no longer
+        changes the viscosity ``P_e / sqrt(g^2 + delta^2)``, so a layer at rest (``g -> 0``) converges too."""
         o = self.Nu + self.Np
-        rel_g = float(np.max(np.abs(dx[o:])) / max(np.max(np.abs(x[o:])), 1e-300))
+        rel_g = float(np.max(np.abs(dx[o:])) / max(np.max(np.abs(x[o:])), self.slaw.delta, 1e-300))
         return max(super()._correction(x, dx), rel_g)
 
     def _step_limit(self, x, dx, fl) -> float:
@@ -977,10 +978,8 @@ def solve_case_2d(c, slaw: SolverLaw, out_dir=None, quiet=True, t0=None, law_pat
                 "extrapolation": extra, "warnings": list(extra["warnings"]), "version": __version__})
     if nl is not None:
         g_max = float(np.max(pf["g"]))
+        # at rest (a result, as for the layer flows): the fluidity vanishes everywhere, u is the creep of delta
         sol["at_rest"] = bool(g_max <= 10.0 * prob.slaw.delta)
-        if sol["at_rest"]:
-            sol["warnings"].append(f"the flow is at rest: max g = {g_max:.3g} <= 10 solver.delta (the fluidity "
-                                   "vanishes everywhere; the velocity is the creep of the regularisation)")
     if law_path is not None:
         sol["law_path"] = law_path
     from .solve import report_warnings
