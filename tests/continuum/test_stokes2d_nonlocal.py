@@ -109,7 +109,7 @@ def test_strip_matches_1d_nonlocal_incline(ref_law, wall, bound_u, bound_g):
     """The incline on the periodic strip (n = 16, 32 cells across, graded towards the surface) against the 1D
     nonlocal layer solver: the difference is the 2D discretisation error and falls with the mesh. Measured max
     errors relative to max u, max g at n = 16, 32: zero flux u 1.2e-4, 5.0e-5, g 2.6e-3, 7.9e-4 (the free
-    surface, where c ~ P^(-1/2)); g = 0 at the base u 9.0e-3, 6.5e-4, g 6.9e-2, 1.3e-2 (the base layer of width
+    surface, where c ~ P^(-1/2) is integrated by Gauss points); g = 0 at the base u 9.0e-3, 6.5e-4, g 6.9e-2, 1.3e-2 (the base layer of width
     xi = A / sqrt(mu - mu_s) = 1.4 d is resolved only at n = 32). Bounds: twice the n = 32 values."""
     law = SolverLaw(ref_law, delta=1e-6, P_floor=1e-8)
     ref = layer_1d(wall)
