@@ -491,10 +491,11 @@ class NonlocalStokes2D(Stokes2D):
     ``|gamma_dot|`` is not differentiable where ``D = 0``; there (a set of measure zero at the quadrature
     points) ``J_gu`` is taken as 0.
 
-    A cold start (:meth:`solve` with ``x0 = None``) solves the local problem with the same data
-    (:class:`Stokes2D`: Stokes guess, Picard, Newton through the continuation in ``delta``), takes as ``g`` the
-    L2 projection of the local fluidity ``|gamma_dot| / mu`` (floored at ``delta``), and runs Newton on the
-    coupled system at the final ``delta``; where Newton fails, a continuation in ``A`` from the local limit.
+    A cold start (:meth:`solve` with ``x0 = None``) solves the local problem with the same data at the first
+    ``delta`` of the continuation (:class:`Stokes2D`: Stokes guess, Picard, Newton), takes as ``g`` the L2
+    projection of the local fluidity ``|gamma_dot| / mu`` (floored at ``delta``, made periodic), and runs Newton
+    on the coupled system through the continuation in ``delta``; where Newton fails at the first ``delta``, a
+    continuation in ``A`` from the local limit.
     """
 
     def __init__(self, mesh: MeshTri, slaw: SolverLaw, nl, body_force=None, intorder: int = 4):
@@ -737,7 +738,7 @@ def manufactured_nonlocal_exact(amplitude: float = 0.1, shear: float = 0.5):
     """The manufactured solution of the nonlocal problem: ``u = (s y, 0) + A (sin(pi x) cos(pi y),
     -cos(pi x) sin(pi y))`` (divergence free; the simple shear ``s`` keeps ``|gamma_dot| >= s > 0``, so that
     ``mu = |gamma_dot| / g`` is smooth), ``p = 2 + x y``, ``g = 2 + x y + 0.5 sin(pi x) sin(pi y / 2)``.
-    With the defaults ``mu`` spans 0.15-0.40 (both sides of ``mu_s = 0.25`` of the reference law).
+    With the defaults ``mu`` spans 0.17-0.40 (both sides of ``mu_s = 0.25`` of the reference law).
     Returns ``fn(X) -> (u, grad u, p, g, grad g)``."""
     s, pi = shear, math.pi
     base = manufactured_exact(amplitude)
