@@ -1,4 +1,4 @@
-"""Work and precision of the 2D Stokes solver coupled with nonlocal granular fluidity (docs/_nonlocal_2d.md).
+"""Work and precision of the 2D Stokes solver coupled with nonlocal granular fluidity (docs/continuum.md, "Nonlocal granular fluidity in the 2D solver").
 
 One line per run: ``nonlocal_2d case=... n=... A=... wall_s=... cpu_s=... iterations=... <errors>``.
 
