@@ -85,13 +85,16 @@ def test_help_of_every_command_and_the_fit_forms(capsys):
         assert exc.value.code == 0
         helps[name] = capsys.readouterr().out
         assert helps[name].startswith(f"usage: granrheo {name}")
-    # the --law metavar of `granrheo fit` names the library's choices, and the parser accepts exactly them
+    # the --law metavar of `granrheo fit` names the library's choices; with SWEEPDIR the command accepts
+    # exactly them (--law is also a LAW.json path for --nonlocal, so the check is the command's, in one line)
+    from granrheo.commands.fit import _friction_form
+    from granrheo.config import ConfigError
+
     assert "{" + ",".join(LAW_CHOICES) + "}" in helps["fit"]
     for form in LAW_CHOICES:
-        assert parser.parse_args(["fit", "S", "--law", form]).law == form
-    with pytest.raises(SystemExit) as exc:
-        parser.parse_args(["fit", "S", "--law", "cubic"])
-    assert exc.value.code == 2
+        assert _friction_form(parser.parse_args(["fit", "S", "--law", form]).law) == form
+    with pytest.raises(ConfigError, match="--law 'cubic': with SWEEPDIR choose from"):
+        _friction_form(parser.parse_args(["fit", "S", "--law", "cubic"]).law)
 
 
 def test_value_with_error_is_the_one_formatter():
