@@ -4,8 +4,13 @@ All functions are inlined into their callers (numba IR inlining: they are compil
 float options). The time step (``granrheo.dem.step``) applies the law through ``pair_force``, which
 also advances the tangential history; the observers (``granrheo.dem.observers``) evaluate the same
 ``pair_law`` on a stored state without advancing it. The kernels are branch-free (``min``/``max``
-and masks, so LLVM emits selects); the feature switches (``FRICTION``, ``CLIP``, ``UPDATE``) are
-compile-time constants in the step and plain booleans in the observers.
+and masks, so LLVM emits selects); the feature switches (``FRICTION``, ``LAW``, ``UPDATE``) are
+compile-time constants in the step and plain values in the observers.
+
+``LAW`` packs the switches of the normal force into one integer (``law_code``): ``CLIP`` (clip the
+attractive force at zero, ``material.clip_attractive``) and ``COULOMB_TOTAL`` (the Coulomb cap on the
+total normal force ``|N|``, as LAMMPS's ``pair granular`` applies it, ``material.coulomb_normal =
+"total"``, instead of MODEL.md's elastic part ``N_e``).
 
 Grains i, j; ``n`` the unit vector from i to j, ``t = (-n_y, n_x)`` so that ``(n, t)`` is positively
 oriented; overlap ``h = R_i + R_j - |r_j - r_i|``; the force is the one exerted by i on j.
@@ -17,6 +22,15 @@ from __future__ import annotations
 import math
 
 from ._jit import inline
+
+#: bits of ``LAW``
+CLIP = 1
+COULOMB_TOTAL = 2
+
+
+def law_code(clip: bool, coulomb_total: bool) -> int:
+    """The ``LAW`` integer of the switches ``clip`` and ``coulomb_total``."""
+    return (CLIP if clip else 0) | (COULOMB_TOTAL if coulomb_total else 0)
 
 
 @inline
@@ -45,36 +59,46 @@ def normal_force(h, hdot, kn, zeta, mask, clip_attractive):
 
 
 @inline
-def coulomb_limit(mu, ne):
-    """The largest tangential force, ``mu N_e`` (on the elastic normal force)."""
-    return mu * ne
+def coulomb_normal(LAW, nf, ne):
+    """The normal force the Coulomb cap acts on: the elastic part ``N_e`` (MODEL.md), or with
+    ``COULOMB_TOTAL`` in ``LAW`` the magnitude of the total ``|N|`` (LAMMPS ``pair granular``:
+    ``Fscrit = mu |F_ne + F_damp|``)."""
+    if LAW & COULOMB_TOTAL:
+        return abs(nf)
+    return ne
 
 
 @inline
-def tangential_update(delta, vt, dt, kt, mu, ne, mask):
+def coulomb_limit(mu, nc):
+    """The largest tangential force, ``mu N_c`` (``N_c`` from ``coulomb_normal``)."""
+    return mu * nc
+
+
+@inline
+def tangential_update(delta, vt, dt, kt, mu, nc, mask):
     """Tangential spring with the Coulomb cap.
 
-    ``d delta/dt = V_T`` while ``|k_t delta| < mu N_e``; when the cap is
-    reached ``delta`` is held at ``+-mu N_e / k_t`` (sliding). The history is
+    ``d delta/dt = V_T`` while ``|k_t delta| < mu N_c`` (``N_c = N_e``, or ``|N|``: ``coulomb_normal``);
+    when the cap is reached ``delta`` is held at ``+-mu N_c / k_t`` (sliding). The history is
     reset when the contact opens (``mask = 0``). Returns ``(delta, T)`` with
     ``T = k_t delta`` the tangential force exerted by i on j along ``t``.
     """
     d = (delta + vt * dt) * mask
-    dmax = coulomb_limit(mu, ne) / kt
+    dmax = coulomb_limit(mu, nc) / kt
     d = min(max(d, -dmax), dmax)
     return d, kt * d
 
 
 @inline
-def sliding(tf, mu, ne):
+def sliding(tf, mu, nc):
     """1.0 if the tangential force ``tf`` is at the Coulomb cap of ``tangential_update`` (a sliding
-    contact), else 0.0. The relative margin 1e-9 absorbs the rounding of ``N_e`` between the step,
+    contact), else 0.0. The relative margin 1e-9 absorbs the rounding of ``N_c`` between the step,
     which capped ``delta``, and a later evaluation of the same overlap."""
-    return 1.0 if (abs(tf) >= coulomb_limit(mu, ne) * (1.0 - 1e-9) and mu > 0.0) else 0.0
+    return 1.0 if (abs(tf) >= coulomb_limit(mu, nc) * (1.0 - 1e-9) and mu > 0.0) else 0.0
 
 
 @inline
-def pair_law(FRICTION, CLIP, UPDATE, k, j, nx, ny, h, c, vxi, vyi, wri, vel, omega, rad, zeta, delta, kn, kt, mu, dt):
+def pair_law(FRICTION, LAW, UPDATE, k, j, nx, ny, h, c, vxi, vyi, wri, vel, omega, rad, zeta, delta, kn, kt, mu, dt):
     """The force exerted by i on j of the pair with history ``delta[k]``, from the unit normal
     ``(nx, ny)``, the overlap ``h`` and mask ``c``, the velocity ``(vxi, vyi)`` of i and that of j
     (``vel[j]``), the rims' speeds ``wri = R_i omega_i`` and ``R_j omega_j`` and the damping coefficient
@@ -82,12 +106,14 @@ def pair_law(FRICTION, CLIP, UPDATE, k, j, nx, ny, h, c, vxi, vyi, wri, vel, ome
 
     ``UPDATE``: advance the history over ``dt`` and store it in ``delta[k]`` (the time step);
     otherwise ``T = k_t delta[k]`` of the stored history (an observer: ``wri``, ``omega``, ``dt``
-    unused, ``delta`` unchanged). Returns ``(fx, fy, N, N_e, T)``.
+    unused, ``delta`` unchanged). ``LAW``: the normal-force switches (``law_code``). Returns
+    ``(fx, fy, N, N_c, T)``, ``N_c`` the normal force of the Coulomb cap (``coulomb_normal``).
     """
     dvx = vxi - vel[j, 0]
     dvy = vyi - vel[j, 1]
     hdot = nx * dvx + ny * dvy
-    nf, ne = normal_force(h, hdot, kn, zeta, c, CLIP)
+    nf, ne = normal_force(h, hdot, kn, zeta, c, LAW & CLIP)
+    nc = coulomb_normal(LAW, nf, ne)
     fx = nf * nx
     fy = nf * ny
     tf = 0.0
@@ -95,17 +121,17 @@ def pair_law(FRICTION, CLIP, UPDATE, k, j, nx, ny, h, c, vxi, vyi, wri, vel, ome
         if UPDATE:
             # V_T = t.(v_i - v_j) + R_i w_i + R_j w_j
             vt = -ny * dvx + nx * dvy + wri + rad[j] * omega[j]
-            d, tf = tangential_update(delta[k], vt, dt, kt, mu, ne, c)
+            d, tf = tangential_update(delta[k], vt, dt, kt, mu, nc, c)
             delta[k] = d
         else:
             tf = kt * delta[k]
         fx -= tf * ny
         fy += tf * nx
-    return fx, fy, nf, ne, tf
+    return fx, fy, nf, nc, tf
 
 
 @inline
-def pair_force(FRICTION, CLIP, k, j, dx, dy, d2, rs, vxi, vyi, wri, vel, omega, rad, zeta_k, delta, kn, kt, mu,
+def pair_force(FRICTION, LAW, k, j, dx, dy, d2, rs, vxi, vyi, wri, vel, omega, rad, zeta_k, delta, kn, kt, mu,
                dt):
     """``pair_law`` for the time step: the listed pair ``k`` (partner ``j``, separation ``(dx, dy)``,
     ``d2 = |.|^2``, ``rs = R_i + R_j``), with the owner's velocity ``(vxi, vyi)`` and ``wri = R_i omega_i``;
@@ -118,6 +144,6 @@ def pair_force(FRICTION, CLIP, k, j, dx, dy, d2, rs, vxi, vyi, wri, vel, omega, 
     h = rs - dist
     c = contact_mask(h)  # 0 when the pair does not touch (or rounding gives dist = rs)
     zeta = zeta_k[k]
-    fx, fy, nf, ne, tf = pair_law(FRICTION, CLIP, True, k, j, nx, ny, h, c, vxi, vyi, wri, vel, omega, rad, zeta,
+    fx, fy, nf, nc, tf = pair_law(FRICTION, LAW, True, k, j, nx, ny, h, c, vxi, vyi, wri, vel, omega, rad, zeta,
                                   delta, kn, kt, mu, dt)
     return fx, fy, tf, h, c, ny, zeta

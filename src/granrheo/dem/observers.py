@@ -114,11 +114,12 @@ def _slab_area(r, y, lo, hi, ly):
 
 @cold
 def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt, zf, mu,
-           friction, y0, bw, nb, ya, yb, u_ref, w_ref, nphi, prof, cen, fab, clip=False, ly=0.0, off=0.0, vle=0.0):
+           friction, y0, bw, nb, ya, yb, u_ref, w_ref, nphi, prof, cen, fab, law=0, ly=0.0, off=0.0, vle=0.0):
     """Fill ``prof (nb, NF)``, ``cen (NC,)``, ``fab (nphi, 3)`` (zeroed here) for the current state.
 
-    ``friction``, ``clip``: the scene's ``Features.friction`` and ``Features.clip``
-    (``material.clip_attractive``), the switches of the step's contact law. ``observe`` passes
+    ``friction``, ``law``: the scene's ``Features.friction`` and ``Features.law``
+    (``contact.law_code`` of ``material.clip_attractive`` and ``material.coulomb_normal``), the switches
+    of the step's contact law. ``observe`` passes
     them from a ``System``. ``ly > 0``: the Lees-Edwards cell of height ``ly``, image offset ``off`` and
     image velocity ``vle`` (pairs by ``cells.le_image``; areas and branch vectors counted with their
     periodic images in y, so that over ``[0, ly)`` every grain and every contact counts once).
@@ -188,9 +189,9 @@ def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt
             nx = dx / dist
             ny = dy / dist
             zeta = damping_coefficient(zf, inv_m[i], inv_m[j])
-            fx, fy, nf, ne, tf = pair_law(friction, clip, False, k, j, nx, ny, h, contact_mask(h), vxi,
+            fx, fy, nf, nc, tf = pair_law(friction, law, False, k, j, nx, ny, h, contact_mask(h), vxi,
                                           vel[i, 1], 0.0, vel, omega, rad, zeta, delta, kn, kt, mu, 0.0)
-            slide = sliding(tf, mu, ne) if friction else 0.0
+            slide = sliding(tf, mu, nc) if friction else 0.0
             cxx = dx * fx
             cyy = dy * fy
             cxy = dx * fy
@@ -283,7 +284,7 @@ def empty_buffers(nb: int, nphi: int):
 
 def le_geometry(s) -> tuple:
     """``(Ly, offset, V)`` of a Lees-Edwards ``System`` (``sample``'s ``ly, off, vle``), zeros otherwise."""
-    if s.features.wall >= K.WALL_LE:
+    if s.features.wall in (K.WALL_LE, K.WALL_LE_P):
         return float(s.sc[K.S_YW]), float(s.sc[K.S_XW]), float(s.sc[K.S_V])
     return 0.0, 0.0, 0.0
 
@@ -295,5 +296,5 @@ def observe(s, y0, bw, nb, ya, yb, u_ref, w_ref, nphi):
     p = s.prm
     sample(s.pos, s.vel, s.omega, s.rad, s.mass, s.inv_m, s.start, s.nbr, s.delta, s.n, s.N, p[K.P_L], p[K.P_KN],
            p[K.P_KT], p[K.P_ZF], p[K.P_MU], s.features.friction, y0, bw, nb, ya, yb, u_ref, w_ref, nphi, prof, cen,
-           fab, bool(s.features.clip), *le_geometry(s))
+           fab, s.features.law, *le_geometry(s))
     return prof, cen, fab

@@ -48,6 +48,9 @@ class Material:
     mu: float = param(0.4, "microscopic (Coulomb) friction coefficient; 0 = frictionless", lo=0.0)
     kt_over_kn: float = param(0.5, "tangential to normal stiffness ratio", lo=0.0, lo_open=True, hi=10.0)
     clip_attractive: bool = param(False, "clip the (viscous) attractive normal force at zero")
+    coulomb_normal: str = param("elastic", "normal force of the Coulomb cap |T| <= mu N: elastic (MODEL.md, "
+                                "the elastic part k_n h) or total (the whole |N|, elastic plus viscous, as "
+                                "LAMMPS pair granular)", choices=("elastic", "total"))
 
 
 @dataclass(frozen=True)
@@ -87,6 +90,11 @@ class Drive:
                            "wall slip); central: adjust V in the transient until the measured central I "
                            "matches drive.I (slow: each change of V starts a new transient)",
                            choices=("central", "nominal"))
+    wall: str = param("viscous", "law of the pressure-controlled top wall: viscous (MODEL.md, dH/dt = (P_w - P) "
+                      "L / g_p) or inertial (a rigid body of drive.wall_mass pushed by P L, M d2H/dt2 = "
+                      "(P_w - P) L, as LAMMPS fix rigid + addforce)", choices=("viscous", "inertial"))
+    wall_mass: float = param(0.0, "mass of the inertial top wall (drive.wall = inertial), in m; 0: the mass "
+                             "of its grains", lo=0.0)
     pressure_control: bool = param(True, "top wall free along y under the viscous pressure law "
                                    "(false: fixed gap, walls = shear or chute; lees-edwards: the cell height "
                                    "under pressure control, false: fixed at the prepared height)")

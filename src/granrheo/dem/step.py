@@ -19,8 +19,12 @@ each variant is cached on disk after its first compilation.
   free along ``y`` under the viscous pressure control of MODEL.md), ``WALL_LE`` / ``WALL_LE_P``
   (the Lees-Edwards cell: no wall grains, periodic in y with the images one period up shifted by the
   accumulated offset ``S_XW`` and moving at ``S_V = gamma_dot Ly``; fixed height ``S_YW = Ly``, or the
-  height under pressure control with the grains remapped affinely in y: ``_le_stress_and_height``);
-* ``CLIP``: clip attractive normal forces at zero;
+  height under pressure control with the grains remapped affinely in y: ``_le_stress_and_height``),
+  ``WALL_INERTIAL`` (the top wall moving at ``V`` and free along ``y`` as a rigid body of mass
+  ``prm[P_MW]`` pushed down by ``P L``: ``M d^2H/dt^2 = F_y - P L``, LAMMPS's ``fix rigid`` with
+  ``fix addforce``, ``drive.wall = "inertial"``);
+* ``LAW``: the normal-force switches of ``granrheo.dem.contact`` (``law_code``: clipping of the
+  attractive force, the Coulomb cap on the total normal force);
 * ``THREADED``: ``run.threads > 1``, the force loop and the Verlet sweeps on threads (numba's parallel
   mode, ``forces_threaded``, ``verlet_pass_threaded``); chosen by overloads, so that a one-thread
   step does not even compile them.
@@ -64,10 +68,13 @@ WALL_DRIVEN = 1
 WALL_PRESSURE = 2
 WALL_LE = 3      # Lees-Edwards cell (no walls), fixed height
 WALL_LE_P = 4    # Lees-Edwards cell, height under pressure control
+WALL_INERTIAL = 5  # top wall free along y with inertia (LAMMPS's rigid wall), not the viscous law
 
 # indices in the float parameter vector ``prm``
 P_KN, P_KT, P_ZF, P_MU, P_DT, P_L, P_SKIN, P_GX, P_GY, P_P, P_GP, P_MAXH = range(12)
 N_PRM = 12
+#: the inertial wall's mass (``WALL_INERTIAL``) takes the slot of g_p, which that wall does not use
+P_MW = P_GP
 # indices in the float state vector ``sc``
 S_T, S_XW, S_YW, S_HDOT, S_V, S_FXT, S_FYT, S_FXB, S_FYB, S_NSUM, S_HMAX, S_HSUM, S_GROW, S_UB = range(14)
 # Lees-Edwards cell: offset sheared since the list build, V and height at the build, 2 R_max + skin,
@@ -113,14 +120,14 @@ def _height_terms(WALL, c, ny, dy, fy, zeta, j, top0):
     """A pair's share of what the height control needs: in the Lees-Edwards cell the affine stiffness
     ``c (n_y dy)^2`` and the virial ``dy f_y``; with a top wall, for a pair with a wall grain ``j``, the
     normal stiffness ``c n_y^2`` and the damping ``zeta c n_y^2`` it puts on the wall."""
-    if WALL >= WALL_LE:
+    if WALL_LE <= WALL <= WALL_LE_P:
         return c * (ny * dy) ** 2, dy * fy
     wy = c * ny * ny * (j >= top0)
     return wy, zeta * wy
 
 
 @inline
-def _owner_forces(FRICTION, CLIP, WALL, i, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque,
+def _owner_forces(FRICTION, LAW, WALL, i, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque,
                   kn, kt, mu, dt, L, inv_L, le, top0):
     """The pairs owned by grain ``i`` (half list): adds their forces and torques to the partners ``j > i``
     and returns those on ``i``, ``(fx, fy, torque, y stiffness and y damping of the top-wall contacts,
@@ -143,7 +150,7 @@ def _owner_forces(FRICTION, CLIP, WALL, i, pos, vel, omega, rad, zeta_k, start, 
     for k in range(start[i], start[i + 1]):
         j = nbr[k]
         vxe = vxi
-        if WALL >= WALL_LE:
+        if WALL_LE <= WALL <= WALL_LE_P:
             dx, dy, vxe = _le_pair(pos[j, 0] - xi, pos[j, 1] - yi, vxi, L, inv_L, le)
         else:
             dx = min_image(pos[j, 0] - xi, L, inv_L)
@@ -154,7 +161,7 @@ def _owner_forces(FRICTION, CLIP, WALL, i, pos, vel, omega, rad, zeta_k, start, 
             if FRICTION:
                 delta[k] = 0.0
             continue
-        fx, fy, tf, h, c, ny, zeta = pair_force(FRICTION, CLIP, k, j, dx, dy, d2, rs, vxe, vyi, wri, vel, omega,
+        fx, fy, tf, h, c, ny, zeta = pair_force(FRICTION, LAW, k, j, dx, dy, d2, rs, vxe, vyi, wri, vel, omega,
                                               rad, zeta_k, delta, kn, kt, mu, dt)
         hmax = max(hmax, h)
         if FRICTION:
@@ -171,14 +178,14 @@ def _owner_forces(FRICTION, CLIP, WALL, i, pos, vel, omega, rad, zeta_k, start, 
 
 
 @inline
-def _owner_loop_forces_cell(FRICTION, CLIP, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
+def _owner_loop_forces_cell(FRICTION, LAW, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
                  force, torque, kn, kt, mu, dt, L, inv_L, le, top0):
     """``_pair_forces`` as a loop over owners, with an early exit for the listed pairs that do not touch."""
     kyw = 0.0
     cyw = 0.0
     hmax = 0.0
     for i in range(i0, i1):
-        fxi, fyi, ti, ky, cy, h = _owner_forces(FRICTION, CLIP, WALL, i, pos, vel, omega, rad, zeta_k, start, nbr,
+        fxi, fyi, ti, ky, cy, h = _owner_forces(FRICTION, LAW, WALL, i, pos, vel, omega, rad, zeta_k, start, nbr,
                                                 delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0)
         kyw += ky
         cyw += cy
@@ -191,7 +198,7 @@ def _owner_loop_forces_cell(FRICTION, CLIP, WALL, i0, i1, pos, vel, omega, rad, 
 
 
 @inline
-def _flat_forces_cell(FRICTION, CLIP, WALL, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+def _flat_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
                  force, torque, kn, kt, mu, dt, L, inv_L, le, top0, lim, sj, sf):
     """Half-list force loop over the pairs owned by grains ``[i0, i1)``. Returns (y stiffness and y
     damping of the top-wall contacts, max overlap, number of spilled forces).
@@ -212,7 +219,7 @@ def _flat_forces_cell(FRICTION, CLIP, WALL, SPILL, i0, i1, pos, vel, omega, rad,
     for k in range(k0, start[i1]):
         i = own[k]
         j = nbr[k]
-        if WALL >= WALL_LE:
+        if WALL_LE <= WALL <= WALL_LE_P:
             dx, dy, _ = _le_pair(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], 0.0, L, inv_L, le)
         else:
             dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
@@ -233,7 +240,7 @@ def _flat_forces_cell(FRICTION, CLIP, WALL, SPILL, i0, i1, pos, vel, omega, rad,
         i = own[k]
         j = nbr[k]
         vxe = vel[i, 0]
-        if WALL >= WALL_LE:
+        if WALL_LE <= WALL <= WALL_LE_P:
             dx, dy, vxe = _le_pair(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], vxe, L, inv_L, le)
         else:
             dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
@@ -243,7 +250,7 @@ def _flat_forces_cell(FRICTION, CLIP, WALL, SPILL, i0, i1, pos, vel, omega, rad,
         wri = 0.0
         if FRICTION:
             wri = ri * omega[i]
-        fx, fy, tf, h, c, ny, zeta = pair_force(FRICTION, CLIP, k, j, dx, dy, dx * dx + dy * dy, rs, vxe,
+        fx, fy, tf, h, c, ny, zeta = pair_force(FRICTION, LAW, k, j, dx, dy, dx * dx + dy * dy, rs, vxe,
                                               vel[i, 1], wri, vel, omega, rad, zeta_k, delta, kn, kt, mu, dt)
         hmax = max(hmax, h)
         if FRICTION:
@@ -274,36 +281,36 @@ _NO_LE = (0.0, 0.0, 0.0, 0.0)
 
 
 @inline
-def _owner_loop_forces(FRICTION, CLIP, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque, kn,
+def _owner_loop_forces(FRICTION, LAW, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque, kn,
                        kt, mu, dt, L, inv_L, top0):
     """``_owner_loop_forces_cell`` of a walled (or wall-free, not Lees-Edwards) cell."""
-    return _owner_loop_forces_cell(FRICTION, CLIP, WALL_PRESSURE, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr,
+    return _owner_loop_forces_cell(FRICTION, LAW, WALL_PRESSURE, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr,
                                    delta, force, torque, kn, kt, mu, dt, L, inv_L, _NO_LE, top0)
 
 
 @inline
-def _flat_forces(FRICTION, CLIP, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta, force,
+def _flat_forces(FRICTION, LAW, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta, force,
                  torque, kn, kt, mu, dt, L, inv_L, top0, lim, sj, sf):
     """``_flat_forces_cell`` of a walled (or wall-free, not Lees-Edwards) cell."""
-    return _flat_forces_cell(FRICTION, CLIP, WALL_PRESSURE, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr,
+    return _flat_forces_cell(FRICTION, LAW, WALL_PRESSURE, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr,
                              own, ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, _NO_LE, top0, lim, sj, sf)
 
 
 @inline
-def _pair_forces(FRICTION, CLIP, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+def _pair_forces(FRICTION, LAW, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
                  force, torque, kn, kt, mu, dt, L, inv_L, le, top0):
     """Half-list force loop over the pairs owned by grains ``[i0, i1)``: (y stiffness and y damping of
     the top-wall contacts, max overlap; Lees-Edwards: see ``_owner_forces``)."""
     if i1 - i0 >= FLAT_MIN:
-        ky, cy, h, _ = _flat_forces_cell(FRICTION, CLIP, WALL, False, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr,
+        ky, cy, h, _ = _flat_forces_cell(FRICTION, LAW, WALL, False, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr,
                                     own, ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, 0, ck, force)
         return ky, cy, h
-    return _owner_loop_forces_cell(FRICTION, CLIP, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
+    return _owner_loop_forces_cell(FRICTION, LAW, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
                               force, torque, kn, kt, mu, dt, L, inv_L, le, top0)
 
 
 @hot_parallel
-def forces_threaded(FRICTION, CLIP, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+def forces_threaded(FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
                     force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
     """The flat force loop on ``T`` threads (``run.threads``), one contiguous range of owners each, with
     about equal numbers of listed pairs.
@@ -316,7 +323,7 @@ def forces_threaded(FRICTION, CLIP, WALL, T, n, N, pos, vel, omega, rad, zeta_k,
     scratch. Returns what ``_pair_forces`` returns.
     """
     FRICTION = literally(FRICTION)
-    CLIP = literally(CLIP)
+    LAW = literally(LAW)
     WALL = literally(WALL)
     npair = start[n]
     bounds[0] = 0
@@ -334,7 +341,7 @@ def forces_threaded(FRICTION, CLIP, WALL, T, n, N, pos, vel, omega, rad, zeta_k,
         bounds[t] = max(lo, bounds[t - 1])
     for t in prange(T):
         lim = bounds[t + 1] if t < T - 1 else N + 1
-        ky, cy, h, ns = _flat_forces_cell(FRICTION, CLIP, WALL, True, bounds[t], bounds[t + 1], pos, vel, omega, rad,
+        ky, cy, h, ns = _flat_forces_cell(FRICTION, LAW, WALL, True, bounds[t], bounds[t + 1], pos, vel, omega, rad,
                                      zeta_k, start, nbr, own, ck[start[bounds[t]]:], delta, force, torque, kn, kt, mu,
                                      dt, L, inv_L, le, top0, lim, sj[t], sf[t])
         red[4 * t] = ky
@@ -388,18 +395,18 @@ def _le_geometry(sc):
 
 
 @hot
-def compute_forces(FRICTION, CLIP, WALL, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta, force, torque,
+def compute_forces(FRICTION, LAW, WALL, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta, force, torque,
                    prm, sc, n, N, top0):
     """Forces and torques of the current state (start-up, after edits: ``System.refresh_forces``)."""
     FRICTION = literally(FRICTION)
-    CLIP = literally(CLIP)
+    LAW = literally(LAW)
     WALL = literally(WALL)
     for i in range(N):
         force[i, 0] = 0.0
         force[i, 1] = 0.0
         torque[i] = 0.0
     L = prm[P_L]
-    return _pair_forces(FRICTION, CLIP, WALL, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+    return _pair_forces(FRICTION, LAW, WALL, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
                         force, torque, prm[P_KN], prm[P_KT], prm[P_MU], prm[P_DT], L,
                         1.0 / L, _le_geometry(sc), top0)
 
@@ -438,7 +445,7 @@ def _verlet_grain(FRICTION, GRAVITY, WALL, KICK, DRIFT, i, pos, vel, acc, theta,
         x = pos[i, 0] + vx * dt
         x = into_box(x, L, inv_L)
         y = pos[i, 1] + vy * dt
-        if WALL >= WALL_LE:
+        if WALL_LE <= WALL <= WALL_LE_P:
             w = math.floor(y * le[1])  # 1: left through the top, -1: through the bottom
             if w != 0:
                 y -= w * le[0]
@@ -565,7 +572,7 @@ def _list_expired_le(a2max, tsb, skin, sc):
 @inline
 def _expired(WALL, a2max, tsb, skin, sc):
     """The skin criterion of the cell: ``_list_expired`` or ``_list_expired_le``."""
-    if WALL >= WALL_LE:
+    if WALL_LE <= WALL <= WALL_LE_P:
         return _list_expired_le(a2max, tsb, skin, sc)
     return _list_expired(a2max, tsb, skin, sc)
 
@@ -574,7 +581,7 @@ def _expired(WALL, a2max, tsb, skin, sc):
 def _le_drift(WALL, sc, dt, L, inv_L):
     """``le`` of the Verlet drift: the Lees-Edwards geometry with the offset at the new positions (one step
     on: the offset moves in step 2 of the step that follows the drift); zeros elsewhere."""
-    if WALL >= WALL_LE:
+    if WALL_LE <= WALL <= WALL_LE_P:
         Ly = sc[S_YW]
         return (Ly, 1.0 / Ly, into_box(sc[S_XW] + sc[S_V] * dt, L, inv_L), sc[S_V])
     return (0.0, 0.0, 0.0, 0.0)
@@ -617,25 +624,25 @@ def _le_stress_and_height(WALL, ksum, lf, n, vp, inv_m, prm, sc):
         sc[S_HDOT] = (fy - prm[P_P] * prm[P_L]) / prm[P_GP]
 
 
-def _forces(THREADED, FRICTION, CLIP, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+def _forces(THREADED, FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
             force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
     """The force loop of the time step: ``forces_threaded`` or ``_pair_forces`` (chosen when compiling)."""
 
 
 @overload(_forces, prefer_literal=True, jit_options=dict(fastmath=FASTMATH, error_model="numpy", boundscheck=False))
-def _forces_impl(THREADED, FRICTION, CLIP, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+def _forces_impl(THREADED, FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
                  force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
     # an overload, so that a one-thread step never types (and compiles) the parallel kernels: a plain
     # ``if THREADED:`` is removed by LLVM but only after its callees were compiled
     if getattr(THREADED, "literal_value", False):
-        def impl(THREADED, FRICTION, CLIP, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+        def impl(THREADED, FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
                  force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
-            return forces_threaded(FRICTION, CLIP, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck,
+            return forces_threaded(FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck,
                                    delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red)
     else:
-        def impl(THREADED, FRICTION, CLIP, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+        def impl(THREADED, FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
                  force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
-            return _pair_forces(FRICTION, CLIP, WALL, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+            return _pair_forces(FRICTION, LAW, WALL, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
                                 force, torque, kn, kt, mu, dt, L, inv_L, le, top0)
     return impl
 
@@ -663,7 +670,7 @@ def _verlet_impl(THREADED, FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel,
 
 
 @hot
-def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
+def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, LAW, THREADED, nsteps,
               pos, vel, acc, jerk, theta, omega, alpha, alpha_dot, vp, wp,
               force, torque, rad, inv_m, inv_I, wall_x0,
               ref, ua, start, nbr, own, ck, delta, zeta_k, tmp_start, tmp_nbr, tmp_delta, cell_of, order,
@@ -693,7 +700,7 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
     FRICTION = literally(FRICTION)
     GRAVITY = literally(GRAVITY)
     WALL = literally(WALL)
-    CLIP = literally(CLIP)
+    LAW = literally(LAW)
     literally(THREADED)  # (not reassigned: the overloads _forces, _verlet need its literal type)
     T = pbounds.shape[0] - 1  # threads (THREADED)
 
@@ -750,13 +757,13 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
                 a2max = max(a2max, ddx * ddx + ddy * ddy)
 
         # ---- 2. the top wall moves rigidly (all its grains by the same displacement)
-        if WALL == WALL_DRIVEN or WALL == WALL_PRESSURE:
+        if WALL == WALL_DRIVEN or WALL == WALL_PRESSURE or WALL == WALL_INERTIAL:
             V = sc[S_V]
             xw = sc[S_XW] + V * dt
             xw = into_box(xw, L, inv_L)
             sc[S_XW] = xw
             hd = 0.0
-            if WALL == WALL_PRESSURE:
+            if WALL == WALL_PRESSURE or WALL == WALL_INERTIAL:
                 hd = sc[S_HDOT]
                 sc[S_YW] += hd * dt
             yw = sc[S_YW]
@@ -773,7 +780,7 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
                 ddx = min_image(pos[top0, 0] - ref[top0, 0], L, inv_L) - tsb * ua[top0]
                 ddy = pos[top0, 1] - ref[top0, 1]
                 a2max = max(a2max, ddx * ddx + ddy * ddy)
-        elif WALL >= WALL_LE:
+        elif WALL_LE <= WALL <= WALL_LE_P:
             # the image one period up moves at V = gamma_dot Ly: its offset, and (pressure control)
             # the height, the grains remapped affinely in y with their list references
             V = sc[S_V]
@@ -792,7 +799,7 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
 
         # ---- 3. neighbour list upkeep
         if _expired(WALL, a2max, tsb, skin, sc):
-            if WALL >= WALL_LE:
+            if WALL_LE <= WALL <= WALL_LE_P:
                 k = build_half_list_le(pos, rad, n, L, sc[S_YW], sc[S_XW], skin, tmp_start, tmp_nbr, cell_of, order)
             else:
                 k = build_half_list(pos, rad, n, N, L, skin, tmp_start, tmp_nbr, cell_of, order)
@@ -814,7 +821,7 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
             for i in range(N):
                 ref[i, 0] = pos[i, 0]
                 ref[i, 1] = pos[i, 1]
-            if WALL >= WALL_LE:
+            if WALL_LE <= WALL <= WALL_LE_P:
                 le_reference(pos, rad, n, skin, ua, sc)
             else:
                 sc[S_GROW], sc[S_UB] = affine_profile(pos, vel, rad, n, nb, N, skin, ua)
@@ -831,9 +838,9 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
             for i in range(n, N):
                 torque[i] = 0.0
         le = (0.0, 0.0, 0.0, 0.0)
-        if WALL >= WALL_LE:
+        if WALL_LE <= WALL <= WALL_LE_P:
             le = _le_geometry(sc)
-        kwall, cwall, hmax = _forces(THREADED, FRICTION, CLIP, WALL, T, n, N, pos, vp, wp, rad, zeta_k, start, nbr,
+        kwall, cwall, hmax = _forces(THREADED, FRICTION, LAW, WALL, T, n, N, pos, vp, wp, rad, zeta_k, start, nbr,
                                      own, ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, pbounds, psj,
                                      psf, pred)
         sc[S_HMAX] = max(sc[S_HMAX], hmax)
@@ -842,7 +849,7 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
         fxb, fyb = _total_force(force, n, top0)
         sc[S_FXB] += fxb
         sc[S_FYB] += fyb
-        if WALL >= WALL_LE:
+        if WALL_LE <= WALL <= WALL_LE_P:
             _le_stress_and_height(WALL, kwall, cwall, n, vp, inv_m, prm, sc)
         elif WALL != WALL_NONE:
             fxt, fyt = _total_force(force, top0, N)
@@ -858,6 +865,11 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, CLIP, THREADED, nsteps,
                 x = dt * kwall / g_eff
                 phi = 1.0 - 0.5 * x + x * x / 6.0 if x < 1e-4 else -math.expm1(-x) / x
                 sc[S_HDOT] = (fyt + cwall * hd_old - prm[P_P] * L) / g_eff * phi
+                sc[S_HSUM] += sc[S_YW]
+            elif WALL == WALL_INERTIAL:
+                # M dV_y/dt = F_y - P L (symplectic Euler: the height moved with the old velocity above);
+                # explicit, stable while dt (K / M)^(1/2) and dt C / M are small (about 0.03 at the defaults)
+                sc[S_HDOT] += dt * (fyt - prm[P_P] * L) / prm[P_MW]
                 sc[S_HSUM] += sc[S_YW]
         sc[S_NSUM] += 1.0
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from . import step as K
 from ._jit import specialised
+from .contact import law_code
 from .cells import affine_profile, build_half_list, build_half_list_le, carry_history, initial_capacity
 
 #: names of the per-particle arrays, and their trailing shape
@@ -38,15 +39,22 @@ class Features:
     wall: int = K.WALL_PRESSURE  # step.WALL_*: NONE, DRIVEN, PRESSURE, LE (Lees-Edwards), LE_P
     clip: bool = False
     threads: int = 1  # > 1: the threaded force loop and Verlet sweeps (numba parallel)
+    coulomb_total: bool = False  # the Coulomb cap on |N| (material.coulomb_normal = "total")
+
+    @property
+    def law(self) -> int:
+        """The normal-force switches as the kernels' ``LAW`` integer (``contact.law_code``)."""
+        return law_code(self.clip, self.coulomb_total)
 
     def to_array(self) -> np.ndarray:
-        """The switches as integers, in field order (how a checkpoint stores them)."""
+        """The switches as integers, in field order (how a checkpoint stores them; switches added at the
+        end take their defaults when an older checkpoint lacks them)."""
         return np.array([int(getattr(self, f.name)) for f in fields(self)])
 
     @classmethod
     def from_array(cls, a) -> "Features":
         names = fields(cls)
-        if len(a) != len(names):
+        if not 6 <= len(a) <= len(names):
             raise ValueError(f"features: {len(a)} values for {len(names)} switches")
         return cls(**{f.name: type(f.default)(int(v)) for f, v in zip(names, a)})
 
@@ -139,7 +147,7 @@ class System:
     @property
     def lees_edwards(self) -> bool:
         """The Lees-Edwards cell (``features.wall`` ``WALL_LE`` or ``WALL_LE_P``)."""
-        return self.features.wall >= K.WALL_LE
+        return self.features.wall in (K.WALL_LE, K.WALL_LE_P)
 
     def rebuild(self):
         """Rebuild the half list now, carrying the tangential history over."""
@@ -176,7 +184,7 @@ class System:
         f = self.features
         self.vp[:] = self.vel
         self.wp[:] = self.omega
-        flags = (f.friction, f.clip, f.wall)
+        flags = (f.friction, f.law, f.wall)
         args = (self.pos, self.vp, self.wp, self.rad, self.zeta_k, self.start, self.nbr, self.own, self.ck, self.delta,
                 self.force, self.torque, self.prm, self.sc, self.n, self.N, self.n + self.nb)
         specialised(K.compute_forces, flags, flags + args)(*flags, *args)
@@ -196,7 +204,7 @@ class System:
         status = K.OK
         while self.ic[K.I_STEP] < target:
             left = target - int(self.ic[K.I_STEP])
-            flags = (f.integrator, f.friction, f.gravity, f.wall, f.clip, int(f.threads) > 1)
+            flags = (f.integrator, f.friction, f.gravity, f.wall, f.law, int(f.threads) > 1)
             args = (self.pos, self.vel, self.acc, self.jerk, self.theta, self.omega,
                     self.alpha, self.alpha_dot, self.vp, self.wp, self.force, self.torque,
                     self.rad, self.inv_m, self.inv_I, self.wall_x0,
