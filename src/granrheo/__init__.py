@@ -17,6 +17,8 @@ function                       command                    returns
 ``compare_runs(dem, cont)``    ``granrheo compare``       comparison.json as a dict
 ``predict_and_compare(...)``   ``granrheo compare --law`` comparison.json as a dict
 ``run_pipeline(preset, out)``  ``granrheo pipeline``      pipeline.json as a dict
+``export_lammps(scene, out)``  ``granrheo export lammps`` ``{"dir", "input", "data", "scene", ...}``
+``measure_frames(files, sc)``  ``granrheo measure``       summary.json (dict) of another code's run
 =============================  =========================  ==========================================
 
 Bad input raises :class:`ConfigError` (one line naming the key or value). The names are loaded on
@@ -44,6 +46,8 @@ _API = {
     "compare_runs": "granrheo.compare",
     "predict_and_compare": "granrheo.compare",
     "run_pipeline": "granrheo.pipeline",
+    "export_lammps": "granrheo.interop.lammps",
+    "measure_frames": "granrheo.interop.measure",
 }
 
 __all__ = ["__version__", *_API]

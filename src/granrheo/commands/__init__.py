@@ -23,6 +23,8 @@ COMMANDS = {
     "solve": "granrheo.commands.solve",
     "compare": "granrheo.commands.compare",
     "pipeline": "granrheo.commands.pipeline",
+    "export": "granrheo.commands.export",
+    "measure": "granrheo.commands.measure",
 }
 
 

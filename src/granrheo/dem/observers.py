@@ -42,7 +42,7 @@ import numpy as np
 from . import step as K
 from ._jit import cold
 from .cells import le_image, min_image
-from .contact import contact_mask, damping_coefficient, pair_law, sliding
+from .contact import COULOMB_TOTAL, contact_mask, damping_coefficient, pair_law, sliding
 
 # per-slab fields
 (F_AREA, F_COUNT, F_M, F_MVX, F_MVY, F_W, F_KXX, F_KYY, F_KXY, F_DW2,
@@ -192,61 +192,109 @@ def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt
             fx, fy, nf, nc, tf = pair_law(friction, law, False, k, j, nx, ny, h, contact_mask(h), vxi,
                                           vel[i, 1], 0.0, vel, omega, rad, zeta, delta, kn, kt, mu, 0.0)
             slide = sliding(tf, mu, nc) if friction else 0.0
-            cxx = dx * fx
-            cyy = dy * fy
-            cxy = dx * fy
-            cyx = dy * fx
-            yi = pos[i, 1]
-            yj = yi + dy if ly > 0.0 else pos[j, 1]  # the partner or (Lees-Edwards) its image
-            nsh = 3 if ly > 0.0 else 1
-            for q in range(nsh):
-                sh = (q - nsh // 2) * ly
-                lo = min(yi, yj) + sh
-                hi = max(yi, yj) + sh
-                b0 = int(math.floor((lo - y0) / bw))
-                b1 = int(math.floor((hi - y0) / bw))
-                for b in range(max(b0, 0), min(b1, nb - 1) + 1):
-                    f = _branch_fraction(yi + sh, yj + sh, y0 + b * bw, y0 + (b + 1) * bw)
-                    prof[b, F_CXX] += f * cxx
-                    prof[b, F_CYY] += f * cyy
-                    prof[b, F_CXY] += f * cxy
-                    prof[b, F_CYX] += f * cyx
-            f = _periodic_fraction(yi, yj, ya, yb, ly)
-            cen[C_CXX] += f * cxx
-            cen[C_CYY] += f * cyy
-            cen[C_CXY] += f * cxy
-            cen[C_CYX] += f * cyx
-            # coordination per grain (flowing grains only)
-            for q in range(2):
-                g = i if q == 0 else int(j)
-                if g < n:
-                    yg = pos[g, 1]
-                    bg = int(math.floor((yg - y0) / bw))
-                    if bg >= 0 and bg < nb:
-                        prof[bg, F_Z] += 1.0
-                        prof[bg, F_ZS] += slide
-                    if yg >= ya and yg < yb:
-                        cen[C_Z] += 1.0
-                        cen[C_ZS] += slide
-            ym = 0.5 * (yi + yj)
-            if ly > 0.0:
-                ym -= ly * math.floor(ym * inv_ly)
-            if ym >= ya and ym < yb:
-                phi = math.atan2(ny, nx)
-                if phi < 0.0:
-                    phi += math.pi
-                if phi >= math.pi:
-                    phi -= math.pi
-                kb = min(int(phi / math.pi * nphi), nphi - 1)
-                fab[kb, 0] += 1.0
-                fab[kb, 1] += nf
-                fab[kb, 2] += tf
-                s2 = 2.0 * nx * ny       # sin 2 phi
-                c2 = nx * nx - ny * ny   # cos 2 phi
-                cen[C_LN] += dist * nf
-                cen[C_LNS2] += dist * nf * s2
-                cen[C_LTC2] += dist * tf * c2
-                cen[C_NC] += 1.0
+            add_contact(i, j, n, pos, dx, dy, dist, nx, ny, fx, fy, nf, tf, slide, y0, bw, nb, ya, yb, nphi, ly,
+                        inv_ly, prof, cen, fab)
+
+
+@cold
+def add_contact(i, j, n, pos, dx, dy, dist, nx, ny, fx, fy, nf, tf, slide, y0, bw, nb, ya, yb, nphi, ly, inv_ly,
+                prof, cen, fab):
+    """Add the contact of grains ``i`` and ``j`` (branch vector ``(dx, dy)`` of length ``dist`` from i to j, unit
+    normal ``(nx, ny)``, force ``(fx, fy)`` exerted by i on j with normal and tangential parts ``nf``, ``tf``,
+    ``slide`` 1.0 if it slides) to the sums of ``sample``: slab and central contact stress (branch fractions),
+    coordination of the flowing grains (index ``< n``), fabric of the contacts whose midpoint is central."""
+    cxx = dx * fx
+    cyy = dy * fy
+    cxy = dx * fy
+    cyx = dy * fx
+    yi = pos[i, 1]
+    yj = yi + dy if ly > 0.0 else pos[j, 1]  # the partner or (Lees-Edwards) its image
+    nsh = 3 if ly > 0.0 else 1
+    for q in range(nsh):
+        sh = (q - nsh // 2) * ly
+        lo = min(yi, yj) + sh
+        hi = max(yi, yj) + sh
+        b0 = int(math.floor((lo - y0) / bw))
+        b1 = int(math.floor((hi - y0) / bw))
+        for b in range(max(b0, 0), min(b1, nb - 1) + 1):
+            f = _branch_fraction(yi + sh, yj + sh, y0 + b * bw, y0 + (b + 1) * bw)
+            prof[b, F_CXX] += f * cxx
+            prof[b, F_CYY] += f * cyy
+            prof[b, F_CXY] += f * cxy
+            prof[b, F_CYX] += f * cyx
+    f = _periodic_fraction(yi, yj, ya, yb, ly)
+    cen[C_CXX] += f * cxx
+    cen[C_CYY] += f * cyy
+    cen[C_CXY] += f * cxy
+    cen[C_CYX] += f * cyx
+    # coordination per grain (flowing grains only)
+    for q in range(2):
+        g = i if q == 0 else int(j)
+        if g < n:
+            yg = pos[g, 1]
+            bg = int(math.floor((yg - y0) / bw))
+            if bg >= 0 and bg < nb:
+                prof[bg, F_Z] += 1.0
+                prof[bg, F_ZS] += slide
+            if yg >= ya and yg < yb:
+                cen[C_Z] += 1.0
+                cen[C_ZS] += slide
+    ym = 0.5 * (yi + yj)
+    if ly > 0.0:
+        ym -= ly * math.floor(ym * inv_ly)
+    if ym >= ya and ym < yb:
+        phi = math.atan2(ny, nx)
+        if phi < 0.0:
+            phi += math.pi
+        if phi >= math.pi:
+            phi -= math.pi
+        kb = min(int(phi / math.pi * nphi), nphi - 1)
+        fab[kb, 0] += 1.0
+        fab[kb, 1] += nf
+        fab[kb, 2] += tf
+        s2 = 2.0 * nx * ny       # sin 2 phi
+        c2 = nx * nx - ny * ny   # cos 2 phi
+        cen[C_LN] += dist * nf
+        cen[C_LNS2] += dist * nf * s2
+        cen[C_LTC2] += dist * tf * c2
+        cen[C_NC] += 1.0
+
+
+#: relative margin of ``sample_forces``'s sliding test: forces recorded by another code are evaluated with
+#: the velocities of the output step, the Coulomb cap with those of the time step (LAMMPS: half a step apart),
+#: so a sliding contact's ``|T|`` can fall short of ``mu N_c`` by the change of the damping over dt / 2
+SLIDING_MARGIN = 1e-3
+
+
+@cold
+def sample_forces(pos, rad, n, L, pi, pj, force, slide_in, kn, mu, law, y0, bw, nb, ya, yb, nphi, prof, cen, fab):
+    """Add contacts with given forces to the sums of ``sample`` (which filled the grain sums: call it first
+    with an empty pair list): pairs ``pi[k], pj[k]`` (indices of ``pos``; walls included), ``force[k]`` the
+    force exerted by ``pi[k]`` on ``pj[k]``. A pair counts while the disks overlap. ``slide_in[k]`` is 1 / 0
+    if the source recorded whether the contact slides, -1 if not: then it slides when ``|T| >= mu N_c (1 -
+    SLIDING_MARGIN)``, ``N_c = |N|`` with ``law & contact.COULOMB_TOTAL``, else ``k_n h``."""
+    inv_L = 1.0 / L
+    for k in range(pi.shape[0]):
+        i = pi[k]
+        j = pj[k]
+        dx, dy = _branch(pos, i, j, L, inv_L)
+        dist = math.sqrt(dx * dx + dy * dy)
+        h = rad[i] + rad[j] - dist
+        if h <= 0.0:
+            continue
+        nx = dx / dist
+        ny = dy / dist
+        fx = force[k, 0]
+        fy = force[k, 1]
+        nf = fx * nx + fy * ny
+        tf = -fx * ny + fy * nx
+        if slide_in[k] >= 0:
+            slide = float(slide_in[k])
+        else:
+            nc = abs(nf) if law & COULOMB_TOTAL else kn * h
+            slide = 1.0 if (mu > 0.0 and abs(tf) >= mu * nc * (1.0 - SLIDING_MARGIN)) else 0.0
+        add_contact(i, j, n, pos, dx, dy, dist, nx, ny, fx, fy, nf, tf, slide, y0, bw, nb, ya, yb, nphi, 0.0, 0.0,
+                    prof, cen, fab)
 
 
 @cold
