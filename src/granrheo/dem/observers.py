@@ -298,6 +298,46 @@ def sample_forces(pos, rad, n, L, pi, pj, force, slide_in, kn, mu, law, y0, bw, 
 
 
 @cold
+def _contact_forces(pos, vel, omega, rad, inv_m, start, nbr, delta, n, L, kn, kt, zf, mu, friction, law):
+    """The pairs in contact of a walled cell with the force of ``pair_law`` on the stored state (as ``sample``
+    evaluates it): ``(pi, pj, force by pi on pj (K, 2), sliding (K,) 0 / 1)``."""
+    inv_L = 1.0 / L
+    K = start[n]
+    pi = np.zeros(K, np.int64)
+    pj = np.zeros(K, np.int64)
+    force = np.zeros((K, 2))
+    slide = np.zeros(K, np.int64)
+    q = 0
+    for i in range(n):
+        for k in range(start[i], start[i + 1]):
+            j = nbr[k]
+            dx, dy = _branch(pos, i, j, L, inv_L)
+            dist = math.sqrt(dx * dx + dy * dy)
+            h = rad[i] + rad[j] - dist
+            if h <= 0.0:
+                continue
+            zeta = damping_coefficient(zf, inv_m[i], inv_m[j])
+            fx, fy, nf, nc, tf = pair_law(friction, law, False, k, j, dx / dist, dy / dist, h, contact_mask(h),
+                                          vel[i, 0], vel[i, 1], 0.0, vel, omega, rad, zeta, delta, kn, kt, mu, 0.0)
+            pi[q] = i
+            pj[q] = j
+            force[q, 0] = fx
+            force[q, 1] = fy
+            slide[q] = 1 if (friction and sliding(tf, mu, nc) > 0.0) else 0
+            q += 1
+    return pi[:q], pj[:q], force[:q], slide[:q]
+
+
+def contact_forces(s):
+    """``_contact_forces`` of the ``System`` ``s`` (walled cells): the forces ``observe`` measures, per pair."""
+    if s.features.wall in (K.WALL_LE, K.WALL_LE_P):
+        raise ValueError("contact_forces: walled cells only (the Lees-Edwards images are not listed)")
+    p = s.prm
+    return _contact_forces(s.pos, s.vel, s.omega, s.rad, s.inv_m, s.start, s.nbr, s.delta, s.n, p[K.P_L],
+                           p[K.P_KN], p[K.P_KT], p[K.P_ZF], p[K.P_MU], s.features.friction, s.features.law)
+
+
+@cold
 def elastic_energy(pos, rad, start, nbr, delta, n, L, kn, kt):
     """Energy stored in the contact springs: ``sum k_n h^2 / 2 + k_t delta^2 / 2``."""
     inv_L = 1.0 / L

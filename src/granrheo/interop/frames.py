@@ -224,3 +224,51 @@ def read_frames(paths, dt: float | None = None) -> tuple[list[Frame], np.ndarray
         attach_pairs(frames, pairs)
     frames.sort(key=lambda f: f.time)
     return frames, walls
+
+
+def frame_of_system(s, **extra) -> Frame:
+    """The current state of our ``System`` ``s`` (walled cell) as a Frame with the observer's contact forces
+    and sliding flags (``observers.contact_forces``); ``extra``: ``u_ref``, ``w_ref``, ``bins``."""
+    from ..dem.observers import contact_forces
+
+    kind = np.zeros(s.N, dtype=np.int64)
+    kind[s.n: s.n + s.nb] = 1
+    kind[s.n + s.nb:] = 2
+    pi, pj, force, slide = contact_forces(s)
+    return Frame(time=s.time, step=s.steps, kind=kind, rad=s.rad.copy(), pos=s.pos.copy(), vel=s.vel.copy(),
+                 omega=s.omega.copy(), pairs=np.column_stack([pi, pj]), force=force, sliding=slide,
+                 extra={k: np.array(v, dtype=float) for k, v in extra.items()})
+
+
+def write_lammps_dumps(frames: list[Frame], atoms: Path, pairs: Path | None = None) -> None:
+    """``frames`` as a LAMMPS ``dump custom`` (id type radius x y vx vy omegaz) and, if they carry forces, a
+    ``dump local`` of PAIR_COLUMNS (the whole force on ``patom1`` in the normal columns, zeros in the
+    tangential ones), in full precision: what ``read_frames`` reads back."""
+    with open(atoms, "w") as fa, (open(pairs, "w") if pairs is not None else _Null()) as fp:
+        for fr in frames:
+            N = len(fr.kind)
+            lo, hi = float(fr.pos[:, 1].min()) - 2.0, float(fr.pos[:, 1].max()) + 2.0
+            xhi = float(fr.extra.get("L", np.max(fr.pos[:, 0]) + 1.0))
+            fa.write(f"ITEM: TIMESTEP\n{fr.step}\nITEM: NUMBER OF ATOMS\n{N}\nITEM: BOX BOUNDS pp mm pp\n"
+                     f"0 {xhi!r}\n{lo!r} {hi!r}\n-0.5 0.5\nITEM: ATOMS id type radius x y vx vy omegaz\n")
+            np.savetxt(fa, np.column_stack([np.arange(1, N + 1), fr.kind + 1, fr.rad, fr.pos, fr.vel, fr.omega]),
+                       fmt=["%d", "%d"] + ["%.17g"] * 6)
+            if pairs is not None and fr.pairs is not None:
+                K = len(fr.pairs)
+                fp.write(f"ITEM: TIMESTEP\n{fr.step}\nITEM: NUMBER OF ENTRIES\n{K}\nITEM: BOX BOUNDS pp mm pp\n"
+                         f"0 {xhi!r}\n{lo!r} {hi!r}\n-0.5 0.5\nITEM: ENTRIES c_pp[1] c_pp[2] c_pl[1] c_pl[2] c_pl[3] "
+                         "c_pl[4]\n")
+                on_first = -fr.force
+                np.savetxt(fp, np.column_stack([fr.pairs + 1, on_first, np.zeros((K, 2))]),
+                           fmt=["%d", "%d"] + ["%.17g"] * 4)
+
+
+class _Null:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *a):
+        return False
+
+    def write(self, s):
+        pass

@@ -246,7 +246,11 @@ class MeasuredRun:
             fxt, fyt, fxb, fyb = self._wall_forces(g, fr.step)
             V = float(g.vel[g.top, 0].mean()) if g.top.any() else 0.0
             Vs.append(V)
-            H = g.y_top() if g.top.any() else float(np.percentile(g.pos[: g.n, 1], 99))
+            row = self._wall_row(fr.step)
+            if row is not None and g.top.any():  # the height averaged over the interval, as the forces
+                H = float(row[2])
+            else:
+                H = g.y_top() if g.top.any() else float(np.percentile(g.pos[: g.n, 1], 99))
             smp.add_ts(t=fr.time, H=H, P_wall=fyt / L, mu_wall=(-fxt / fyt) if fyt > 0 else math.nan,
                        mu_bottom=(fxb / -fyb) if fyb < 0 else math.nan, E_kin=g.kinetic_energy(friction), V=V,
                        phase=2)
