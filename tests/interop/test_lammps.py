@@ -1,0 +1,123 @@
+"""LAMMPS-backed tests: our exported decks run in the installed LAMMPS (Debian ``lammps``, ``lmp``) and are
+measured by ``granrheo measure``. Skipped, with the reason, when ``lmp`` is not installed (.ci/run installs
+it with apt-get)."""
+
+import math
+import shutil
+import subprocess
+
+import pytest
+
+from granrheo import units
+from granrheo.interop.lammps import export_lammps, tsuji_input
+from granrheo.interop.measure import measure_frames
+
+from ..dem.test_contact import discretisation_bound
+
+LMP = shutil.which("lmp")
+MPIRUN = shutil.which("mpirun")
+pytestmark = pytest.mark.skipif(LMP is None, reason="LAMMPS (lmp) is not installed: apt-get install lammps")
+
+#: a small plane-shear cell (150 grains between walls 14 d apart), sheared at I = 0.1 for 15 time units
+SMALL = ["geometry.n=150", "geometry.L=10", "measure.exclude=2", "drive.I=0.1", "run.transient_strain=1",
+         "run.strain=5", "run.samples_per_strain=20", "measure.vtu=false"]
+
+
+def lammps(deck, *extra, np_=1):
+    cmd = [LMP, "-in", "in.granrheo", "-log", "log.lammps", "-screen", "none", *extra]
+    if np_ > 1:
+        cmd = [MPIRUN, "--allow-run-as-root", "--oversubscribe", "--mca", "mpi_yield_when_idle", "1", "-np",
+               str(np_), *cmd]
+    subprocess.run(cmd, cwd=deck, check=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def deck(tmp_path_factory, repo_root):
+    d = tmp_path_factory.mktemp("deck")
+    export_lammps(repo_root / "dem" / "plane_shear.toml", d, sets=SMALL)
+    return d
+
+
+def measure(deck, out):
+    return measure_frames([deck / "grains.dump", deck / "pairs.dump"], deck / "scene.toml", out=out,
+                          walls=deck / "walls.txt")
+
+
+@pytest.fixture(scope="module")
+def serial(deck, tmp_path_factory):
+    """The deck run on one rank, measured."""
+    lammps(deck)
+    return measure(deck, tmp_path_factory.mktemp("serial"))
+
+
+def test_exported_deck_runs_and_measures(deck, serial):
+    header = (deck / "in.granrheo").read_text().split("\n\n")[0]
+    assert "Coulomb cap" in header and "top wall" in header and "velocities of the damping" in header
+    m = serial
+    # LAMMPS's wall holds the imposed pressure, and the grains' contact stress balances the wall forces:
+    # the central P and mu_eff equal the wall's P_wall and mu_wall within the errors (momentum balance)
+    assert m["P_wall"] == pytest.approx(1.0, abs=4 * m["P_wall_err"] + 0.01)
+    assert m["P"] == pytest.approx(m["P_wall"], abs=4 * math.hypot(m["P_err"], m["P_wall_err"]))
+    assert m["mu_eff"] == pytest.approx(m["mu_wall"], abs=4 * math.hypot(m["mu_eff_err"], m["mu_wall_err"]))
+    # a dense sheared packing of the reference material
+    assert 0.70 < m["nu"] < 0.85 and 0.2 < m["mu_eff"] < 0.6
+    assert m["source"]["contact_forces"] is True and m["n_samples"] >= 10
+
+
+@pytest.mark.skipif(MPIRUN is None, reason="mpirun (openmpi-bin) is not installed")
+def test_two_ranks_list_each_pair_once(deck, serial, tmp_path):
+    """With 2 MPI ranks a pair across the ranks' boundary may be dumped by both: counted once, Z stays that
+    of the one-rank run (the flows differ chaotically, so within 10 %)."""
+    one = serial
+    lammps(deck, "-var", "ttrans", "1", "-var", "tavg", "4", np_=2)  # 40 frames are enough for Z
+    two = measure(deck, tmp_path / "two")
+    assert two["Z"] == pytest.approx(one["Z"], rel=0.1)
+    assert two["P"] == pytest.approx(two["P_wall"], abs=4 * math.hypot(two["P_err"], two["P_wall_err"]))
+
+
+@pytest.mark.parametrize("e", [0.1, 0.5])
+def test_tsuji_input_gives_the_restitution(tmp_path, e):
+    """A head-on collision of two unequal disks in LAMMPS with our tsuji input: restitution e, within the
+    discretisation bound of one collision (tests/dem/test_contact.py: the dashpot's force at the end of the
+    contact switches off within a step; 6.6 % at e = 0.1 and dt = tau_c / 70 of this pair)."""
+    rho = 1.2565
+    m1, m2 = (rho * math.pi * (d / 2) ** 2 for d in (0.9, 1.2))
+    frac = 4e-4 / units.collision_time(1e4, e, 2 * m1 * m2 / (m1 + m2))  # tau_c of this pair
+    deck = tmp_path
+    (deck / "in.granrheo").write_text(f"""dimension 2
+units lj
+atom_style sphere
+atom_modify map array
+boundary p p p
+comm_modify vel yes
+region box block -10 10 -10 10 -0.5 0.5
+create_box 1 box
+create_atoms 1 single -1.0 0 0
+create_atoms 1 single 1.0 0 0
+set atom 1 diameter 0.9
+set atom 2 diameter 1.2
+set group all density/disc 1.2565
+set atom 1 vx 0.5
+set atom 2 vx -0.5
+pair_style granular
+pair_coeff * * hooke 1.0e4 {tsuji_input(e):.17g} tangential linear_history 5.0e3 0.0 0.4 damping tsuji
+fix 1 all nve/sphere disc
+fix 2 all enforce2d
+timestep 4e-4
+run 10000
+variable v1 equal vx[1]
+variable v2 equal vx[2]
+print "RESULT $(-(v_v1-v_v2))"
+""")
+    lammps(deck)
+    line = [l for l in (deck / "log.lammps").read_text().splitlines() if l.startswith("RESULT")][0]
+    assert float(line.split()[1]) == pytest.approx(e, rel=discretisation_bound(e, frac))
+
+
+def test_refusals(repo_root, tmp_path):
+    from granrheo.config import ConfigError
+
+    with pytest.raises(ConfigError, match="lees-edwards"):
+        export_lammps(repo_root / "dem" / "lees_edwards.toml", tmp_path)
+    with pytest.raises(ConfigError, match="material.e"):
+        tsuji_input(0.05)
