@@ -69,7 +69,7 @@ def test_two_ranks_list_each_pair_once(deck, serial, tmp_path):
     """With 2 MPI ranks a pair across the ranks' boundary may be dumped by both: counted once, Z stays that
     of the one-rank run (the flows differ chaotically, so within 10 %)."""
     one = serial
-    lammps(deck, "-var", "ttrans", "1", "-var", "tavg", "4", np_=2)  # 40 frames are enough for Z
+    lammps(deck, "-var", "ttrans", "1", "-var", "tavg", "4", "-var", "nevery", "180", np_=2)  # 40 frames
     two = measure(deck, tmp_path / "two")
     assert two["Z"] == pytest.approx(one["Z"], rel=0.1)
     assert two["P"] == pytest.approx(two["P_wall"], abs=4 * math.hypot(two["P_err"], two["P_wall_err"]))
