@@ -26,8 +26,7 @@ SMALL = ["geometry.n=150", "geometry.L=10", "measure.exclude=2", "drive.I=0.1", 
 def lammps(deck, *extra, np_=1):
     cmd = [LMP, "-in", "in.granrheo", "-log", "log.lammps", "-screen", "none", *extra]
     if np_ > 1:
-        cmd = [MPIRUN, "--allow-run-as-root", "--oversubscribe", "--mca", "mpi_yield_when_idle", "1", "-np",
-               str(np_), *cmd]
+        cmd = [MPIRUN, "--allow-run-as-root", "--oversubscribe", "-np", str(np_), *cmd]
     subprocess.run(cmd, cwd=deck, check=True, timeout=300)
 
 
@@ -61,6 +60,8 @@ def test_exported_deck_runs_and_measures(deck, serial):
     assert m["mu_eff"] == pytest.approx(m["mu_wall"], abs=4 * math.hypot(m["mu_eff_err"], m["mu_wall_err"]))
     # a dense sheared packing of the reference material
     assert 0.70 < m["nu"] < 0.85 and 0.2 < m["mu_eff"] < 0.6
+    # the top wall moves at the scene's V = I sqrt(P/m) H of the prepared gap (H relaxes by about 1 %)
+    assert m["V"] / m["H_mean"] == pytest.approx(0.1, rel=0.03)
     assert m["source"]["contact_forces"] is True and m["n_samples"] >= 10
 
 
@@ -69,7 +70,7 @@ def test_two_ranks_list_each_pair_once(deck, serial, tmp_path):
     """With 2 MPI ranks a pair across the ranks' boundary may be dumped by both: counted once, Z stays that
     of the one-rank run (the flows differ chaotically, so within 10 %)."""
     one = serial
-    lammps(deck, "-var", "ttrans", "1", "-var", "tavg", "4", "-var", "nevery", "180", np_=2)  # 40 frames
+    lammps(deck, "-var", "tavg", "4", "-var", "nevery", "180", np_=2)  # the same transient, 40 frames
     two = measure(deck, tmp_path / "two")
     assert two["Z"] == pytest.approx(one["Z"], rel=0.1)
     assert two["P"] == pytest.approx(two["P_wall"], abs=4 * math.hypot(two["P_err"], two["P_wall_err"]))

@@ -133,7 +133,11 @@ def write_data(path: Path, sim, tile: int = 1) -> dict:
     types = np.concatenate([np.full(len(p) * tile, t + 1) for t, p in enumerate(parts)])
     pos = _tiled(s.pos, parts, L, tile)
     idx = np.concatenate([np.tile(p, tile) for p in parts]).astype(int)
-    rad, vel, omega = s.rad[idx], s.vel[idx], s.omega[idx]
+    rad, vel, omega = s.rad[idx], s.vel[idx].copy(), s.omega[idx]
+    # the walls' rigid velocities: the state's wall grains carry the velocity of the last step, which the
+    # end of the preparation changed to the target V
+    vel[types == 2] = 0.0
+    vel[types == 3] = (sim.state.V, 0.0)
     rho = units.grain_density(sim.scene.grains.polydispersity)
     dmax = 1.0 + sim.scene.grains.polydispersity
     ylo = float(min(pos[:, 1].min(), 0.0) - dmax)
