@@ -115,3 +115,25 @@ def test_without_forces_says_what_it_left_out(recorded, tmp_path, capsys):
     assert m["gamma_dot"] == pytest.approx(summary["gamma_dot"], rel=1e-9)
     assert m["Z"] == pytest.approx(summary["Z"], rel=1e-9)
     assert math.isnan(m["P_wall"])
+
+
+def test_vtu_frames(recorded, tmp_path):
+    """VTU frames (our particles.vtu layout, the time as field data) measure as the npz frames without forces."""
+    import meshio
+
+    sc, summary, prof, frames, walls, d = recorded
+    paths = []
+    for q, fr in enumerate(frames):
+        pts = np.zeros((len(fr.kind), 3))
+        pts[:, :2] = fr.pos
+        vel = np.zeros((len(fr.kind), 3))
+        vel[:, :2] = fr.vel
+        mesh = meshio.Mesh(pts, [("vertex", np.arange(len(fr.kind)).reshape(-1, 1))],
+                           point_data={"radius": fr.rad, "velocity": vel, "omega": fr.omega, "kind": fr.kind},
+                           field_data={"time": np.array([fr.time])})
+        paths.append(tmp_path / f"f{q:04d}.vtu")
+        meshio.write(paths[-1], mesh)
+    m = measure_frames(paths, sc)
+    assert m["n_samples"] == len(frames) and math.isnan(m["mu_eff"])
+    assert m["nu"] == pytest.approx(summary["nu"], rel=1e-9)
+    assert m["gamma_dot"] == pytest.approx(summary["gamma_dot"], rel=1e-9)

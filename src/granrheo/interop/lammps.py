@@ -78,8 +78,9 @@ def differences(scene) -> list[str]:
         out.append(f"top wall mass: LAMMPS's rigid wall has the mass of its grains, not drive.wall_mass = "
                    f"{d.wall_mass:g}")
     out.append("velocities of the damping force: LAMMPS's velocity Verlet evaluates forces with the half-step "
-               "velocities v(t + dt/2), ours with the predicted full-step velocities (restitution within "
-               "about 2 % of e at dt = tau_c/50; the time step is the same)")
+               "velocities v(t + dt/2), ours with the predicted full-step velocities (the restitution of one "
+               "collision differs by up to the discretisation error, a few per cent at tau_c/50; the time step "
+               "is the same)")
     if not m.clip_attractive:
         out.append("attractive normal force: allowed in both (no limit_damping), as in this scene")
     if m.mu > 0:
@@ -227,7 +228,7 @@ def input_script(scene, sim, counts: dict, tile: int = 1) -> str:
     ]
     if has_top:
         if scene.pressure_controlled:
-            lines += [f"fix             wall top rigid single force * off on off torque * off off off",
+            lines += ["fix             wall top rigid single force * off on off torque * off off off",
                       f"variable        fext equal -{d.P:.17g}*lx/count(top)",
                       "fix             load top addforce 0.0 v_fext 0.0"]
         else:
@@ -260,12 +261,11 @@ def input_script(scene, sim, counts: dict, tile: int = 1) -> str:
         f"dump            grains all custom ${{nevery}} {GRAINS_DUMP} id type radius x y vx vy omegaz",
         "dump_modify     grains sort id",
     ]
-    if True:  # pair forces for the contact stress and the fabric
-        lines += ["compute         pl all pair/local fx fy p1 p2",
-                  "compute         pp all property/local patom1 patom2",
-                  f"dump            pairs all local ${{nevery}} {PAIRS_DUMP} c_pp[1] c_pp[2] c_pl[1] c_pl[2] "
-                  "c_pl[3] c_pl[4]"]
-    lines += [f"run             $(round(v_tavg/{dt:.17g}))", ""]
+    # the pair forces, for the contact stress and the fabric (PAIR_COLUMNS)
+    lines += ["compute         pl all pair/local fx fy p1 p2",
+              "compute         pp all property/local patom1 patom2",
+              f"dump            pairs all local ${{nevery}} {PAIRS_DUMP} c_pp[1] c_pp[2] c_pl[1] c_pl[2] c_pl[3] c_pl[4]",
+              f"run             $(round(v_tavg/{dt:.17g}))", ""]
     return "\n".join(x for x in lines if x is not None) + "\n"
 
 

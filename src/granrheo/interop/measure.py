@@ -142,8 +142,7 @@ class MeasuredRun:
         if "bins" in fr.extra:
             y0, bw, nb = fr.extra["bins"]
             st.bins = [float(y0), float(bw), int(nb)]
-            cg, width = sc.measure.cg_width, sc.measure.bin_width
-            st.bin_factor = max(int(round(width / bw)), 1)
+            st.bin_factor = max(int(round(sc.measure.bin_width / bw)), 1)
             return
         cg = sc.measure.cg_width
         st.bin_factor = min(max(int(math.ceil(4.0 * sc.measure.bin_width / cg - 1e-9)), 1), 8) if cg > 0 else 1
@@ -300,6 +299,9 @@ class MeasuredRun:
         if "P_wall" in out and not math.isfinite(out["P_wall"]):
             self.notes.append("no wall forces (walls file or pair forces): P_wall and mu_wall are NaN")
         t = np.asarray(self.samples.ts["t"])
+        if any(fr.extra.get("time_from_index") for fr in self.frames):
+            self.notes.append("VTU frames without a 'time' field: their times are the frame indices (the "
+                              "strain and the time series are in frames, not time units)")
         self.notes.append(f"measured by granrheo measure from {len(self.frames)} frames (t = {t[0]:.6g} to "
                           f"{t[-1]:.6g}), all taken as steady (the source's transient must be left out)")
         out["notes"] = "; ".join(x for x in [out.get("notes", "")] + self.notes if x)
