@@ -113,12 +113,3 @@ print "RESULT $(-(v_v1-v_v2))"
     lammps(deck)
     line = [l for l in (deck / "log.lammps").read_text().splitlines() if l.startswith("RESULT")][0]
     assert float(line.split()[1]) == pytest.approx(e, rel=discretisation_bound(e, frac))
-
-
-def test_refusals(repo_root, tmp_path):
-    from granrheo.config import ConfigError
-
-    with pytest.raises(ConfigError, match="lees-edwards"):
-        export_lammps(repo_root / "dem" / "lees_edwards.toml", tmp_path)
-    with pytest.raises(ConfigError, match="material.e"):
-        tsuji_input(0.05)

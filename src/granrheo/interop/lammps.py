@@ -175,6 +175,17 @@ def _scene_toml(table: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def deck_scene_toml(sc, tile: int = 1) -> str:
+    """The scene of a deck (``scene.toml``): ``sc`` with ``geometry.L`` (and ``geometry.n``) times ``tile``."""
+    table = sc.to_dict()
+    if not sc.has_top_wall:  # a scene file may not name the pressure control of a top wall it lacks
+        table["drive"].pop("pressure_control", None)
+    table["geometry"]["L"] = sc.geometry.L * tile
+    if table["geometry"].get("n"):
+        table["geometry"]["n"] = sc.geometry.n * tile
+    return _scene_toml(table)
+
+
 def input_script(scene, sim, counts: dict, tile: int = 1) -> str:
     """The LAMMPS input of the deck (``in.granrheo``)."""
     m, g, d = scene.material, scene.geometry, scene.drive
@@ -310,10 +321,6 @@ def export_lammps(scene, out, sets=(), tile: int = 1, quiet: bool = True) -> dic
     sim = prepared_simulation(sc)
     counts = write_data(out / DATA, sim, tile=int(tile))
     (out / INPUT).write_text(input_script(sc, sim, counts, tile=int(tile)))
-    table = sc.to_dict()
-    table["geometry"]["L"] = sc.geometry.L * tile
-    if table["geometry"].get("n"):
-        table["geometry"]["n"] = sc.geometry.n * tile
-    (out / SCENE).write_text(_scene_toml(table))
+    (out / SCENE).write_text(deck_scene_toml(sc, int(tile)))
     return {"dir": str(out), "input": str(out / INPUT), "data": str(out / DATA), "scene": str(out / SCENE),
             "differences": differences(sc), "atoms": counts["atoms"]}
