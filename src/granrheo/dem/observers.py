@@ -42,7 +42,7 @@ import numpy as np
 from . import step as K
 from ._jit import cold
 from .cells import le_image, min_image
-from .contact import contact_mask, damping_coefficient, pair_law, sliding
+from .contact import COULOMB_TOTAL, contact_mask, damping_coefficient, pair_law, sliding
 
 # per-slab fields
 (F_AREA, F_COUNT, F_M, F_MVX, F_MVY, F_W, F_KXX, F_KYY, F_KXY, F_DW2,
@@ -114,11 +114,12 @@ def _slab_area(r, y, lo, hi, ly):
 
 @cold
 def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt, zf, mu,
-           friction, y0, bw, nb, ya, yb, u_ref, w_ref, nphi, prof, cen, fab, clip=False, ly=0.0, off=0.0, vle=0.0):
+           friction, y0, bw, nb, ya, yb, u_ref, w_ref, nphi, prof, cen, fab, law=0, ly=0.0, off=0.0, vle=0.0):
     """Fill ``prof (nb, NF)``, ``cen (NC,)``, ``fab (nphi, 3)`` (zeroed here) for the current state.
 
-    ``friction``, ``clip``: the scene's ``Features.friction`` and ``Features.clip``
-    (``material.clip_attractive``), the switches of the step's contact law. ``observe`` passes
+    ``friction``, ``law``: the scene's ``Features.friction`` and ``Features.law``
+    (``contact.law_code`` of ``material.clip_attractive`` and ``material.coulomb_normal``), the switches
+    of the step's contact law. ``observe`` passes
     them from a ``System``. ``ly > 0``: the Lees-Edwards cell of height ``ly``, image offset ``off`` and
     image velocity ``vle`` (pairs by ``cells.le_image``; areas and branch vectors counted with their
     periodic images in y, so that over ``[0, ly)`` every grain and every contact counts once).
@@ -188,64 +189,152 @@ def sample(pos, vel, omega, rad, mass, inv_m, start, nbr, delta, n, N, L, kn, kt
             nx = dx / dist
             ny = dy / dist
             zeta = damping_coefficient(zf, inv_m[i], inv_m[j])
-            fx, fy, nf, ne, tf = pair_law(friction, clip, False, k, j, nx, ny, h, contact_mask(h), vxi,
+            fx, fy, nf, nc, tf = pair_law(friction, law, False, k, j, nx, ny, h, contact_mask(h), vxi,
                                           vel[i, 1], 0.0, vel, omega, rad, zeta, delta, kn, kt, mu, 0.0)
-            slide = sliding(tf, mu, ne) if friction else 0.0
-            cxx = dx * fx
-            cyy = dy * fy
-            cxy = dx * fy
-            cyx = dy * fx
-            yi = pos[i, 1]
-            yj = yi + dy if ly > 0.0 else pos[j, 1]  # the partner or (Lees-Edwards) its image
-            nsh = 3 if ly > 0.0 else 1
-            for q in range(nsh):
-                sh = (q - nsh // 2) * ly
-                lo = min(yi, yj) + sh
-                hi = max(yi, yj) + sh
-                b0 = int(math.floor((lo - y0) / bw))
-                b1 = int(math.floor((hi - y0) / bw))
-                for b in range(max(b0, 0), min(b1, nb - 1) + 1):
-                    f = _branch_fraction(yi + sh, yj + sh, y0 + b * bw, y0 + (b + 1) * bw)
-                    prof[b, F_CXX] += f * cxx
-                    prof[b, F_CYY] += f * cyy
-                    prof[b, F_CXY] += f * cxy
-                    prof[b, F_CYX] += f * cyx
-            f = _periodic_fraction(yi, yj, ya, yb, ly)
-            cen[C_CXX] += f * cxx
-            cen[C_CYY] += f * cyy
-            cen[C_CXY] += f * cxy
-            cen[C_CYX] += f * cyx
-            # coordination per grain (flowing grains only)
-            for q in range(2):
-                g = i if q == 0 else int(j)
-                if g < n:
-                    yg = pos[g, 1]
-                    bg = int(math.floor((yg - y0) / bw))
-                    if bg >= 0 and bg < nb:
-                        prof[bg, F_Z] += 1.0
-                        prof[bg, F_ZS] += slide
-                    if yg >= ya and yg < yb:
-                        cen[C_Z] += 1.0
-                        cen[C_ZS] += slide
-            ym = 0.5 * (yi + yj)
-            if ly > 0.0:
-                ym -= ly * math.floor(ym * inv_ly)
-            if ym >= ya and ym < yb:
-                phi = math.atan2(ny, nx)
-                if phi < 0.0:
-                    phi += math.pi
-                if phi >= math.pi:
-                    phi -= math.pi
-                kb = min(int(phi / math.pi * nphi), nphi - 1)
-                fab[kb, 0] += 1.0
-                fab[kb, 1] += nf
-                fab[kb, 2] += tf
-                s2 = 2.0 * nx * ny       # sin 2 phi
-                c2 = nx * nx - ny * ny   # cos 2 phi
-                cen[C_LN] += dist * nf
-                cen[C_LNS2] += dist * nf * s2
-                cen[C_LTC2] += dist * tf * c2
-                cen[C_NC] += 1.0
+            slide = sliding(tf, mu, nc) if friction else 0.0
+            add_contact(i, j, n, pos, dx, dy, dist, nx, ny, fx, fy, nf, tf, slide, y0, bw, nb, ya, yb, nphi, ly,
+                        inv_ly, prof, cen, fab)
+
+
+@cold
+def add_contact(i, j, n, pos, dx, dy, dist, nx, ny, fx, fy, nf, tf, slide, y0, bw, nb, ya, yb, nphi, ly, inv_ly,
+                prof, cen, fab):
+    """Add the contact of grains ``i`` and ``j`` (branch vector ``(dx, dy)`` of length ``dist`` from i to j, unit
+    normal ``(nx, ny)``, force ``(fx, fy)`` exerted by i on j with normal and tangential parts ``nf``, ``tf``,
+    ``slide`` 1.0 if it slides) to the sums of ``sample``: slab and central contact stress (branch fractions),
+    coordination of the flowing grains (index ``< n``), fabric of the contacts whose midpoint is central."""
+    cxx = dx * fx
+    cyy = dy * fy
+    cxy = dx * fy
+    cyx = dy * fx
+    yi = pos[i, 1]
+    yj = yi + dy if ly > 0.0 else pos[j, 1]  # the partner or (Lees-Edwards) its image
+    nsh = 3 if ly > 0.0 else 1
+    for q in range(nsh):
+        sh = (q - nsh // 2) * ly
+        lo = min(yi, yj) + sh
+        hi = max(yi, yj) + sh
+        b0 = int(math.floor((lo - y0) / bw))
+        b1 = int(math.floor((hi - y0) / bw))
+        for b in range(max(b0, 0), min(b1, nb - 1) + 1):
+            f = _branch_fraction(yi + sh, yj + sh, y0 + b * bw, y0 + (b + 1) * bw)
+            prof[b, F_CXX] += f * cxx
+            prof[b, F_CYY] += f * cyy
+            prof[b, F_CXY] += f * cxy
+            prof[b, F_CYX] += f * cyx
+    f = _periodic_fraction(yi, yj, ya, yb, ly)
+    cen[C_CXX] += f * cxx
+    cen[C_CYY] += f * cyy
+    cen[C_CXY] += f * cxy
+    cen[C_CYX] += f * cyx
+    # coordination per grain (flowing grains only)
+    for q in range(2):
+        g = i if q == 0 else int(j)
+        if g < n:
+            yg = pos[g, 1]
+            bg = int(math.floor((yg - y0) / bw))
+            if bg >= 0 and bg < nb:
+                prof[bg, F_Z] += 1.0
+                prof[bg, F_ZS] += slide
+            if yg >= ya and yg < yb:
+                cen[C_Z] += 1.0
+                cen[C_ZS] += slide
+    ym = 0.5 * (yi + yj)
+    if ly > 0.0:
+        ym -= ly * math.floor(ym * inv_ly)
+    if ym >= ya and ym < yb:
+        phi = math.atan2(ny, nx)
+        if phi < 0.0:
+            phi += math.pi
+        if phi >= math.pi:
+            phi -= math.pi
+        kb = min(int(phi / math.pi * nphi), nphi - 1)
+        fab[kb, 0] += 1.0
+        fab[kb, 1] += nf
+        fab[kb, 2] += tf
+        s2 = 2.0 * nx * ny       # sin 2 phi
+        c2 = nx * nx - ny * ny   # cos 2 phi
+        cen[C_LN] += dist * nf
+        cen[C_LNS2] += dist * nf * s2
+        cen[C_LTC2] += dist * tf * c2
+        cen[C_NC] += 1.0
+
+
+#: relative margin of ``sample_forces``'s sliding test: forces recorded by another code are evaluated with
+#: the velocities of the output step, the Coulomb cap with those of the time step (LAMMPS: half a step apart),
+#: so a sliding contact's ``|T|`` can fall short of ``mu N_c`` by the change of the damping over dt / 2
+SLIDING_MARGIN = 1e-3
+
+
+@cold
+def sample_forces(pos, rad, n, L, pi, pj, force, slide_in, kn, mu, law, y0, bw, nb, ya, yb, nphi, prof, cen, fab):
+    """Add contacts with given forces to the sums of ``sample`` (which filled the grain sums: call it first
+    with an empty pair list): pairs ``pi[k], pj[k]`` (indices of ``pos``; walls included), ``force[k]`` the
+    force exerted by ``pi[k]`` on ``pj[k]``. A pair counts while the disks overlap. ``slide_in[k]`` is 1 / 0
+    if the source recorded whether the contact slides, -1 if not: then it slides when ``|T| >= mu N_c (1 -
+    SLIDING_MARGIN)``, ``N_c = |N|`` with ``law & contact.COULOMB_TOTAL``, else ``k_n h``."""
+    inv_L = 1.0 / L
+    for k in range(pi.shape[0]):
+        i = pi[k]
+        j = pj[k]
+        dx, dy = _branch(pos, i, j, L, inv_L)
+        dist = math.sqrt(dx * dx + dy * dy)
+        h = rad[i] + rad[j] - dist
+        if h <= 0.0:
+            continue
+        nx = dx / dist
+        ny = dy / dist
+        fx = force[k, 0]
+        fy = force[k, 1]
+        nf = fx * nx + fy * ny
+        tf = -fx * ny + fy * nx
+        if slide_in[k] >= 0:
+            slide = float(slide_in[k])
+        else:
+            nc = abs(nf) if law & COULOMB_TOTAL else kn * h
+            slide = 1.0 if (mu > 0.0 and abs(tf) >= mu * nc * (1.0 - SLIDING_MARGIN)) else 0.0
+        add_contact(i, j, n, pos, dx, dy, dist, nx, ny, fx, fy, nf, tf, slide, y0, bw, nb, ya, yb, nphi, 0.0, 0.0,
+                    prof, cen, fab)
+
+
+@cold
+def _contact_forces(pos, vel, omega, rad, inv_m, start, nbr, delta, n, L, kn, kt, zf, mu, friction, law):
+    """The pairs in contact of a walled cell with the force of ``pair_law`` on the stored state (as ``sample``
+    evaluates it): ``(pi, pj, force by pi on pj (K, 2), sliding (K,) 0 / 1)``."""
+    inv_L = 1.0 / L
+    K = start[n]
+    pi = np.zeros(K, np.int64)
+    pj = np.zeros(K, np.int64)
+    force = np.zeros((K, 2))
+    slide = np.zeros(K, np.int64)
+    q = 0
+    for i in range(n):
+        for k in range(start[i], start[i + 1]):
+            j = nbr[k]
+            dx, dy = _branch(pos, i, j, L, inv_L)
+            dist = math.sqrt(dx * dx + dy * dy)
+            h = rad[i] + rad[j] - dist
+            if h <= 0.0:
+                continue
+            zeta = damping_coefficient(zf, inv_m[i], inv_m[j])
+            fx, fy, nf, nc, tf = pair_law(friction, law, False, k, j, dx / dist, dy / dist, h, contact_mask(h),
+                                          vel[i, 0], vel[i, 1], 0.0, vel, omega, rad, zeta, delta, kn, kt, mu, 0.0)
+            pi[q] = i
+            pj[q] = j
+            force[q, 0] = fx
+            force[q, 1] = fy
+            slide[q] = 1 if (friction and sliding(tf, mu, nc) > 0.0) else 0
+            q += 1
+    return pi[:q], pj[:q], force[:q], slide[:q]
+
+
+def contact_forces(s):
+    """``_contact_forces`` of the ``System`` ``s`` (walled cells): the forces ``observe`` measures, per pair."""
+    if s.features.wall in (K.WALL_LE, K.WALL_LE_P):
+        raise ValueError("contact_forces: walled cells only (the Lees-Edwards images are not listed)")
+    p = s.prm
+    return _contact_forces(s.pos, s.vel, s.omega, s.rad, s.inv_m, s.start, s.nbr, s.delta, s.n, p[K.P_L],
+                           p[K.P_KN], p[K.P_KT], p[K.P_ZF], p[K.P_MU], s.features.friction, s.features.law)
 
 
 @cold
@@ -283,7 +372,7 @@ def empty_buffers(nb: int, nphi: int):
 
 def le_geometry(s) -> tuple:
     """``(Ly, offset, V)`` of a Lees-Edwards ``System`` (``sample``'s ``ly, off, vle``), zeros otherwise."""
-    if s.features.wall >= K.WALL_LE:
+    if s.features.wall in (K.WALL_LE, K.WALL_LE_P):
         return float(s.sc[K.S_YW]), float(s.sc[K.S_XW]), float(s.sc[K.S_V])
     return 0.0, 0.0, 0.0
 
@@ -295,5 +384,5 @@ def observe(s, y0, bw, nb, ya, yb, u_ref, w_ref, nphi):
     p = s.prm
     sample(s.pos, s.vel, s.omega, s.rad, s.mass, s.inv_m, s.start, s.nbr, s.delta, s.n, s.N, p[K.P_L], p[K.P_KN],
            p[K.P_KT], p[K.P_ZF], p[K.P_MU], s.features.friction, y0, bw, nb, ya, yb, u_ref, w_ref, nphi, prof, cen,
-           fab, bool(s.features.clip), *le_geometry(s))
+           fab, s.features.law, *le_geometry(s))
     return prof, cen, fab
