@@ -12,6 +12,13 @@ quantity, the correlation time behind its error bar under ``uncertainty``
 shorter than ``granrheo.stats.MIN_TAUS`` correlation times (their error bars
 are likely low; average longer).
 
+The functions here read a run through these attributes only (a :class:`~granrheo.dem.simulation.Simulation`
+has them; ``granrheo.interop.measure`` builds the same from recorded frames): ``scene``, ``samples``
+(``cen``, ``prof``, ``slab``, ``fab``, ``ts``), ``bins``, ``n``, ``H``, ``wall_time``, ``out``,
+``state`` (``bin_factor``, ``stop_reason``, ``V``, ``gd_est``, ``strain_avg``, ``strain_tr``, ``steady``)
+and ``sys`` (``steps``, ``n``, ``nb``, ``N``, ``time``, ``ic``, ``pos``, ``vel``, ``omega``, ``rad``,
+``features``).
+
 In plane shear without gravity ``balance`` compares the central stresses with the forces on the walls
 (:func:`momentum_balance`, docs/uncertainty.md "Momentum balance").
 """
@@ -110,13 +117,17 @@ def central_averages(sim) -> dict:
     put("Z", derived(lambda z, c: z / c, {"z": Zc, "c": cnt}))
     put("Z_sliding", derived(lambda z, c: z / c, {"z": cen[:, O.C_ZS], "c": cnt}))
     put("M", derived(lambda zs, z: zs / z if z > 0 else 0.0, {"zs": cen[:, O.C_ZS], "z": Zc}))
-    put("omega_over_gamma_dot", derived(lambda w, c, mvx, m: (w / c) / rate(mvx, m),
+    def per_rate(x, mvx, m):   # x / gamma_dot; NaN for a layer at rest (no shear rate to scale by)
+        r = rate(mvx, m)
+        return x / r if r != 0 else math.nan
+
+    put("omega_over_gamma_dot", derived(lambda w, c, mvx, m: per_rate(w / c, mvx, m),
                                         {"w": cen[:, O.C_W], "c": cnt, **vel}))
     gd_safe = gd if gd and math.isfinite(gd) and gd > 0 else math.nan
     for name, col in (("dv_over_gamma_dot_d", O.C_DV2), ("dw_over_gamma_dot", O.C_DW2)):
         a = cen[:, col]
         value = math.sqrt(np.mean(a, axis=0) / np.mean(cnt, axis=0)) / gd_safe
-        put(name, derived(lambda a, c, mvx, m: math.sqrt(a / c) / rate(mvx, m), {"a": a, "c": cnt, **vel}),
+        put(name, derived(lambda a, c, mvx, m: per_rate(math.sqrt(a / c), mvx, m), {"a": a, "c": cnt, **vel}),
             value)
     # walls
     ts = {k: np.asarray(v) for k, v in sim.samples.ts.items()}
