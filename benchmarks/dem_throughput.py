@@ -3,14 +3,17 @@
 
 Prints one line per case:
 ``dem n=5000 threads=1 scene=plane_shear particle_steps_per_s=... ns_per_particle_step=... peak_mb=... compile_s=...``
-for n = 1000 and n = 5000, frictional and frictionless, and the cold (fresh
-numba cache) and warm start times. Each case: prepare and shear to a steady
-state (strain ``--strain``, default 3, not timed: after shorter shearing the
-packing still gains contacts, and a run costs more per step once it has them),
-then time ``--steps`` steps, ``--repeats`` times; the median is reported with
-min-max, with the mean number of contacts per grain ``Z`` of the timed state.
+for n = 1000 and n = 5000: the walled cell (dem/plane_shear.toml) frictional and frictionless, and the
+Lees-Edwards cell (dem/lees_edwards.toml, ``scene=lees_edwards``, the same grains, n and L, with
+``ratio_to_plane_shear``, its particle-steps/s over the walled frictional line of the same call), and
+the cold (fresh numba cache) and warm start times. Each case: prepare and shear at I = 0.05 to a
+steady state (strain ``--strain``, default 3, not timed: after shorter shearing the packing still gains
+contacts, and a run costs more per step once it has them), then time ``--steps`` steps, ``--repeats``
+times; the median is reported with min-max, with the mean number of contacts per grain ``Z`` of the
+timed state. A particle-step of the walled cell counts its flowing grains only (the wall grains are
+extra work); the Lees-Edwards cell has no wall grains.
 
-    python benchmarks/dem_throughput.py [--steps 4000] [--repeats 3] [--cold]
+    python benchmarks/dem_throughput.py [--steps 4000] [--repeats 3] [--cold] [--scenes lees_edwards,...]
 """
 
 from __future__ import annotations
@@ -28,31 +31,48 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "dem" / "plane_shear.toml"
+LE_SCENE = ROOT / "dem" / "lees_edwards.toml"
+SCENES = ("plane_shear", "plane_shear_frictionless", "lees_edwards")
 
 
-def steady_system(n: int, mu: float, strain: float = 3.0):
+def steady_system(n: int, mu: float, strain: float = 3.0, lees_edwards: bool = False):
     from granrheo.dem.scene import load_scene
     from granrheo.dem.simulation import Simulation
 
     L = 40.0 if n <= 1000 else 100.0
-    scene = load_scene(SCENE, [f"geometry.n={n}", f"geometry.L={L}", "drive.I=0.05", f"material.mu={mu}",
-                               'drive.I_control="nominal"'])
+    sets = [f"geometry.n={n}", f"geometry.L={L}", "drive.I=0.05", f"material.mu={mu}"]
+    scene = load_scene(LE_SCENE if lees_edwards else SCENE, sets + ([] if lees_edwards else ['drive.I_control="nominal"']))
     sim = Simulation(scene)
     sim.run_until("transient")
-    gd = sim.state.V / max(sim.H, 1.0)  # the wall's shear rate V / H
+    # the imposed rate of the Lees-Edwards cell; the walled cell's V / H
+    gd = scene.drive.I * scene.drive.P ** 0.5 if lees_edwards else sim.state.V / max(sim.H, 1.0)
     sim.advance(int(strain / gd / scene.dt))
     return sim.sys
 
 
 def contacts_per_grain(s) -> float:
+    """2 x (listed pairs with overlap) / n; pairs across the Lees-Edwards boundary with their shifted
+    image (the nearest image of granrheo.dem.cells.le_image)."""
+    import numpy as np
     from granrheo.dem import step as K
-    from granrheo.dem.observers import contact_pairs
+    from granrheo.dem.observers import le_geometry
 
-    return 2.0 * len(contact_pairs(s.pos, s.rad, s.start, s.nbr, s.n, s.prm[K.P_L])) / s.n
+    n = s.n
+    i = np.repeat(np.arange(n), np.diff(s.start[:n + 1]))
+    j = np.asarray(s.nbr[:s.start[n]])
+    L = s.prm[K.P_L]
+    Ly, off, _ = le_geometry(s)
+    dx = s.pos[j, 0] - s.pos[i, 0]
+    dy = s.pos[j, 1] - s.pos[i, 1]
+    if Ly > 0:
+        ky = np.round(dy / Ly)
+        dx, dy = dx - ky * off, dy - ky * Ly
+    dx -= L * np.round(dx / L)
+    return 2.0 * int(np.count_nonzero(dx * dx + dy * dy < (s.rad[i] + s.rad[j]) ** 2)) / n
 
 
-def time_case(n, mu, steps, repeats, strain=3.0):
-    s = steady_system(n, mu, strain)
+def time_case(n, mu, steps, repeats, strain=3.0, lees_edwards=False):
+    s = steady_system(n, mu, strain, lees_edwards)
     rates = []
     for _ in range(repeats):
         t = time.perf_counter()
@@ -112,20 +132,31 @@ def main():
     ap.add_argument("--strain", type=float, default=3.0, help="shear strain before timing")
     ap.add_argument("--threads", default="1,2", help="thread counts to time (the frictional case)")
     ap.add_argument("--cold", action="store_true", help="also measure a cold start (empty numba cache)")
+    ap.add_argument("--scenes", default=",".join(SCENES), help=f"cases to time, of {', '.join(SCENES)}")
     args = ap.parse_args()
+    scenes = args.scenes.split(",")
+    for name in scenes:
+        if name not in SCENES:
+            raise SystemExit(f"--scenes: unknown case {name!r} (one of {', '.join(SCENES)})")
     compile_s = start_time(cold=True) if args.cold else float("nan")
     warm_s = start_time(cold=False)
     print(f"start cold_s={compile_s:.2f} warm_s={warm_s:.2f}")
     for n in map(int, args.sizes.split(",")):
-        for mu, scene in ((0.4, "plane_shear"), (0.0, "plane_shear_frictionless")):
-            rates, s = time_case(n, mu, args.steps, args.repeats, args.strain)
+        walled = None
+        for mu, scene in ((0.4, "plane_shear"), (0.0, "plane_shear_frictionless"), (0.4, "lees_edwards")):
+            if scene not in scenes:
+                continue
+            le = scene == "lees_edwards"
+            rates, s = time_case(n, mu, args.steps, args.repeats, args.strain, lees_edwards=le)
             med = statistics.median(rates)
+            walled = med if scene == "plane_shear" else walled
+            ratio = f" ratio_to_plane_shear={med / walled:.2f}" if le and walled else ""
             peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
             print(f"dem n={n} threads=1 scene={scene} particle_steps_per_s={med:.4g} "
                   f"[{min(rates):.3g}-{max(rates):.3g}] ns_per_particle_step={1e9 / med:.1f} "
                   f"peak_mb={peak:.0f} compile_s={compile_s:.1f} warm_start_s={warm_s:.2f} "
-                  f"listed_pairs_per_grain={s.npairs / s.n:.2f} Z={contacts_per_grain(s):.2f}", flush=True)
-            if mu > 0:
+                  f"listed_pairs_per_grain={s.npairs / s.n:.2f} Z={contacts_per_grain(s):.2f}{ratio}", flush=True)
+            if scene == "plane_shear":
                 for T in map(int, args.threads.split(",")):
                     if T > 1:
                         tr = threaded_rates(s, T, args.steps, args.repeats)
