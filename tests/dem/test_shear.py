@@ -65,6 +65,24 @@ def test_outputs_follow_the_contract(small_run):
     assert np.sum(fab["p"]) * np.pi / len(fab["p"]) == pytest.approx(1.0)
 
 
+def test_intermittency_is_judged_on_the_raw_gap(small_run):
+    """MODEL.md's intermittency test (relative fluctuations of H above 1 %) uses the instantaneous gap
+    of each sample (timeseries H_raw), not the gap averaged over each sampling interval (H), whose
+    fluctuations hide those faster than the interval: the raw series is the wall's own height at the
+    sample instants and it fluctuates at least as much as the interval means (a mean over an interval
+    has at most the variance of the instantaneous values, up to the sampling noise of a finite series:
+    5 %)."""
+    out, s = small_run
+    ts = np.load(out / "timeseries.npz")
+    avg = ts["phase"] == 2
+    raw = ts["H_raw"][avg]
+    assert s["H_relative_fluctuation"] == pytest.approx(np.std(raw) / np.mean(raw), rel=1e-12)
+    assert s["H_relative_fluctuation_interval"] == pytest.approx(np.std(ts["H"][avg]) / np.mean(ts["H"][avg]),
+                                                                 rel=1e-12)
+    assert s["H_relative_fluctuation"] >= 0.95 * s["H_relative_fluctuation_interval"]
+    assert s["intermittent"] == (s["H_relative_fluctuation"] > 0.01)
+
+
 def test_same_seed_same_run_and_resume_is_bit_identical(tmp_path, repo_root):
     sets = SMALL[:-1] + ["run.strain=1", "run.transient_strain=1", "run.max_transient_strain=2",
                          "geometry.n=150", "geometry.L=16", "measure.exclude=2"]

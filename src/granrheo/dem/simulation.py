@@ -418,7 +418,8 @@ class Simulation:
     def _record_ts(self, wall: dict):
         L = self.scene.geometry.L
         fy = wall["Fy_top"]
-        self.samples.add_ts(t=self.sys.time, H=wall["y_top"], P_wall=fy / L, P_bottom=-wall["Fy_bot"] / L,
+        self.samples.add_ts(t=self.sys.time, H=wall["y_top"], H_raw=self.sys.y_top, P_wall=fy / L,
+                            P_bottom=-wall["Fy_bot"] / L,
                             mu_wall=(-wall["Fx_top"] / fy) if fy > 0 else math.nan,
                             mu_bottom=(wall["Fx_bot"] / -wall["Fy_bot"]) if wall["Fy_bot"] < 0 else math.nan,
                             E_kin=self.sys.kinetic_energy(), V=self.state.V,

@@ -45,6 +45,14 @@ def rate_from_profile(mvx, m, yc, ya, yb):
     return float(np.polyfit(yc[sel], mvx[sel] / m[sel], 1, w=np.sqrt(m[sel]))[0])
 
 
+def time_series(sim) -> dict:
+    """The run's time series as arrays, one value per sample; a series that does not cover every
+    sample (one the run started recording after a resume from an older checkpoint) is left out."""
+    ts = {k: np.asarray(v) for k, v in sim.samples.ts.items()}
+    n = len(ts.get("t", ()))
+    return {k: v for k, v in ts.items() if len(v) == n}
+
+
 def _stress_series(sim):
     """(central area, sigma_xx, sigma_yy, sigma_xy, P, S) per sample of the averaging."""
     cen = np.asarray(sim.samples.cen)
@@ -130,7 +138,7 @@ def central_averages(sim) -> dict:
         put(name, derived(lambda a, c, mvx, m: per_rate(math.sqrt(a / c), mvx, m), {"a": a, "c": cnt, **vel}),
             value)
     # walls
-    ts = {k: np.asarray(v) for k, v in sim.samples.ts.items()}
+    ts = time_series(sim)
     avg = ts["phase"] == 2
     if sc.has_top_wall or sc.lees_edwards:
         # P_wall: the top wall's normal force per length, or in the Lees-Edwards cell the step's sigma_yy
@@ -142,7 +150,12 @@ def central_averages(sim) -> dict:
             fx = np.where(Pw > 0, ts["mu_wall"][avg] * Pw, 0.0)
             put("mu_wall", derived(lambda fx, fy: fx / fy, {"fx": fx, "fy": Pw}))
         put("H_mean", estimate(ts["H"][avg]))
-        out["H_relative_fluctuation"] = float(np.std(ts["H"][avg]) / max(np.mean(ts["H"][avg]), 1e-12))
+        # intermittency (MODEL.md: relative fluctuations of H above about 1 %) is judged on the raw gap,
+        # the instantaneous H at each sample: the mean over a sampling interval hides fluctuations faster
+        # than the interval (``H_relative_fluctuation_interval`` is that of the interval means)
+        Hr = ts["H_raw"][avg] if "H_raw" in ts else ts["H"][avg]
+        out["H_relative_fluctuation"] = float(np.std(Hr) / max(np.mean(Hr), 1e-12))
+        out["H_relative_fluctuation_interval"] = float(np.std(ts["H"][avg]) / max(np.mean(ts["H"][avg]), 1e-12))
         if sc.geometry.walls == "shear" and sc.geometry.gravity == 0.0:
             out["balance"] = momentum_balance(sim, S, syy, ts, avg)
     E = ts["E_kin"][avg]
@@ -463,7 +476,7 @@ def summarize(sim) -> dict:
     out = {}
     if len(sim.samples.cen) >= 2 and (sc.has_top_wall or sc.lees_edwards):
         out.update(central_averages(sim))
-    ts = {k: np.asarray(v) for k, v in sim.samples.ts.items()}
+    ts = time_series(sim)
     steps = s.steps
     wall = sim.wall_time
     avg = ts.get("phase", np.zeros(0)) == 2
@@ -514,7 +527,7 @@ def write_outputs(sim, summary: dict):
     out = sim.out
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "summary.json", summary)
-    ts = {k: np.asarray(v) for k, v in sim.samples.ts.items()}
+    ts = time_series(sim)
     save_npz(out / "timeseries.npz", **ts)
     if sim.samples.prof and sim.scene.measure.profiles:
         save_npz(out / "profiles.npz", **profile_arrays(sim))
