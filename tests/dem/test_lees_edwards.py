@@ -232,6 +232,23 @@ def test_homogeneous_linear_velocity_profile(steady):
     assert abs(jump - gd) < 3 * jump_err + 0.03 * gd and abs(jump - interior) < 3 * jump_err + 0.03 * gd
 
 
+def test_profiles_stop_at_the_cell_height(steady):
+    """profiles.npz of the Lees-Edwards cell holds the cell only: whole slabs below its lowest height of
+    the averaging (the observation slabs reach above the cell, where only the images' area falls, which
+    gave nu ~ 0.8 with no grain centre, u = NaN), and coarse-grained fields where the kernel (2 widths)
+    lies inside the cell; every velocity is finite."""
+    from granrheo.dem.summary import profile_arrays
+
+    sim, summary = steady
+    p = profile_arrays(sim)
+    ts = np.asarray(sim.samples.ts["H_raw"])[np.asarray(sim.samples.ts["phase"]) == 2]
+    assert p["y"].max() + 0.5 * float(p["bin_width"]) <= ts.min() + 1e-9
+    assert p["y"].max() + 1.5 * float(p["bin_width"]) > ts.min()  # the last whole slab is kept
+    assert np.all(np.isfinite(p["u"])) and np.all(np.isfinite(p["cg_u"]))
+    w = float(p["cg_width"])
+    assert p["cg_y"].min() >= 2 * w - 1e-9 and p["cg_y"].max() <= ts.min() - 2 * w + 1e-9
+
+
 def test_pressure_control_reaches_the_imposed_stress(steady):
     """<sigma_yy> = P in the steady state (the quantity the height control acts on), and the whole cell is
     measured (central region = the cell)."""

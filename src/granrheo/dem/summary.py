@@ -444,6 +444,9 @@ def profile_arrays(sim) -> dict:
     bw = bwf * k
     yc = y0 + (np.arange(nb) + 0.5) * bw
     keep = coarse[:, :, O.F_AREA].sum(axis=0) > 0
+    top = _lees_edwards_top(sim)
+    if top is not None:   # whole slabs inside the cell only (the slabs above hold only the images' area)
+        keep &= yc + 0.5 * bw <= top + 1e-9
     cb = blocks(coarse, nbk) if nbk >= 2 else None
     out = {"y": yc[keep]}
     _with_errors(out, "", _profile_fields(coarse.mean(axis=0), L * bw),
@@ -462,12 +465,26 @@ def profile_arrays(sim) -> dict:
         keep_f = np.zeros(nbf, bool)
         if filled.size:
             keep_f[max(filled[0] - int(2 * w / bwf), 0): filled[-1] + int(2 * w / bwf) + 1] = True
+        if top is not None:   # where the kernel (2 widths) lies inside the cell: it does not wrap
+            keep_f &= (yf >= 2 * w) & (yf <= top - 2 * w)
         out["cg_y"] = yf[keep_f]
         _with_errors(out, "cg_", _profile_fields(mean_f, L),
                      _profile_fields(per_f, L) if per_f is not None else None, nbk, keep_f)
         _local_rate(out, "cg_")
         out["cg_width"] = np.array(w)
     return out
+
+
+def _lees_edwards_top(sim):
+    """The lowest cell height of the averaging in a Lees-Edwards cell (None otherwise): the profiles
+    stop there. The observation slabs reach above the cell (room for its height to change); above its
+    height they hold no grain centres, only the area of the periodic images."""
+    if not sim.scene.lees_edwards:
+        return None
+    ts = time_series(sim)
+    avg = ts["phase"] == 2
+    H = ts["H_raw"][avg] if "H_raw" in ts else ts["H"][avg]
+    return float(H.min()) if H.size else float(sim.H)
 
 
 def summarize(sim) -> dict:
