@@ -226,17 +226,19 @@ def compare_runs(dem_run, continuum_run, out=None, law=None, wall_zone: float = 
     if kind == "inclined_plane":  # the dilute surface layer: no continuum there
         inside &= yd <= geo["y_surface_half_nu"]
     nonlocal_ = inside & ~local
+
+    def zone_errors(u, nu) -> dict:
+        """u (relative to the DEM's velocity scale) and nu (absolute) errors in each zone."""
+        zones = {"local": local, "nonlocal": nonlocal_, "all": inside}
+        return {"u": {z: _errors(u, u_dem, scale, sel) for z, sel in zones.items()},
+                "nu": {z: _errors(nu, nu_dem, 1.0, sel) for z, sel in zones.items()}}
+
     res = {"dem_run": str(dem_run), "continuum_run": str(continuum_run), "kind": kind,
            "geometry": geo, "case": sol.get("case"), "wall_zone": wall_zone,
            "velocity_scale": scale,
            "zones": {"local_y": _ranges(y_c, local), "rule": "mu_s < mu_DEM < mu_2, I_DEM within the fitted "
                      "range (x1.5), nu_DEM > 0.5, more than wall_zone from walls / surface"},
-           "errors": {"u": {"local": _errors(u_cont, u_dem, scale, local),
-                            "nonlocal": _errors(u_cont, u_dem, scale, nonlocal_),
-                            "all": _errors(u_cont, u_dem, scale, inside)},
-                      "nu": {"local": _errors(nu_cont, nu_dem, 1.0, local),
-                             "nonlocal": _errors(nu_cont, nu_dem, 1.0, nonlocal_),
-                             "all": _errors(nu_cont, nu_dem, 1.0, inside)}},
+           "errors": zone_errors(u_cont, nu_cont),
            "errors_no_slip": {"u": {"local": _errors(u_cont - geo["u_base"], u_dem, scale, local),
                                     "all": _errors(u_cont - geo["u_base"], u_dem, scale, inside)}},
            "dem_u_error_scale": float(np.nanmedian(u_err[local]) / scale) if local.any() else None,
@@ -252,12 +254,7 @@ def compare_runs(dem_run, continuum_run, out=None, law=None, wall_zone: float = 
         nu_nl = np.interp(y_c, np.asarray(c_nl["y"]), np.asarray(c_nl["nu"]))
         res["nonlocal_model"] = {
             "continuum_run": str(nonlocal_run), "nonlocal": sol_nl.get("nonlocal"),
-            "errors": {"u": {"local": _errors(u_nl, u_dem, scale, local),
-                             "nonlocal": _errors(u_nl, u_dem, scale, nonlocal_),
-                             "all": _errors(u_nl, u_dem, scale, inside)},
-                       "nu": {"local": _errors(nu_nl, nu_dem, 1.0, local),
-                              "nonlocal": _errors(nu_nl, nu_dem, 1.0, nonlocal_),
-                              "all": _errors(nu_nl, nu_dem, 1.0, inside)}},
+            "errors": zone_errors(u_nl, nu_nl),
             "warnings": list(sol_nl.get("warnings") or [])}
         res["warnings"] += [f"nonlocal solve: {w}" for w in res["nonlocal_model"]["warnings"]]
     res["summary"] = summary_lines(res)
