@@ -260,7 +260,8 @@ class MeasuredRun:
         steps = [fr.step for fr in self.frames]
         self.sys = SimpleNamespace(steps=int(steps[-1] - steps[0]) if steps[0] >= 0 else len(self.frames),
                                    n=last.n, nb=last.nb, N=last.N, time=float(t[-1]), ic=np.zeros(8, np.int64),
-                                   pos=last.pos, vel=last.vel, omega=last.omega, rad=last.rad)
+                                   pos=last.pos, vel=last.vel, omega=last.omega, rad=last.rad,
+                                   features=SimpleNamespace(threads=sc.run.threads))
         if sc.geometry.walls == "shear" and self._H > 0:
             self.state.gd_est = self.state.V / self._H
 
