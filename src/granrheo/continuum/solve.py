@@ -291,17 +291,10 @@ def solve_in_memory(case, law, overrides=(), model: str | None = None) -> tuple[
 
 
 def _solve_2d(c, slaw, nonlocal_, out_dir, quiet, law_path, figure, t0=None):
-    import inspect
-
     from .stokes2d import solve_case_2d
 
-    kwargs = {}
-    if nonlocal_ is not None:
-        if "nonlocal_" not in inspect.signature(solve_case_2d).parameters:
-            raise ConfigError(f"solver.model = 'nonlocal' is not available for the 2D flow {c.kind!r} "
-                              "(the layer flows have it)")
-        kwargs["nonlocal_"] = nonlocal_
-    return solve_case_2d(c, slaw, out_dir=out_dir, quiet=quiet, t0=t0, law_path=law_path, figure=figure, **kwargs)
+    return solve_case_2d(c, slaw, out_dir=out_dir, quiet=quiet, t0=t0, law_path=law_path, figure=figure,
+                         nonlocal_=nonlocal_)
 
 
 def solve_case(case, law, overrides=(), out_dir=None, quiet: bool = True, figure: bool = True,
