@@ -22,7 +22,7 @@ import numpy as np
 
 from granrheo.continuum import stokes2d as S
 from granrheo.continuum.cases import load_case
-from granrheo.continuum.fluidity import Nonlocal
+from granrheo.laws import Nonlocal
 from granrheo.continuum.law import SolverLaw
 from granrheo.continuum.solve import solve_in_memory
 from granrheo.laws import load_law

@@ -14,7 +14,8 @@ from conftest import linear, saturating
 
 from granrheo.config import ConfigError
 from granrheo.continuum import fluidity as fl
-from granrheo.continuum.fluidity import Nonlocal, resolve_nonlocal
+from granrheo.continuum.fluidity import resolve_nonlocal
+from granrheo.laws import NONLOCAL_MODELS, Nonlocal
 
 LAWS = {"linear": linear(mu_min=0.26, b=0.8), "saturating": saturating(mu_s=0.26, mu_2=0.68, I_0=0.35)}
 RTOL_FD = 1e-7
@@ -63,7 +64,7 @@ def test_derivatives_match_finite_differences(name):
                                    _fd(lambda m: fl.xi(law, m, A), mu_all, 1e-6 * mu_all), rtol=RTOL_FD)
 
 
-@pytest.mark.parametrize("model", fl.MODELS)
+@pytest.mark.parametrize("model", NONLOCAL_MODELS)
 @pytest.mark.parametrize("name", LAWS)
 def test_source_derivatives_match_finite_differences(name, model):
     """The Newton tangent of the fluidity equation: df/dg, df/dmu, df/dP of ``source`` (mu on both sides of
@@ -93,7 +94,7 @@ def test_homogeneous_roots_and_the_kamrin_koval_limit(name):
     mu = _mu_grid(law)
     P = np.linspace(0.3, 2.5, mu.size)
     gl = fl.g_loc(law, mu, P)
-    for model in fl.MODELS:
+    for model in NONLOCAL_MODELS:
         f, f_g, _, _ = fl.source(law, model, mu, P, gl)
         np.testing.assert_allclose(f, 0.0, atol=1e-14)
         np.testing.assert_allclose(f_g, mu - law.friction.mu_static, rtol=1e-12)

@@ -21,7 +21,7 @@ from granrheo.continuum.law import SolverError
 from granrheo.continuum.layer_fem import LayerFEM
 from granrheo.continuum.layer_nonlocal import FluidityProblem, NonlocalLayerResult
 from granrheo.continuum.solve import NONLOCAL_PROFILE_KEYS, PROFILE_KEYS, solve_case, solve_in_memory
-from granrheo.laws import Nonlocal
+from granrheo.laws import NONLOCAL_MODELS, Nonlocal
 
 LAW = str(REFERENCE_LAW)  # saturating, mu_s = 0.25, mu_2 = 0.70, I_0 = 0.40
 MU_S = 0.25
@@ -126,7 +126,7 @@ def _manufactured(kind, model, n):
             float(np.max(np.abs(res.velocity(y) - ue)) / np.max(np.abs(ue))), abs(S - S0) / S0)
 
 
-@pytest.mark.parametrize("model", fl.MODELS)
+@pytest.mark.parametrize("model", NONLOCAL_MODELS)
 @pytest.mark.parametrize("kind", ["vertical_chute", "shear_gravity"])
 def test_manufactured_solution_converges_at_the_fe_order(kind, model):
     """P2: g converges as h^3; u = int g mu and S_0 (the shear flows: the bordered unknown closed by
@@ -145,7 +145,7 @@ def test_manufactured_solution_converges_at_the_fe_order(kind, model):
 
 
 # ---------------------------------------------------------------------------- (c) the creep tail
-@pytest.mark.parametrize("model", fl.MODELS)
+@pytest.mark.parametrize("model", NONLOCAL_MODELS)
 def test_shear_gravity_creep_tail_decays_with_the_local_cooperativity_length(model):
     """Below the yield depth (mu < mu_s) the fluidity is small, the linearised equation is
     ``A^2 g'' = (mu_s - mu) g`` and g decays downwards as ``k^(-1/2) exp(int k)``, ``k = 1 / xi =
@@ -277,7 +277,7 @@ def test_A_from_the_law_and_the_case_and_what_a_solve_writes(tmp_path):
     assert sol["flux"] == pytest.approx(np.trapezoid(prof["u"], prof["y"]), rel=1e-3)
 
 
-@pytest.mark.parametrize("model", fl.MODELS)
+@pytest.mark.parametrize("model", NONLOCAL_MODELS)
 @pytest.mark.parametrize("name", ["shear_gravity", "vertical_chute", "inclined_plane"])
 def test_newton_tangent_is_exact(name, model):
     """The assembled tangent (the bordered one with S_0 for shear with gravity) equals the central
@@ -411,7 +411,7 @@ def test_random_nonlocal_layers_solve_or_refuse_in_one_line():
                         gravity=float(10 ** rng.uniform(-3, 1)))
         wall = str(rng.choice(["zero-flux", "fluidity"]))
         nl = {"A": float(rng.choice([0.0, 1e-3, 0.1, 0.6, 2.0, 10.0])),
-              "model": str(rng.choice(list(fl.MODELS))), "wall": wall}
+              "model": str(rng.choice(list(NONLOCAL_MODELS))), "wall": wall}
         if wall == "fluidity":
             nl["wall_fluidity"] = float(rng.choice([0.0, 0.01, 1.0]))
         case = {"name": "random", "flow": flow,

@@ -13,7 +13,7 @@ import pytest
 
 from granrheo.config import ConfigError
 from granrheo.continuum import stokes2d as S
-from granrheo.continuum.fluidity import Nonlocal
+from granrheo.laws import Nonlocal
 from granrheo.continuum.law import SolverError, SolverLaw
 from granrheo.continuum.solve import solve_case, solve_in_memory
 

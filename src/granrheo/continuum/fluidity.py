@@ -25,10 +25,9 @@ Near ``g = g_loc`` the two forms agree to first order: ``df/dg = mu - mu_s`` for
 (:func:`source`). Every function is vectorised over numpy arrays; the ``*_derivatives`` functions give
 the partial derivatives with respect to ``mu`` and ``P`` that exact Newton tangents need.
 
-:class:`Nonlocal` is the ``nonlocal`` table (case ``[nonlocal]``, LAW.json ``"nonlocal"``), checked key
-by key; it lives in :mod:`granrheo.laws` with the rest of LAW.json (the fit writes it without importing
-the continuum solver) and is named here too, beside the rest of the nonlocal model.
-:func:`resolve_nonlocal` merges a case table over the law's block and records where each key came from.
+:class:`granrheo.laws.Nonlocal` is the ``nonlocal`` table (case ``[nonlocal]``, LAW.json
+``"nonlocal"``), checked key by key; it lives with the rest of LAW.json (the fit writes it without
+importing the continuum solver). :func:`resolve_nonlocal` merges a case table over the law's block and records where each key came from.
 """
 
 from __future__ import annotations
@@ -38,13 +37,9 @@ import dataclasses
 import numpy as np
 
 from ..config import ConfigError, show
-from ..laws import NONLOCAL_MODELS as MODELS
-from ..laws import NONLOCAL_SURFACE_CONDITIONS as SURFACE_CONDITIONS
-from ..laws import NONLOCAL_WALL_CONDITIONS as WALL_CONDITIONS
-from ..laws import LinearFriction, Nonlocal, SaturatingFriction
+from ..laws import NONLOCAL_MODELS, LinearFriction, Nonlocal, SaturatingFriction
 
-__all__ = ["MODELS", "WALL_CONDITIONS", "SURFACE_CONDITIONS", "Nonlocal", "resolve_nonlocal", "friction_of",
-           "secant_slope", "g_loc", "g_loc_derivatives", "c_coef", "c_coef_derivatives", "xi", "xi_derivative",
+__all__ = ["resolve_nonlocal", "friction_of", "secant_slope", "g_loc", "g_loc_derivatives", "c_coef", "c_coef_derivatives", "xi", "xi_derivative",
            "source"]
 
 
@@ -145,7 +140,7 @@ def source(law, model: str, mu, P, g):
         a = np.abs(dm)
         return a * (g - gl), a, np.sign(dm) * (g - gl) - a * gl_mu, -a * gl_P
     raise ConfigError(f"nonlocal.model = {show(model)} is not allowed; choose one of "
-                      + ", ".join(repr(m) for m in MODELS))
+                      + ", ".join(repr(m) for m in NONLOCAL_MODELS))
 
 
 def resolve_nonlocal(case_table: dict | None, law_nonlocal: Nonlocal | None, source: str = "case"):

@@ -769,7 +769,7 @@ def solve_manufactured(slaw: SolverLaw, n: int, amplitude: float = 0.2, picard: 
     """Unit square, ``n x n`` cells (2 triangles each); u imposed on the left, right and bottom sides, the
     exact traction on the top side (so the pressure level is fixed by the flow itself).
 
-    ``nl`` (a :class:`granrheo.continuum.fluidity.Nonlocal`): the nonlocal problem with the solution of
+    ``nl`` (a :class:`granrheo.laws.Nonlocal`): the nonlocal problem with the solution of
     :func:`manufactured_nonlocal_exact` (``amplitude`` its vortex amplitude), ``g`` imposed on the same three
     sides and the exact flux on the top. ``warm = False`` (default): a cold start (:meth:`Stokes2D.solve`,
     :meth:`NonlocalStokes2D.solve`); ``warm = True``: Newton from the nodal interpolant of the exact solution
@@ -820,7 +820,7 @@ def solve_strip(slaw: SolverLaw, kind: str, L: float, H: float, n: int, nx: int 
     """A layer flow on the periodic strip ``[0, L] x [0, H]`` (y across, flow along x).
 
     ``cold = True`` (default): a cold start (u = 0, the Stokes guess, Picard, Newton); ``False``: Newton from
-    u = 0 and the hydrostatic pressure. ``nl`` (a :class:`~granrheo.continuum.fluidity.Nonlocal`): the nonlocal
+    u = 0 and the hydrostatic pressure. ``nl`` (a :class:`~granrheo.laws.Nonlocal`): the nonlocal
     problem (always a cold start), ``g = nl.wall_fluidity`` on the walls with ``nl.wall = "fluidity"``, zero
     flux otherwise and at the free surface."""
     rho = slaw.grain_density * nu
