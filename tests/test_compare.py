@@ -33,6 +33,16 @@ def _scene(walls, gravity, angle, P=1.0):
             "drive": {"P": P}}
 
 
+def _uniform_incline_run(folder):
+    """A fake incline run (10 d, uniform fields, u = y): enough for the checks made before any solve."""
+    y = np.linspace(0, 10, 50)
+    one = np.ones_like(y)
+    _fake_dem_run(folder, _scene("base", 0.05, 24.0), y,
+                  {"u": y, "nu": 0.8 * one, "rho": one, "mu": 0.4 * one, "I": 0.1 * one,
+                   "sigma_yy": one, "sigma_xy": -0.4 * one})
+    return folder
+
+
 @pytest.fixture(scope="module")
 def law(repo_root):
     return repo_root / "continuum" / "laws" / "reference_law.json"
@@ -108,12 +118,7 @@ def test_shear_gravity_round_trip_and_zones(tmp_path, law):
 
 
 def test_compare_refuses_mismatched_runs(tmp_path, law):
-    dem = tmp_path / "dem"
-    y = np.linspace(0, 10, 50)
-    one = np.ones_like(y)
-    _fake_dem_run(dem, _scene("base", 0.05, 24.0), y,
-                  {"u": y, "nu": 0.8 * one, "rho": one, "mu": 0.4 * one, "I": 0.1 * one,
-                   "sigma_yy": one, "sigma_xy": -0.4 * one})
+    dem = _uniform_incline_run(tmp_path / "dem")
     sol_dir = tmp_path / "cont"
     solve_case({"flow": {"kind": "plane_shear", "H": 10.0, "V": 1.0, "P_wall": 1.0},
                 "density": {"mode": "dilatancy"}}, law, (), sol_dir)
@@ -204,12 +209,7 @@ def test_compare_cli_refuses_bad_nonlocal_options(tmp_path, capsys, repo_root):
     from granrheo.cli import main
 
     law = str(repo_root / "continuum" / "laws" / "dem_reference" / "LAW.json")
-    dem = tmp_path / "dem"
-    y = np.linspace(0, 10, 50)
-    one = np.ones_like(y)
-    _fake_dem_run(dem, _scene("base", 0.05, 24.0), y,
-                  {"u": y, "nu": 0.8 * one, "rho": one, "mu": 0.4 * one, "I": 0.1 * one,
-                   "sigma_yy": one, "sigma_xy": -0.4 * one})
+    dem = _uniform_incline_run(tmp_path / "dem")
     cases = [(["--law", law, "--set", "solver.delta=1"], "nonlocal.KEY=VALUE"),
              (["--law", law, "--set", "nonlocal.A=0.5", "--model", "local"], "--model local"),
              ([str(tmp_path), "--law", law, "--model", "nonlocal"], "CONTINUUMRUN")]
