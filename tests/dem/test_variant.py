@@ -1,4 +1,4 @@
-"""The LAMMPS-compatible variant of the contact law and of the top wall (docs/dem.md, "LAMMPS"):
+"""The LAMMPS-compatible variant of the contact law and of the top wall (docs/lammps.md):
 ``material.coulomb_normal = "total"`` caps the tangential force at ``mu |N|`` (LAMMPS ``pair granular``),
 ``drive.wall = "inertial"`` moves the top wall as a rigid body of mass M pushed by ``P L``; each is a
 compile-time switch (``Features.coulomb_total``, ``WALL_INERTIAL``), and the defaults compile as before."""

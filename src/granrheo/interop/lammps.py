@@ -1,7 +1,7 @@
 """LAMMPS decks of our scenes (``granrheo export lammps SCENE.toml --out DIR``).
 
 The deck is the closest LAMMPS model of MODEL.md (LAMMPS 20220106, Debian's ``lammps`` package;
-docs/dem.md, "LAMMPS"): ``atom_style sphere`` disks in ``dimension 2``, ``pair_style granular`` with
+docs/lammps.md): ``atom_style sphere`` disks in ``dimension 2``, ``pair_style granular`` with
 a Hookean normal spring ``k_n``, Tsuji damping whose input gives restitution ``e`` for every pair
 mass (``tsuji_input``), a linear tangential spring ``k_t`` with history and Coulomb friction ``mu``,
 ``fix nve/sphere disc`` (moment of inertia ``m d^2 / 8``); walls are our wall grains, the bottom one
