@@ -24,11 +24,12 @@ def diameters(rng: np.random.Generator, count: int, p: float) -> np.ndarray:
     return rng.uniform(1.0 - p, 1.0 + p, size=count) if p > 0 else np.ones(count)
 
 
-def wall_row(rng: np.random.Generator, L: float, p: float, y: float):
-    """(x, y, diameter) of a row of touching grains closing over the period L."""
+def wall_row(rng: np.random.Generator, L: float, p: float, y: float, scale: float = 1.0):
+    """(x, y, diameter) of a row of touching grains closing over the period L; their diameters are
+    ``scale`` times the flowing grains' distribution (before the row is stretched to close)."""
     ds = []
     while sum(ds) < L:
-        ds.append(float(diameters(rng, 1, p)[0]))
+        ds.append(scale * float(diameters(rng, 1, p)[0]))
     if len(ds) > 1 and abs(sum(ds[:-1]) - L) < abs(sum(ds) - L):
         ds = ds[:-1]
     ds = np.asarray(ds) * (L / sum(ds))

@@ -67,6 +67,9 @@ class Geometry:
     nu: float = param(0.0, "lees-edwards with drive.pressure_control = false: solid fraction of the sheared "
                       "cell (the height is brought to it after the preparation at P); 0: the prepared height",
                       lo=0.0, hi=0.95)
+    wall_d: float = param(1.0, "mean diameter of the glued wall grains, in d (their diameters are "
+                          "wall_d x [1-p, 1+p]; 1: the flowing grains' distribution; wall roughness)",
+                          lo=0.1, hi=10.0)
     gravity: float = param(0.0, "gravity magnitude g (in units of P / (m / d)); 0 = none", lo=0.0)
     angle_deg: float = param(0.0, "angle of gravity from -y towards +x (inclined plane: slope angle; "
                              "chute: 90)", lo=-90.0, hi=90.0)

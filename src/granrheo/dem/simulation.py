@@ -110,7 +110,8 @@ def build_system(scene: Scene) -> System:
     dmax = 1.0 + p
     parts_pos, parts_d = [], []
     n = scene.n_flowing
-    y0 = dmax + 0.05 if walls != "none" else 0.0
+    wall_d = scene.geometry.wall_d
+    y0 = (wall_d * dmax + dmax) / 2 + 0.05 if walls != "none" else 0.0
     try:
         pos, d, ytop_grains = prepare.loose_block(rng, n, L, p, y0)
     except ValueError as exc:
@@ -119,14 +120,14 @@ def build_system(scene: Scene) -> System:
     parts_d.append(d)
     nb = nt = 0
     if walls != "none":
-        wp, wd = prepare.wall_row(rng, L, p, 0.0)
+        wp, wd = prepare.wall_row(rng, L, p, 0.0, wall_d)
         parts_pos.append(wp)
         parts_d.append(wd)
         nb = len(wd)
     y_top = 0.0
     if walls in ("shear", "chute"):
-        y_top = ytop_grains + dmax / 2 + 0.05
-        tp, td = prepare.wall_row(rng, L, p, y_top)
+        y_top = ytop_grains + wall_d * dmax / 2 + 0.05
+        tp, td = prepare.wall_row(rng, L, p, y_top, wall_d)
         parts_pos.append(tp)
         parts_d.append(td)
         nt = len(td)
