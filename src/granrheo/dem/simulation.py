@@ -9,8 +9,8 @@
    the wall velocity is corrected once per unit strain so that the measured
    central inertial number matches ``drive.I``; the state is steady when the
    gap and the kinetic energy do not drift over the last four units of
-   strain (and, in gravity flows, the flow rate over the last sixteen):
-   ``_is_steady``;
+   strain beyond what their window-to-window scatter allows (and, in gravity
+   flows, the flow rate over the last sixteen): ``_is_steady``;
 3. ``average``: samples every ``1 / run.samples_per_strain`` of strain, over
    ``run.strain``; with ``run.target_error`` on from there until the error bar
    of mu_eff is below the target (``target_reached``; ``run.strain = 0``: the
@@ -64,6 +64,34 @@ REST_WINDOWS = 2
 #: a decelerating flow's windows then last at most 1 / (REST_RATE_FLOOR sqrt(g / h)) (10 sqrt(h / g));
 #: the flowing scenes' bulk rates are 0.2-1 sqrt(g / h), above it
 REST_RATE_FLOOR = 0.1
+
+
+#: the kinetic energy of the last four transient windows drifts when the change of their least-squares
+#: line exceeds 15 % of their mean plus DRIFT_SIGMAS standard errors of that change (``window_trend``). At
+#: low I the window-to-window scatter of E is itself 20-40 % of E (quick cell at I = 0.01: windows of
+#: 1.6-5.6 around 3; the central I of the windows scatters by 23 %), so a change of 15 % is below what four
+#: windows can resolve: without the error term the transient ended only on a window that happened to
+#: lie on a line (19 windows at I = 0.01 against 4-5 at I >= 0.02), which selects a chance window, not a
+#: steadier state. A real relaxation is a smooth ramp, whose scatter about its line is small: it still
+#: fails the test (the gravity flows' E ramps, the gap H, whose test is unchanged)
+DRIFT_SIGMAS = 2.0
+
+
+def window_trend(values) -> tuple[float, float]:
+    """``(change, error)``: the change over the windows of the least-squares line through ``values`` (one
+    average per transient window), ``|slope| (k - 1)``, and its standard error from the scatter about the
+    line (``inf`` with fewer than three values)."""
+    y = np.asarray(values, dtype=float)
+    x = np.arange(y.size, dtype=float)
+    span = max(y.size - 1, 0)
+    if y.size < 2:
+        return 0.0, math.inf
+    slope, icpt = np.polyfit(x, y, 1)
+    if y.size < 3:
+        return abs(float(slope)) * span, math.inf
+    resid = y - (slope * x + icpt)
+    se = math.sqrt(float(resid @ resid) / (y.size - 2) / float(((x - x.mean()) ** 2).sum()))
+    return abs(float(slope)) * span, se * span
 
 
 class RunStopped(RuntimeError):
@@ -706,6 +734,10 @@ class Simulation:
         return all(math.sqrt(2.0 * max(w["E"], 0.0) / M) < REST_SPEED * v_scale for w in windows[-REST_WINDOWS:])
 
     def _is_steady(self) -> bool:
+        """The transient is over: at least ``run.transient_strain`` and four windows, no wall-velocity
+        correction in the last three, and over the last four windows the gap drifts by less than 0.3 %
+        + 0.02 d and the kinetic energy by less than 15 % + ``DRIFT_SIGMAS`` of its trend's error
+        (``window_trend``); gravity flows also need a stationary flow rate over sixteen windows."""
         sc, windows = self.scene, self.state.windows
         if self.state.strain_tr < sc.run.transient_strain or len(windows) < 4:
             return False
@@ -714,10 +746,9 @@ class Simulation:
             return False
         H = np.array([w["H"] for w in last])
         E = np.array([w["E"] for w in last])
-        x = np.arange(4.0)
-        dH = abs(np.polyfit(x, H, 1)[0]) * 3
-        dE = abs(np.polyfit(x, E, 1)[0]) * 3
-        ok = dH < 0.003 * H.mean() + 0.02 and dE < 0.15 * E.mean()
+        dH = window_trend(H)[0]
+        dE, dE_err = window_trend(E)
+        ok = dH < 0.003 * H.mean() + 0.02 and dE < 0.15 * E.mean() + DRIFT_SIGMAS * dE_err
         if ok and not self.shear_only:
             # gravity flows approach their steady state slowly (momentum diffuses over the depth in
             # ~h^2 rho gamma_dot / (mu P)): the mean velocity of the last 8 windows must differ from that
