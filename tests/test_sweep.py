@@ -434,3 +434,30 @@ def test_points_table_has_the_momentum_balance():
     assert rows[0].split()[:6] == ["point", "I", "nu", "mu_eff", "steady", "momentum"]
     assert "0.2258 ± 0.0061" in rows[1] and rows[1].endswith("closes (S +1.1, P -0.4 sigma)")
     assert rows[2].endswith("OPEN (S +4.2, P -0.4 sigma)") and rows[3].endswith("-")
+
+
+def test_extra_runs_share_the_pool_and_are_not_points(scene, tmp_path):
+    """``run_sweep(extra=...)`` (the pipeline's gravity flows) runs other scenes in the sweep's pool: each
+    one's outcome is in ``.extra`` with its end time in ``.finish_s``; it is not in sweep.json nor in
+    sweep_points.json; a rerun reads it without running it; a folder holding another scene's run is that
+    run's failure, not an error of the sweep; a name clash with a point is a one-line ConfigError."""
+    from granrheo.config import ConfigError
+    from granrheo.dem.scene import load_scene
+
+    other = load_scene(scene, ["drive.I=0.2", "run.seed=3"])
+    out = tmp_path / "s"
+    res = run_sweep(scene, sweep_points(I=[0.2]), out, workers=2, extra={"other": (other, tmp_path / "other")})
+    kind, summary, how = res.extra["other"]
+    assert (kind, how) == ("ok", "new") and summary["scene"]["run"]["seed"] == 3
+    assert load(tmp_path / "other" / "summary.json")["steps"] == summary["steps"]
+    assert [s["run_dir"] for s in load(out / "sweep.json")] == ["I=0.2"]
+    assert [p["folder"] for p in load(out / "sweep_points.json")["points"]] == ["I=0.2"]
+    assert set(res.finish_s) == {"I=0.2", "other"} and all(t > 0 for t in res.finish_s.values())
+    again = run_sweep(scene, sweep_points(I=[0.2]), out, extra={"other": (other, tmp_path / "other")})
+    assert again.extra["other"][0] == "ok" and again.extra["other"][2] == "done" and again.finish_s == {}
+    changed = load_scene(scene, ["drive.I=0.1"])
+    res3 = run_sweep(scene, sweep_points(I=[0.2]), out, extra={"other": (changed, tmp_path / "other")})
+    assert res3.extra["other"][0] == "failed" and "different scene" in res3.extra["other"][1]
+    assert res3.failures == [] and res3.skipped == ["I=0.2"]
+    with pytest.raises(ConfigError, match="name of a sweep point"):
+        run_sweep(scene, sweep_points(I=[0.2]), out, extra={"I=0.2": (other, tmp_path / "x")})

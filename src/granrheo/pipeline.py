@@ -6,7 +6,10 @@
    ``OUT/sweep/figures/``;
 3. **solve**: every shipped layer-flow case of ``continuum/`` with the fitted law -> ``OUT/solve/<case>/``;
 4. **flows**: the DEM scenes with gravity (inclined plane, shear with gravity, vertical chute) at the
-   preset's sizes -> ``OUT/flows/<scene>/`` (resumable like the sweep points);
+   preset's sizes -> ``OUT/flows/<scene>/`` (resumable like the sweep points); they run in the sweep's
+   pool of workers, started with its points costliest first (``run_sweep(extra=...)``), so that no core
+   idles; ``times_s``: ``dem`` the wall time of that shared stage, ``sweep`` and ``flows`` the seconds
+   from its start to the end of the last point and of the last flow;
 5. **compare**: each flow against the continuum case set up from its own parameters -> ``OUT/compare/<scene>/``;
    with ``model = "nonlocal"`` (``granrheo pipeline --model nonlocal``) the nonlocal amplitude A is first
    fitted (``granrheo fit --nonlocal``) on the preset's ``nonlocal_fit`` flows into
@@ -65,14 +68,21 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
 
     flow_scenes = {name: load_scene(PR.scene_path(f"{name}.toml"), list(sets)) for name, sets in pr.flows.items()}
 
-    # 1. sweep
+    # 1. sweep, with the gravity flows of step 4 in the same pool (costliest first: no core idles while a
+    # flow runs after the sweep)
     t0 = time.perf_counter()
-    _say(quiet, f"[1/5] sweep: {pr.sweep_scene} at I = {', '.join(map(str, pr.I))}")
+    _say(quiet, f"[1/5] sweep: {pr.sweep_scene} at I = {', '.join(map(str, pr.I))}, and the DEM flows "
+                f"{', '.join(flow_scenes)} in the same pool")
     res = run_sweep(PR.scene_path(pr.sweep_scene), sweep_points(I=list(pr.I)), out / "sweep",
-                    workers=workers, dask=dask, quiet=quiet, sets=list(pr.sweep_sets))
+                    workers=workers, dask=dask, quiet=quiet, sets=list(pr.sweep_sets),
+                    extra={name: (scene, out / "flows" / name) for name, scene in flow_scenes.items()})
     for f in res.failures:
         problems.append(f"sweep point {f['folder']}: {f['reason']}")
-    times["sweep"] = time.perf_counter() - t0
+    times["dem"] = time.perf_counter() - t0
+    points_end = [res.finish_s[p.name] for p in res.points if p.name in res.finish_s]
+    flows_end = [res.finish_s[n] for n in flow_scenes if n in res.finish_s]
+    times["sweep"] = max(points_end, default=0.0)
+    times["flows"] = max(flows_end, default=0.0)
     state["sweep"] = {"points": len(res.points), "finished": len(res.summaries), "skipped": res.skipped,
                       "failures": res.failures}
 
@@ -119,28 +129,20 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
     times["solve"] = time.perf_counter() - t0
     state["solves"] = solves
 
-    # 4. DEM flows with gravity
-    t0 = time.perf_counter()
-    from .sweep import run_point
-
+    # 4. DEM flows with gravity: run in step 1's pool
     flows = {}
-    for k, (name, scene) in enumerate(flow_scenes.items()):
-        _say(quiet, f"[4/5] DEM flow {k + 1}/{len(flow_scenes)}: {name}")
-        t1 = time.perf_counter()
-        status = run_point(scene.to_dict(), str(out / "flows" / name))
+    for name in flow_scenes:
+        status = res.extra.get(name, ("failed", "not run"))
         if status[0] == "ok":
             s = status[1]
             flows[name] = {"ok": True, "how": status[2], "steady": s["steady"], "n": s["n"],
-                           "wall_time_s": s["wall_time_s"], "run_s": time.perf_counter() - t1}
+                           "wall_time_s": s["wall_time_s"]}
             if not s["steady"]:
                 warnings.append(f"flow {name}: no steady state detected; its averages and the comparison "
                                 "include a transient")
         else:
             flows[name] = {"ok": False, "reason": status[1]}
             problems.append(f"flow {name}: {status[1]}")
-            if status[0] == "interrupted":
-                raise KeyboardInterrupt
-    times["flows"] = time.perf_counter() - t0
     state["flows"] = flows
 
     # 5. compare
@@ -251,11 +253,13 @@ def _section(title: str, items: list[str], intro: str = "") -> list[str]:
 
 def render_report(st: dict) -> str:
     law = st["law_content"]
+    dem = st["times_s"].get("dem", st["times_s"]["sweep"] + st["times_s"]["flows"])
     L = [f"# granrheo pipeline report: preset `{st['preset']}`", "",
          f"{st['description']}.", "",
-         f"Total wall time **{st['times_s']['total']:.0f} s** (sweep {st['times_s']['sweep']:.0f} s, fit "
-         f"{st['times_s']['fit']:.0f} s, solves {st['times_s']['solve']:.1f} s, DEM flows "
-         f"{st['times_s']['flows']:.0f} s, comparisons {st['times_s']['compare']:.1f} s).", ""]
+         f"Total wall time **{st['times_s']['total']:.0f} s** (DEM {dem:.0f} s: the sweep "
+         f"points and the gravity flows in one pool, the last point done at {st['times_s']['sweep']:.0f} s, "
+         f"the last flow at {st['times_s']['flows']:.0f} s; fit {st['times_s']['fit']:.0f} s, solves "
+         f"{st['times_s']['solve']:.1f} s, comparisons {st['times_s']['compare']:.1f} s).", ""]
     L += [f"Outcome: **{_outcome(st)}**.", ""]
     L += _section("Problems", st["problems"], "A stage could not produce its result for these items "
                   "(`granrheo pipeline` exits with 1):")

@@ -79,6 +79,9 @@ PER_POINT = ("run.target_error",)
 #: (the wall slip: 0.79-0.85 at I = 0.1-0.3); with a target error and no strain the averaged strain is
 #: (TARGET_C / E)^2 (mu_eff_err = 0.0036 after 10 strain on the reference cell at I = 0.1)
 T_PREPARE, MIN_TRANSIENT, SLIP, TARGET_C = 60.0, 4.0, 0.8, 0.0036 * 10 ** 0.5
+#: the transient of a gravity flow lasts at least 16 windows (its flow-rate test compares the last 8 with
+#: the 8 before; the quick preset's flows took 31-44)
+MIN_TRANSIENT_GRAVITY = 16.0
 
 #: the fewest flowing grains for which a sweep hands an idle worker's core to its last running point
 #: (run.threads = 2 from a checkpoint on): two threads are 0.88x one at n = 1000 and 1.59x at n = 5000
@@ -137,6 +140,7 @@ class Point:
     replica: int | None = None                     # k of a replica (seed run.seed + k), else None
     replicas: list = field(default_factory=list)   # the replica Points of a replicated point
     threads: int = 0        # > 0: the next submission resumes it with this many threads (handover)
+    extra: bool = False     # a run sharing the pool, not a point of the sweep (``run_sweep(extra=...)``)
 
     @property
     def scene_dict(self) -> dict:
@@ -351,11 +355,14 @@ def point_cost(scene) -> float:
     ``MIN_TRANSIENT`` or ``run.transient_strain``) and the averaged strain (``run.strain``, or with a
     target error and no strain ``(TARGET_C / E)^2`` within ``[MIN_TARGET_SAMPLES / run.samples_per_strain,
     run.max_strain]``) at the central shear rate, about ``SLIP`` of ``drive.I sqrt(P/m)`` (``drive.V / H``
-    with ``H ~ n / L``; ``sqrt(g)`` for gravity flows without a moving wall; the Lees-Edwards cell imposes
-    its rate exactly). On the reference cell (n = 1000) this gives 4.27e5, 2.68e5 and 2.15e5 steps at
-    I = 0.1, 0.2, 0.3 (measured, seed 1-2: 4.21e5, 2.95e5, 2.57e5-3.10e5; the transient is longer at high
-    I) and 3.19e7 at I = 1e-3 (38.9e6 in issue 18's run). The cost per particle-step (contacts,
-    threads) is taken equal for all points: the estimate orders the points, it does not time them.
+    with ``H ~ n / L``; ``sqrt(g / h)`` with ``h ~ n / L`` for gravity flows without a moving wall, whose
+    transient lasts at least ``MIN_TRANSIENT_GRAVITY``; the Lees-Edwards cell imposes its rate exactly).
+    On the reference cell (n = 1000) this gives 4.27e5, 2.68e5 and 2.15e5 steps at I = 0.1, 0.2, 0.3
+    (measured, seed 1-2: 4.21e5, 2.95e5, 2.57e5-3.10e5; the transient is longer at high I) and 3.19e7 at
+    I = 1e-3 (38.9e6 in issue 18's run); for the quick preset's gravity flows 1.6e8, 2.1e8 and 2.6e8
+    particle-steps (inclined plane, shear with gravity, vertical chute; measured 2.0e8, 2.7e8, 5.5e8).
+    The cost per particle-step (contacts, threads) is taken equal for all points: the estimate orders the
+    points, it does not time them.
     """
     from .dem.simulation import MIN_TARGET_SAMPLES
 
@@ -365,14 +372,15 @@ def point_cost(scene) -> float:
     elif d.V > 0:
         rate = d.V / max(scene.n_flowing / scene.geometry.L, 1.0)
     else:
-        rate = math.sqrt(max(scene.geometry.gravity, 1e-12))
+        rate = math.sqrt(max(scene.geometry.gravity, 1e-12) / max(scene.n_flowing / scene.geometry.L, 1.0))
     if not scene.lees_edwards and (d.I > 0 or d.V > 0):
         rate *= SLIP
     averaged = r.strain
     if r.target_error > 0 and r.strain <= 0:
         averaged = min(max((TARGET_C / r.target_error) ** 2, MIN_TARGET_SAMPLES / r.samples_per_strain),
                        r.max_strain)
-    strain = max(r.transient_strain, MIN_TRANSIENT) + averaged
+    least = MIN_TRANSIENT_GRAVITY if scene.geometry.gravity > 0 else MIN_TRANSIENT
+    strain = max(r.transient_strain, least) + averaged
     return scene.n_flowing * (T_PREPARE + strain / rate) / scene.dt
 
 
@@ -905,6 +913,8 @@ class SweepResult:
     forced: bool = False    # a second signal killed the workers without their final checkpoint
     handed_over: list = field(default_factory=list)   # folder names resumed with more threads (idle cores)
     replicas: int | None = None   # K when every point ran as K replicas (skipped, ... then name replicas)
+    extra: dict = field(default_factory=dict)   # name -> run_point outcome of each run_sweep(extra=...) run
+    finish_s: dict = field(default_factory=dict)  # task name -> seconds from the start of the runs to its end
 
     @property
     def ok(self) -> bool:
@@ -937,7 +947,7 @@ class _Lock:
 
 def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: str | None = None,
               quiet: bool = True, sets=(), progress: bool | None = None, replicas: int | None = None,
-              handover_min_n: int | None = HANDOVER_MIN_N) -> SweepResult:
+              handover_min_n: int | None = HANDOVER_MIN_N, extra: dict | None = None) -> SweepResult:
     """Run ``scene`` at every point (see the module docstring); returns a :class:`SweepResult`.
 
     ``scene`` is a scene file, a parsed scene table (dict) or a Scene;
@@ -956,14 +966,24 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
     idle worker's core goes to the costliest running point with at least ``handover_min_n`` flowing
     grains (default ``HANDOVER_MIN_N``; ``None``: never): it checkpoints and goes on with more threads
     (``.handed_over``; process pool only).
+
+    ``extra = {name: (scene, folder)}``: other runs (a Scene or scene dict each, in its own folder) that
+    share the pool with the points, in the same costliest-first order, so that no core idles while one
+    of them runs after the sweep (``granrheo pipeline``'s gravity flows). They are not points: not in
+    sweep.json, sweep_points.json or failures.json; ``.extra[name]`` holds each one's outcome
+    (:func:`run_point`'s tuple), a finished one is read, not run again.
     """
     out = _check_out(out, workers)
     plan = plan_sweep(scene, points, out, sets, replicas)
+    extra_tasks = _extra_tasks(extra)
+    clash = sorted({p.name for p in plan} & {t.name for t in extra_tasks})
+    if clash:
+        raise ConfigError(f"extra run {clash[0]!r} has the name of a sweep point; name it otherwise")
     _, _, scene_path = _base_table(scene)
     header = {"scene": scene_path, "sets": list(sets or ()), "keys": list(plan[0].canon),
               **({"replicas": replicas} if replicas is not None else {}),
               "points": [{"point": p.canon, "folder": p.name, "scene": p.scene_dict} for p in plan]}
-    res = _run_plan(out, plan, replicas, workers, dask, quiet, progress, header, handover_min_n)
+    res = _run_plan(out, plan, replicas, workers, dask, quiet, progress, header, handover_min_n, extra_tasks)
     if res.interrupted:
         how = ("the running ones were killed: they continue from their last periodic checkpoint" if res.forced
                else "the running ones wrote a checkpoint")
@@ -1000,6 +1020,26 @@ def run_replicated_scene(scene, replicas: int, out=None, workers: int | None = N
     return res
 
 
+def _extra_tasks(extra: dict | None) -> list[Point]:
+    """The ``run_sweep(extra=...)`` runs as Points (``extra=True``); a folder that holds a finished run
+    of another scene makes that run's outcome a failure, not an error of the sweep."""
+    from .dem.scene import Scene, scene_from_dict
+
+    tasks = []
+    for name, (scene, folder) in (extra or {}).items():
+        sc = scene if isinstance(scene, Scene) else scene_from_dict(scene, source=str(name))
+        t = Point({}, {}, str(name), Path(folder), sc, extra=True)
+        try:
+            _inspect_folder(t)
+        except ConfigError as exc:
+            t.status, t.summary = "done", ("failed", str(exc))
+        else:
+            if t.status == "done":
+                t.summary = ("ok", t.summary, "done")
+        tasks.append(t)
+    return tasks
+
+
 def _check_out(out, workers) -> Path:
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -1010,7 +1050,7 @@ def _check_out(out, workers) -> Path:
 
 
 def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, progress, header,
-              handover_min_n: int | None = HANDOVER_MIN_N) -> SweepResult:
+              handover_min_n: int | None = HANDOVER_MIN_N, extra_tasks=()) -> SweepResult:
     """Run the tasks of a plan (its points, or their replicas) and collect the summaries.
 
     ``header`` (the sweep_points.json object) makes this a sweep: sweep_points.json, sweep.json and
@@ -1035,19 +1075,21 @@ def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, prog
         with _Lock(out):
             if header is not None:
                 write_json(out / "sweep_points.json", header)
-            todo = start_order([t for t in tasks if t.status != "done"])
+            todo = start_order([t for t in [*tasks, *extra_tasks] if t.status != "done"])
             res.skipped = [t.name for t in tasks if t.status == "done"]
             finished = {t.name: t.summary for t in tasks if t.status == "done"}
+            res.extra = {t.name: t.summary for t in extra_tasks if t.status == "done"}
             failures = []
             if todo and stop["sig"] is None:
                 runner = _DaskRunner(dask) if dask else _PoolRunner(min(workers or os.cpu_count() or 1, len(todo)))
                 try:
-                    _drive(runner, todo, tasks, finished, failures, res, progress, stop, handover_min_n)
+                    _drive(runner, todo, [*tasks, *extra_tasks], finished, failures, res, progress, stop,
+                           handover_min_n)
                 finally:
                     runner.close()
             if stop["sig"] is not None:
                 res.interrupted = True
-                done = set(finished) | {f["folder"] for f in failures} | set(res.unfinished)
+                done = set(finished) | {f["folder"] for f in failures} | set(res.unfinished) | set(res.extra)
                 res.unfinished.extend(t.name for t in todo if t.name not in done)
             summaries = finished if replicas is None else _combine_points(plan, finished)
             # each entry is the point's summary.json plus "run_dir", its folder (relative to the sweep)
@@ -1116,6 +1158,7 @@ def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handove
                    dynamic_ncols=True)
         bar.set_postfix_str("failed 0", refresh=True)
     pending = deque(todo)
+    t_start = time.monotonic()
     lost = {}
     handed = {}     # point name -> the threads it is to resume with (once per point)
     killed = False
@@ -1139,12 +1182,15 @@ def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handove
                 _hand_over(runner, handed, handover_min_n)
             for point, outcome in runner.wait(0.5):
                 kind = outcome[0]
+                res.finish_s[point.name] = time.monotonic() - t_start
                 if kind == "interrupted" and stop["sig"] is None and point.name in handed and point.threads == 0:
                     point.threads = handed[point.name]   # it yielded to the handover: resume it threaded
                     res.handed_over.append(point.name)
                     pending.appendleft(point)
                     continue
-                if kind == "ok":
+                if kind == "ok" and point.extra:
+                    res.extra[point.name] = outcome    # not a point of the sweep: the caller's to judge
+                elif kind == "ok":
                     summaries[point.name] = outcome[1]
                     if outcome[2] == "resumed":
                         res.resumed.append(point.name)
@@ -1158,8 +1204,11 @@ def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handove
                     reason = outcome[1]
                     if kind == "interrupted":
                         reason = f"interrupted ({reason}); rerun to continue from the checkpoint"
-                    failures.append({"point": point.canon, "folder": point.name, "reason": reason,
-                                     **({"replica": point.replica} if point.replica is not None else {})})
+                    if point.extra:
+                        res.extra[point.name] = ("failed", reason)
+                    else:
+                        failures.append({"point": point.canon, "folder": point.name, "reason": reason,
+                                         **({"replica": point.replica} if point.replica is not None else {})})
                 if bar is not None and point.name not in res.unfinished:
                     bar.set_postfix_str(f"failed {len(failures)}", refresh=False)
                     bar.update(1)
