@@ -451,6 +451,7 @@ def test_extra_runs_share_the_pool_and_are_not_points(scene, tmp_path):
     assert (kind, how) == ("ok", "new") and summary["scene"]["run"]["seed"] == 3
     assert load(tmp_path / "other" / "summary.json")["steps"] == summary["steps"]
     assert [s["run_dir"] for s in load(out / "sweep.json")] == ["I=0.2"]
+    assert load(out / "sweep.json")[0]["sweep_regime"]["lowest_steady_point"] in ("I=0.2", None)
     assert [p["folder"] for p in load(out / "sweep_points.json")["points"]] == ["I=0.2"]
     assert set(res.finish_s) == {"I=0.2", "other"} and all(t > 0 for t in res.finish_s.values())
     again = run_sweep(scene, sweep_points(I=[0.2]), out, extra={"other": (other, tmp_path / "other")})
@@ -461,3 +462,27 @@ def test_extra_runs_share_the_pool_and_are_not_points(scene, tmp_path):
     assert res3.failures == [] and res3.skipped == ["I=0.2"]
     with pytest.raises(ConfigError, match="name of a sweep point"):
         run_sweep(scene, sweep_points(I=[0.2]), out, extra={"I=0.2": (other, tmp_path / "x")})
+
+
+def test_flow_regime_names_where_the_flow_becomes_intermittent():
+    """The sweep table and sweep.json name the lowest-I point that is steady and not intermittent and the
+    highest-I point that is intermittent (by target I), with their measured I; None where there is none."""
+    from granrheo.sweep import flow_regime, points_table
+
+    def s(I, steady, inter):
+        return {"run_dir": f"I={I}", "I_target": I, "I": 0.6 * I, "steady": steady, "intermittent": inter,
+                "nu": 0.8, "mu_eff": 0.3}
+
+    pts = [s(0.001, True, True), s(0.003, False, True), s(0.01, False, False), s(0.02, True, False),
+           s(0.1, True, False)]
+    r = flow_regime(pts)
+    assert r == {"lowest_steady_I": pytest.approx(0.012), "lowest_steady_point": "I=0.02",
+                 "highest_intermittent_I": pytest.approx(0.0018), "highest_intermittent_point": "I=0.003"}
+    table = points_table(pts)
+    assert "intermittent" in table[0]
+    assert table[-2].startswith("steady, not intermittent down to point I=0.02 (measured I = 0.012)")
+    assert table[-1] == "intermittent up to point I=0.003 (measured I = 0.0018)"
+    none = flow_regime([s(0.1, True, False)])
+    assert none["highest_intermittent_point"] is None and points_table([s(0.1, True, False)])[-1] == \
+        "no point is intermittent"
+    assert flow_regime([])["lowest_steady_point"] is None

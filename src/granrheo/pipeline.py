@@ -51,7 +51,7 @@ def _say(quiet, msg):
 
 def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, quiet=True,
                  model: str = "local") -> dict:
-    from .sweep import run_sweep, sweep_points
+    from .sweep import flow_regime, run_sweep, sweep_points
 
     if model not in ("local", "nonlocal"):
         raise ConfigError(f"--model {model!r}: choose local or nonlocal")
@@ -84,7 +84,7 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
     times["sweep"] = max(points_end, default=0.0)
     times["flows"] = max(flows_end, default=0.0)
     state["sweep"] = {"points": len(res.points), "finished": len(res.summaries), "skipped": res.skipped,
-                      "failures": res.failures}
+                      "failures": res.failures, "regime": flow_regime(res.summaries)}
 
     # 2. fit
     t0 = time.perf_counter()
@@ -252,6 +252,8 @@ def _section(title: str, items: list[str], intro: str = "") -> list[str]:
 
 
 def render_report(st: dict) -> str:
+    from .sweep import regime_lines
+
     law = st["law_content"]
     dem = st["times_s"].get("dem", st["times_s"]["sweep"] + st["times_s"]["flows"])
     L = [f"# granrheo pipeline report: preset `{st['preset']}`", "",
@@ -273,6 +275,8 @@ def render_report(st: dict) -> str:
     L += ["## Laws fitted to the plane-shear sweep", "",
           f"LAW.json: `{Path(st['law']).name}` in `sweep/`; points: {st['sweep']['finished']} of "
           f"{st['sweep']['points']}.", ""]
+    if st["sweep"].get("regime"):
+        L += ["Flow regime of the sweep: " + "; ".join(regime_lines(st["sweep"]["regime"])) + ".", ""]
     rows = [("dilatancy", "nu = nu_max - a I", ("nu_max", "a")),
             ("friction", "saturating mu(I)" if law["friction"]["form"] == "saturating" else "mu = mu_min + b I",
              ("mu_s", "mu_2", "I_0") if law["friction"]["form"] == "saturating" else ("mu_min", "b")),

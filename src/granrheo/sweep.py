@@ -7,7 +7,9 @@ writes
 * ``out/sweep_points.json``: the points, their folders and their full scenes
   (written before any run starts);
 * ``out/sweep.json``: the list of the finished points' ``summary.json``
-  objects plus ``run_dir`` (the point's folder), in order of ``drive.I`` then of the other swept keys;
+  objects plus ``run_dir`` (the point's folder) and ``sweep_regime`` (where the flow of the points that
+  differ from it only in I becomes intermittent: :func:`flow_regime`), in order of ``drive.I`` then of
+  the other swept keys;
 * ``out/failures.json``: ``[{"point", "folder", "reason"}]`` of the points
   that failed in this call (``[]`` if none).
 
@@ -404,6 +406,41 @@ def sort_key(point: Point, plan: list[Point]):
     return tuple(key)
 
 
+def flow_regime(summaries: list[dict]) -> dict:
+    """Where the flow of a sweep becomes intermittent (issue 13 item 4), from the points' summaries
+    (``steady``, ``intermittent``: the raw gap's relative fluctuation above 1 %, MODEL.md):
+    ``{"lowest_steady_I", "lowest_steady_point", "highest_intermittent_I", "highest_intermittent_point"}``,
+    the measured I and the folder of the lowest-I point that is steady and not intermittent, and of the
+    highest-I point that is intermittent (None where there is none). Ordered by target I (drive.I)."""
+    def target(s):
+        return float(s.get("I_target") or _lookup(s.get("scene") or {}, "drive.I") or 0.0)
+
+    flowing = [s for s in summaries if s.get("steady") and not s.get("intermittent")]
+    jammed = [s for s in summaries if s.get("intermittent")]
+    low = min(flowing, key=target) if flowing else None
+    high = max(jammed, key=target) if jammed else None
+    return {"lowest_steady_I": low.get("I") if low else None,
+            "lowest_steady_point": low.get("run_dir") if low else None,
+            "highest_intermittent_I": high.get("I") if high else None,
+            "highest_intermittent_point": high.get("run_dir") if high else None}
+
+
+def regime_lines(regime: dict) -> list[str]:
+    """The sweep table's footer: where the flow is steady and where it becomes intermittent."""
+    lines = []
+    if regime.get("lowest_steady_point"):
+        lines.append(f"steady, not intermittent down to point {regime['lowest_steady_point']} "
+                     f"(measured I = {regime['lowest_steady_I']:.4g})")
+    else:
+        lines.append("no point is steady and not intermittent")
+    if regime.get("highest_intermittent_point"):
+        lines.append(f"intermittent up to point {regime['highest_intermittent_point']} "
+                     f"(measured I = {regime['highest_intermittent_I']:.4g})")
+    else:
+        lines.append("no point is intermittent")
+    return lines
+
+
 def balance_cell(summary: dict) -> str:
     """The sweep table's momentum balance of one point: ``closes (S +1.1, P -0.4 sigma)``, ``OPEN (...)``
     when it does not close, ``-`` without one (scenes other than plane shear without gravity)."""
@@ -416,16 +453,18 @@ def balance_cell(summary: dict) -> str:
 
 def points_table(summaries: list[dict]) -> list[str]:
     """The finished points of a sweep (sweep.json entries), one line each under a header: the point's
-    folder, the measured I, nu and mu_eff with their errors, steady, and the momentum balance
-    (:func:`balance_cell`: the central stresses against the top wall's, in joint standard errors)."""
+    folder, the measured I, nu and mu_eff with their errors, steady, intermittent, and the momentum
+    balance (:func:`balance_cell`: the central stresses against the top wall's, in joint standard
+    errors); then where the flow becomes intermittent (:func:`regime_lines` of :func:`flow_regime`)."""
     from .report import value_with_error
 
-    head = ("point", "I", "nu", "mu_eff", "steady", "momentum balance")
+    head = ("point", "I", "nu", "mu_eff", "steady", "intermittent", "momentum balance")
     rows = [head] + [(str(s.get("run_dir", "")),
                       *(value_with_error(s.get(k), s.get(k + "_err"), digits=4) for k in ("I", "nu", "mu_eff")),
-                      str(s.get("steady")), balance_cell(s)) for s in summaries]
+                      str(s.get("steady")), str(s.get("intermittent")), balance_cell(s)) for s in summaries]
     width = [max(len(r[c]) for r in rows) for c in range(len(head))]
-    return ["  ".join(cell.ljust(w) for cell, w in zip(r, width)).rstrip() for r in rows]
+    return (["  ".join(cell.ljust(w) for cell, w in zip(r, width)).rstrip() for r in rows]
+            + regime_lines(flow_regime(summaries)))
 
 
 # --------------------------------------------------------------------------- one point (in a worker)
@@ -1095,6 +1134,7 @@ def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, prog
             # each entry is the point's summary.json plus "run_dir", its folder (relative to the sweep)
             res.summaries = [dict(summaries[p.name], run_dir=p.name)
                              for p in sorted(plan, key=lambda p: sort_key(p, plan)) if p.name in summaries]
+            _add_regimes(plan, res.summaries)
             order = {t.name: i for i, t in enumerate(tasks)}
             res.failures = sorted(failures, key=lambda f: order[f["folder"]])
             if header is not None:
@@ -1106,6 +1146,21 @@ def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, prog
         for sig, h in handlers.items():
             signal.signal(sig, h)
     return res
+
+
+def _add_regimes(plan: list[Point], entries: list[dict]) -> None:
+    """Each sweep.json entry's ``sweep_regime``: :func:`flow_regime` of the points that differ from it
+    only in drive.I (the whole sweep when I is the only swept key)."""
+    def others(p):
+        return json.dumps({k: v for k, v in p.canon.items() if k != "drive.I" and k not in PER_POINT},
+                          sort_keys=True, default=str)
+
+    group = {p.name: others(p) for p in plan}
+    for key in set(group.values()):
+        members = [e for e in entries if group.get(e["run_dir"]) == key]
+        regime = flow_regime(members)
+        for e in members:
+            e["sweep_regime"] = regime
 
 
 def _combine_points(plan: list[Point], finished: dict) -> dict:
