@@ -50,7 +50,11 @@ def _say(quiet, msg):
 
 
 def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, quiet=True,
-                 model: str = "local") -> dict:
+                 model: str = "local", neighbour_start: bool | None = None) -> dict:
+    """The stages of the module docstring; returns the content of pipeline.json. ``neighbour_start``
+    (default: the preset's, on for both shipped presets; ``granrheo pipeline --fresh-starts`` turns it
+    off): a sweep point starts from the steady state of a finished slower neighbour
+    (``run_sweep(neighbour_start=True)``) instead of a preparation."""
     from .sweep import flow_regime, run_sweep, sweep_points
 
     if model not in ("local", "nonlocal"):
@@ -75,7 +79,8 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
                 f"{', '.join(flow_scenes)} in the same pool")
     res = run_sweep(PR.scene_path(pr.sweep_scene), sweep_points(I=list(pr.I)), out / "sweep",
                     workers=workers, dask=dask, quiet=quiet, sets=list(pr.sweep_sets),
-                    extra={name: (scene, out / "flows" / name) for name, scene in flow_scenes.items()})
+                    extra={name: (scene, out / "flows" / name) for name, scene in flow_scenes.items()},
+                    neighbour_start=pr.neighbour_start if neighbour_start is None else bool(neighbour_start))
     for f in res.failures:
         problems.append(f"sweep point {f['folder']}: {f['reason']}")
     times["dem"] = time.perf_counter() - t0
@@ -84,7 +89,8 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
     times["sweep"] = max(points_end, default=0.0)
     times["flows"] = max(flows_end, default=0.0)
     state["sweep"] = {"points": len(res.points), "finished": len(res.summaries), "skipped": res.skipped,
-                      "failures": res.failures, "regime": flow_regime(res.summaries)}
+                      "failures": res.failures, "regime": flow_regime(res.summaries),
+                      "neighbour_started": res.neighbour_started}
 
     # 2. fit
     t0 = time.perf_counter()

@@ -143,6 +143,7 @@ class Point:
     replicas: list = field(default_factory=list)   # the replica Points of a replicated point
     threads: int = 0        # > 0: the next submission resumes it with this many threads (handover)
     extra: bool = False     # a run sharing the pool, not a point of the sweep (``run_sweep(extra=...)``)
+    donor: Path | None = None  # the finished neighbour it starts from (``run_sweep(neighbour_start=True)``)
 
     @property
     def scene_dict(self) -> dict:
@@ -511,7 +512,8 @@ class _FolderLock:
             self.fd = None
 
 
-def run_point(scene_dict: dict, folder: str, register=None, stopped=None, threads: int = 0) -> tuple:
+def run_point(scene_dict: dict, folder: str, register=None, stopped=None, threads: int = 0,
+              donor: str = "") -> tuple:
     """Run (or resume, or just read) one point; never raises.
 
     ``register(sim)`` is called with the Simulation before it runs (so that a
@@ -520,10 +522,13 @@ def run_point(scene_dict: dict, folder: str, register=None, stopped=None, thread
     threads (``System.variant``; the sweep's handover of an idle core). A
     finished point whose scene differs only in the length of the averaging
     (``run.strain``, ``run.target_error``, ``run.max_strain``) is continued
-    from its checkpoint (``Simulation.resume``). Returns ``("ok", summary, how)``
-    with ``how`` one of ``"done"`` (already finished), ``"resumed"``,
-    ``"new"``; ``("interrupted", message)``; or ``("failed", one-line
-    reason)`` (with the traceback in ``folder/error.txt``).
+    from its checkpoint (``Simulation.resume``). ``donor``: a new point starts
+    from the steady state in that folder (``Simulation.from_neighbour``; a
+    donor it cannot start from is passed over: the point is prepared as
+    usual). Returns ``("ok", summary, how)`` with ``how`` one of ``"done"``
+    (already finished), ``"resumed"``, ``"new"``, ``"neighbour"``;
+    ``("interrupted", message)``; or ``("failed", one-line reason)`` (with the
+    traceback in ``folder/error.txt``).
     """
     from .dem.scene import scene_from_dict
     from .dem.simulation import Interrupted, Simulation
@@ -553,7 +558,7 @@ def run_point(scene_dict: dict, folder: str, register=None, stopped=None, thread
                     if threads > 0 and sim.sys.features.threads != threads:
                         sim.sys = sim.sys.variant(threads=threads)
                 else:
-                    sim, how = Simulation(scene, folder, quiet=True), "new"
+                    sim, how = _new_simulation(scene, folder, donor)
                 if register is not None:
                     register(sim)
                 sim.run()
@@ -569,6 +574,18 @@ def run_point(scene_dict: dict, folder: str, register=None, stopped=None, thread
         except OSError:
             pass
         return ("failed", reason)
+
+
+def _new_simulation(scene, folder: Path, donor: str):
+    """A new run of ``scene`` in ``folder``: from the neighbour ``donor`` if it is one, else prepared."""
+    from .dem.simulation import Simulation
+
+    if donor:
+        try:
+            return Simulation.from_neighbour(scene, folder, donor, quiet=True), "neighbour"
+        except ConfigError:
+            pass
+    return Simulation(scene, folder, quiet=True), "new"
 
 
 # process-pool workers: signal handling and the parent watchdog
@@ -643,7 +660,7 @@ def _signals_received() -> set:
     return got
 
 
-def _pool_task(scene_dict: dict, folder: str, threads: int = 0) -> tuple:
+def _pool_task(scene_dict: dict, folder: str, threads: int = 0, donor: str = "") -> tuple:
     _W["busy"] = True
 
     def register(sim):
@@ -652,7 +669,7 @@ def _pool_task(scene_dict: dict, folder: str, threads: int = 0) -> tuple:
             sim.request_stop(_W["stop"])
 
     try:
-        return run_point(scene_dict, folder, register, lambda: _W["stop"] is not None, threads)
+        return run_point(scene_dict, folder, register, lambda: _W["stop"] is not None, threads, donor)
     finally:
         _W["sim"] = None
         _W["busy"] = False
@@ -775,7 +792,8 @@ class _PoolRunner:
                 self.ex = ProcessPoolExecutor(self.workers, mp_context=self.ctx, initializer=_init_worker,
                                               initargs=(os.getpid(), self.report_end))
             try:
-                fut = self.ex.submit(_pool_task, point.scene_dict, str(point.folder.resolve()), point.threads)
+                fut = self.ex.submit(_pool_task, point.scene_dict, str(point.folder.resolve()), point.threads,
+                                     str(point.donor.resolve()) if point.donor else "")
             except BrokenProcessPool:
                 if self.running:
                     return False       # wait() sorts out the running points of the broken pool
@@ -954,6 +972,7 @@ class SweepResult:
     replicas: int | None = None   # K when every point ran as K replicas (skipped, ... then name replicas)
     extra: dict = field(default_factory=dict)   # name -> run_point outcome of each run_sweep(extra=...) run
     finish_s: dict = field(default_factory=dict)  # task name -> seconds from the start of the runs to its end
+    neighbour_started: dict = field(default_factory=dict)  # point -> the point whose steady state it started from
 
     @property
     def ok(self) -> bool:
@@ -986,7 +1005,8 @@ class _Lock:
 
 def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: str | None = None,
               quiet: bool = True, sets=(), progress: bool | None = None, replicas: int | None = None,
-              handover_min_n: int | None = HANDOVER_MIN_N, extra: dict | None = None) -> SweepResult:
+              handover_min_n: int | None = HANDOVER_MIN_N, extra: dict | None = None,
+              neighbour_start: bool = False) -> SweepResult:
     """Run ``scene`` at every point (see the module docstring); returns a :class:`SweepResult`.
 
     ``scene`` is a scene file, a parsed scene table (dict) or a Scene;
@@ -1011,6 +1031,13 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
     of them runs after the sweep (``granrheo pipeline``'s gravity flows). They are not points: not in
     sweep.json, sweep_points.json or failures.json; ``.extra[name]`` holds each one's outcome
     (:func:`run_point`'s tuple), a finished one is read, not run again.
+
+    ``neighbour_start=True`` (process pool, no replicas): a point that has not started yet starts from
+    the steady state of the finished point nearest in log I whose other swept keys are equal
+    (:func:`neighbour_of`, ``Simulation.from_neighbour``) instead of a preparation, when there is one
+    at the time it is handed to a worker (``.neighbour_started``: point -> donor). Which points find a
+    donor depends on the order in which points finish, so the results are not bit-identical between
+    sweeps that ran on different numbers of workers; off by default.
     """
     out = _check_out(out, workers)
     plan = plan_sweep(scene, points, out, sets, replicas)
@@ -1022,7 +1049,8 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
     header = {"scene": scene_path, "sets": list(sets or ()), "keys": list(plan[0].canon),
               **({"replicas": replicas} if replicas is not None else {}),
               "points": [{"point": p.canon, "folder": p.name, "scene": p.scene_dict} for p in plan]}
-    res = _run_plan(out, plan, replicas, workers, dask, quiet, progress, header, handover_min_n, extra_tasks)
+    res = _run_plan(out, plan, replicas, workers, dask, quiet, progress, header, handover_min_n, extra_tasks,
+                    neighbour_start and replicas is None and not dask)
     if res.interrupted:
         how = ("the running ones were killed: they continue from their last periodic checkpoint" if res.forced
                else "the running ones wrote a checkpoint")
@@ -1089,7 +1117,7 @@ def _check_out(out, workers) -> Path:
 
 
 def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, progress, header,
-              handover_min_n: int | None = HANDOVER_MIN_N, extra_tasks=()) -> SweepResult:
+              handover_min_n: int | None = HANDOVER_MIN_N, extra_tasks=(), neighbour_start=False) -> SweepResult:
     """Run the tasks of a plan (its points, or their replicas) and collect the summaries.
 
     ``header`` (the sweep_points.json object) makes this a sweep: sweep_points.json, sweep.json and
@@ -1123,7 +1151,7 @@ def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, prog
                 runner = _DaskRunner(dask) if dask else _PoolRunner(min(workers or os.cpu_count() or 1, len(todo)))
                 try:
                     _drive(runner, todo, [*tasks, *extra_tasks], finished, failures, res, progress, stop,
-                           handover_min_n)
+                           handover_min_n, neighbour_start)
                 finally:
                     runner.close()
             if stop["sig"] is not None:
@@ -1178,6 +1206,36 @@ def _combine_points(plan: list[Point], finished: dict) -> dict:
     return out
 
 
+def neighbour_of(point: Point, tasks: list[Point], summaries: dict) -> Path | None:
+    """The folder a new point may start from (``run_sweep(neighbour_start=True)``): of the finished
+    points at a lower I with the same values of the other swept keys, steady and not intermittent, with
+    a checkpoint, the one nearest in ``|log I|``; None for a point that has a checkpoint of its own, a
+    replica, an extra run, or when there is none.
+
+    Only slower neighbours: their denser packing dilates to the faster point's within the first
+    windows, while a packing started from a faster neighbour has to compact, which is slow (n = 200,
+    L = 10 d: from I = 0.2 to 0.1, 8 transient windows against 4 from a preparation, and nu still
+    0.0045 = 2.2 joint sigma below the fresh run's after 4 strain)."""
+    if (point.status != "new" or point.extra or point.replica is not None or point.I <= 0
+            or (point.folder / "checkpoint.npz").exists()):
+        return None
+
+    def others(p):
+        return {k: v for k, v in p.canon.items() if k != "drive.I" and k not in PER_POINT}
+
+    best = None
+    for q in tasks:
+        s = summaries.get(q.name)
+        if (q is point or q.extra or q.replica is not None or s is None or not 0 < q.I < point.I
+                or others(q) != others(point) or not s.get("steady") or s.get("intermittent")
+                or not (q.folder / "checkpoint.npz").exists()):
+            continue
+        d = abs(math.log(q.I / point.I))
+        if best is None or d < best[0]:
+            best = (d, q.folder)
+    return best[1] if best else None
+
+
 def _hand_over(runner, handed: dict, min_n: int | None) -> None:
     """With nothing left to start and a core idle, give it to the costliest running point that has not
     had one (its own scene's run.threads = 1, at least ``min_n`` flowing grains): the point checkpoints
@@ -1201,7 +1259,8 @@ def _handover_threads(idle: int) -> int:
     return min(1 + idle, os.cpu_count() or 1)
 
 
-def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handover_min_n=None):
+def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handover_min_n=None,
+           neighbour_start=False):
     """Submit the points as workers free up, collect the outcomes, stop on a signal; with
     ``handover_min_n`` give idle cores to the last running points (:func:`_hand_over`)."""
     bar = None
@@ -1230,6 +1289,8 @@ def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handove
                     killed = res.forced = True
             while pending and runner.free() > 0:
                 point = pending.popleft()
+                if neighbour_start:
+                    point.donor = neighbour_of(point, plan, summaries)
                 if not runner.submit(point):
                     pending.appendleft(point)  # the pool just broke: wait() collects its points first
                     break
@@ -1249,6 +1310,8 @@ def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handove
                     summaries[point.name] = outcome[1]
                     if outcome[2] == "resumed":
                         res.resumed.append(point.name)
+                    elif outcome[2] == "neighbour":
+                        res.neighbour_started[point.name] = point.donor.name
                 elif kind == "lost" and stop["sig"] is None and lost.get(point.name, 0) < _MAX_LOST:
                     lost[point.name] = lost.get(point.name, 0) + 1
                     pending.appendleft(point)

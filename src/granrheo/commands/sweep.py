@@ -37,6 +37,9 @@ def add_parser(sub):
     p.add_argument("--replicas", type=int, metavar="K",
                    help="run every point as K independent replicas (seeds run.seed + k, in DIR/<point>/replica-k, "
                         "all in the same pool); the point's summary.json is their combination")
+    p.add_argument("--neighbour-start", action="store_true",
+                   help="start each point from the steady state of a finished slower neighbour (same other "
+                        "keys) instead of a preparation; results then depend on the order points finish in")
     p.add_argument("--out", required=True, metavar="DIR", help="sweep folder")
     p.add_argument("--quiet", action="store_true", help="no progress display and no report line")
     p.set_defaults(func=run)
@@ -143,7 +146,7 @@ def run(args) -> int:
             sets.append("run.strain=0")   # as scene_overrides does for one target: the target sets the length
     try:
         res = run_sweep(args.scene, points, args.out, workers=args.workers, dask=args.dask, quiet=args.quiet,
-                        sets=sets, replicas=args.replicas)
+                        sets=sets, replicas=args.replicas, neighbour_start=args.neighbour_start)
     except SweepInterrupted as exc:
         _report_failures(exc.result)
         print(f"granrheo sweep: {exc}; rerun the same command to resume", file=sys.stderr)
@@ -157,6 +160,9 @@ def run(args) -> int:
             parts.append(f"{len(res.skipped)} {noun}already done")
         if res.resumed:
             parts.append(f"{len(res.resumed)} resumed from checkpoints ({', '.join(res.resumed)})")
+        if res.neighbour_started:
+            parts.append(f"{len(res.neighbour_started)} started from a neighbour ("
+                         + ", ".join(f"{k} from {v}" for k, v in res.neighbour_started.items()) + ")")
         if res.handed_over:
             parts.append(f"{len(res.handed_over)} given an idle core ({', '.join(res.handed_over)})")
         parts.append(f"{len(res.failures)} failed")

@@ -220,6 +220,8 @@ class RunState:
     steady: bool = False            # the transient ended in a steady state
     stopped: bool = False           # a gravity flow came to rest in the transient (``_has_stopped``)
     stop_reason: str = ""           # why the run ended otherwise (a note in summary.json)
+    start: dict | None = None       # started from a neighbour's steady state (``from_neighbour``): its
+                                    # folder, I and the velocity factor; None after a preparation
     t_prepare_end: float = 0.0      # time at which the preparation ended
     prep_last_H: float | None = None  # gap (or mean height) at the end of the last preparation chunk
     wall_time: float = 0.0          # seconds spent in run(), summed over resumes
@@ -374,6 +376,59 @@ class Simulation:
         if state.phase == "done" and (r.strain > state.strain_avg + 1e-9 or (
                 r.target_error > 0 and state.strain_avg < r.max_strain - 1e-9 and not self.target_reached())):
             state.phase = "average"  # extend a finished run: a longer run.strain or an unmet run.target_error
+        return self
+
+    @classmethod
+    def from_neighbour(cls, scene: Scene, out_dir: str | Path | None, donor: str | Path, quiet: bool = True,
+                       progress: bool | None = None) -> "Simulation":
+        """A run of ``scene`` that starts from the steady state of a neighbouring point instead of a
+        preparation: the last state of ``donor/checkpoint.npz``, a run of the same scene at another
+        ``drive.I`` (plane shear, ``drive.I`` set) whose transient ended in a steady state.
+
+        Every grain velocity and rotation rate is multiplied by ``drive.I / donor's drive.I`` (the
+        inertial scaling: at fixed structure the velocity field scales with the shear rate), the top
+        wall moves at the new target velocity, and the run goes through the usual transient (its steady
+        state is judged by ``_is_steady`` as after a preparation) and averaging. The contact network,
+        positions, gap and packing are the donor's; only the solid-fraction change between the two I
+        (about 0.005 between neighbouring points of the quick sweep) has to relax. ``summary.json``
+        records ``start = {"from": donor folder, "I": donor's drive.I, "velocity_factor": ...}``; its
+        ``steps`` and ``wall_time_s`` count this run only. A ConfigError names the first difference when
+        the donor is not such a run.
+        """
+        donor = Path(donor)
+        saved, system, _, dstate = load_run(donor / "checkpoint.npz")
+        a, b = saved.to_dict(), scene.to_dict()
+        for t in (a, b):
+            t.pop("name", None)
+            t["drive"].pop("I", None)
+            for k in ("strain", "target_error", "max_strain", "checkpoint_every_s"):
+                t["run"].pop(k, None)
+        if a != b:
+            diff = (first_difference(a, b) or ("(top)",))[0]
+            raise ConfigError(f"{donor}: not a neighbour of this point (its scene differs at {diff})")
+        if not (scene.geometry.walls == "shear" and scene.geometry.gravity == 0.0 and scene.drive.I > 0
+                and saved.drive.I > 0):
+            raise ConfigError(f"{donor}: a neighbour start needs plane shear without gravity driven at drive.I")
+        if dstate.phase not in ("average", "done") or not dstate.steady:
+            raise ConfigError(f"{donor}: its run has not reached a steady state (phase {dstate.phase})")
+        self = cls.__new__(cls)
+        self._attach(scene, out_dir, quiet, progress, system, Samples(), RunState())
+        s, st, n = self.sys, self.state, system.n
+        factor = float(scene.drive.I / saved.drive.I)
+        for arr in (s.vel, s.vp):
+            arr[:n] *= factor
+        for arr in (s.omega, s.wp):
+            arr[:n] *= factor
+        s.rebuild()   # the neighbour list's affine velocity profile, of the rescaled velocities
+        steps0 = s.steps   # this run's step count starts at zero (the donor's steps are the donor's cost)
+        s.ic[K.I_STEP] -= steps0
+        s.ic[K.I_SB] -= steps0
+        st.phase = "transient"
+        st.t_prepare_end = s.time
+        st.start = {"from": str(donor), "I": float(saved.drive.I), "velocity_factor": factor}
+        self._set_V(self._target_V())
+        st.gd_est = self._nominal_rate()
+        self._setup_bins()
         return self
 
     # ------------------------------------------------------------ properties
@@ -881,6 +936,7 @@ class Simulation:
             self.checkpoint()  # first, so that nothing is lost if the summary fails
         result = summary.summarize(self)
         result["stopped"] = bool(st.stopped)  # a gravity flow that came to rest (``_has_stopped``)
+        result["start"] = st.start or {"from": None}  # the neighbour it started from (``from_neighbour``)
         if self.out is not None:
             summary.write_outputs(self, result)
         return result
