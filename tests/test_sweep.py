@@ -451,7 +451,8 @@ def test_extra_runs_share_the_pool_and_are_not_points(scene, tmp_path):
     assert (kind, how) == ("ok", "new") and summary["scene"]["run"]["seed"] == 3
     assert load(tmp_path / "other" / "summary.json")["steps"] == summary["steps"]
     assert [s["run_dir"] for s in load(out / "sweep.json")] == ["I=0.2"]
-    assert load(out / "sweep.json")[0]["sweep_regime"]["lowest_steady_point"] in ("I=0.2", None)
+    regime = load(out / "sweep_regime.json")
+    assert len(regime) == 1 and regime[0]["keys"] == {} and regime == res.regimes
     assert [p["folder"] for p in load(out / "sweep_points.json")["points"]] == ["I=0.2"]
     assert set(res.finish_s) == {"I=0.2", "other"} and all(t > 0 for t in res.finish_s.values())
     again = run_sweep(scene, sweep_points(I=[0.2]), out, extra={"other": (other, tmp_path / "other")})

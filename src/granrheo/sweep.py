@@ -7,9 +7,9 @@ writes
 * ``out/sweep_points.json``: the points, their folders and their full scenes
   (written before any run starts);
 * ``out/sweep.json``: the list of the finished points' ``summary.json``
-  objects plus ``run_dir`` (the point's folder) and ``sweep_regime`` (where the flow of the points that
-  differ from it only in I becomes intermittent: :func:`flow_regime`), in order of ``drive.I`` then of
-  the other swept keys;
+  objects plus ``run_dir`` (the point's folder), in order of ``drive.I`` then of the other swept keys;
+* ``out/sweep_regime.json``: where the flow becomes intermittent, for each set of points that differ
+  only in I (:func:`flow_regime`; ``.regimes``);
 * ``out/failures.json``: ``[{"point", "folder", "reason"}]`` of the points
   that failed in this call (``[]`` if none).
 
@@ -973,6 +973,7 @@ class SweepResult:
     extra: dict = field(default_factory=dict)   # name -> run_point outcome of each run_sweep(extra=...) run
     finish_s: dict = field(default_factory=dict)  # task name -> seconds from the start of the runs to its end
     neighbour_started: dict = field(default_factory=dict)  # point -> the point whose steady state it started from
+    regimes: list = field(default_factory=list)   # sweep_regime.json: flow_regime per set of other swept values
 
     @property
     def ok(self) -> bool:
@@ -1162,11 +1163,12 @@ def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, prog
             # each entry is the point's summary.json plus "run_dir", its folder (relative to the sweep)
             res.summaries = [dict(summaries[p.name], run_dir=p.name)
                              for p in sorted(plan, key=lambda p: sort_key(p, plan)) if p.name in summaries]
-            _add_regimes(plan, res.summaries)
+            res.regimes = _regimes(plan, res.summaries)
             order = {t.name: i for i, t in enumerate(tasks)}
             res.failures = sorted(failures, key=lambda f: order[f["folder"]])
             if header is not None:
                 write_json(out / "sweep.json", res.summaries)
+                write_json(out / "sweep_regime.json", res.regimes)
                 write_json(out / "failures.json", res.failures)
             else:
                 res.summaries = [summaries[p.name] for p in plan if p.name in summaries]
@@ -1176,19 +1178,20 @@ def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, prog
     return res
 
 
-def _add_regimes(plan: list[Point], entries: list[dict]) -> None:
-    """Each sweep.json entry's ``sweep_regime``: :func:`flow_regime` of the points that differ from it
-    only in drive.I (the whole sweep when I is the only swept key)."""
+def _regimes(plan: list[Point], entries: list[dict]) -> list[dict]:
+    """sweep_regime.json: for each set of points that differ only in drive.I (the whole sweep when I is
+    the only swept key), its other swept values (``"keys"``) and :func:`flow_regime` of its points."""
     def others(p):
-        return json.dumps({k: v for k, v in p.canon.items() if k != "drive.I" and k not in PER_POINT},
-                          sort_keys=True, default=str)
+        return {k: v for k, v in p.canon.items() if k != "drive.I" and k not in PER_POINT}
 
-    group = {p.name: others(p) for p in plan}
-    for key in set(group.values()):
-        members = [e for e in entries if group.get(e["run_dir"]) == key]
-        regime = flow_regime(members)
-        for e in members:
-            e["sweep_regime"] = regime
+    groups = {}
+    for p in plan:
+        groups.setdefault(json.dumps(others(p), sort_keys=True, default=str), (others(p), []))[1].append(p.name)
+    out = []
+    for keys, names in groups.values():
+        members = [e for e in entries if e["run_dir"] in names]
+        out.append({"keys": keys, **flow_regime(members)})
+    return out
 
 
 def _combine_points(plan: list[Point], finished: dict) -> dict:
