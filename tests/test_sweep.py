@@ -431,7 +431,7 @@ def test_points_table_has_the_momentum_balance():
                          {"run_dir": "I=0.4", "I": 0.3, "steady": False,
                           "balance": dict(bal, closes=False, S_gap_sigma=4.2)},
                          {"run_dir": "chute", "I": 0.1}])
-    assert rows[0].split()[:6] == ["point", "I", "nu", "mu_eff", "steady", "momentum"]
+    assert rows[0].split()[:7] == ["point", "I", "nu", "mu_eff", "steady", "intermittent", "momentum"]
     assert "0.2258 ± 0.0061" in rows[1] and rows[1].endswith("closes (S +1.1, P -0.4 sigma)")
     assert rows[2].endswith("OPEN (S +4.2, P -0.4 sigma)") and rows[3].endswith("-")
 
