@@ -1,7 +1,8 @@
 """``granrheo pipeline --preset quick|paper [--out DIR]``: the main job, end to end.
 
 1. **sweep**: plane shear of the reference material at the preset's inertial numbers (``granrheo sweep``,
-   parallel, resumable) -> ``OUT/sweep/sweep.json``;
+   parallel, resumable; a point starts from the steady state of a finished slower neighbour unless
+   ``--fresh-starts``: ``run_sweep(neighbour_start=True)``) -> ``OUT/sweep/sweep.json``;
 2. **fit**: the laws with uncertainties and the figures (``granrheo fit``) -> ``OUT/sweep/LAW.json``,
    ``OUT/sweep/figures/``;
 3. **solve**: every shipped layer-flow case of ``continuum/`` with the fitted law -> ``OUT/solve/<case>/``;
