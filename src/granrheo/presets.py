@@ -1,7 +1,7 @@
 """The pipeline's presets: which sweep, which gravity flows, at which sizes.
 
 ``quick``: a handful of inertial numbers on a small plane-shear cell with short averaging, and small
-gravity flows; the whole pipeline in a few minutes on 2 cores (README's main command).
+gravity flows; the whole pipeline in about a minute on 2 idle cores (README's main command).
 ``paper``: inertial numbers from 1e-3 to 0.3 on the reference cell of MODEL.md (n = 1000, L = 40 d)
 with 10 units of strain averaged after the steady state, and the shipped gravity scenes at full size.
 
@@ -41,7 +41,7 @@ PRESETS = {
                "shear_gravity": ("geometry.n=300", "geometry.gravity=0.085"),
                "vertical_chute": ("geometry.n=300", "geometry.gravity=0.058")},
         description="small cells (plane shear n = 400, L = 20 d; gravity flows 10-15 d deep), 5 strain "
-                    "averaged: minutes on 2 cores"),
+                    "averaged: about a minute on 2 idle cores"),
     "paper": Preset(
         "paper", "plane_shear.toml",
         sweep_sets=("run.strain=10", "measure.vtu=false"),
