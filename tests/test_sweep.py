@@ -487,3 +487,18 @@ def test_flow_regime_names_where_the_flow_becomes_intermittent():
     assert none["highest_intermittent_point"] is None and points_table([s(0.1, True, False)])[-1] == \
         "no point is intermittent"
     assert flow_regime([])["lowest_steady_point"] is None
+
+
+def test_gravity_flow_costs_follow_the_measured_order():
+    """The cost model puts the quick preset's gravity flows in the order of their measured particle-steps
+    (granrheo 0.1.0, 2026-12-17, ``benchmarks/pipeline_cost.py``: inclined plane 2.0e8, shear with gravity
+    2.7e8, vertical chute 5.5e8) and within a factor 2.2 of them (they count the 16 windows the flow-rate
+    test needs at least; the chute took 44)."""
+    from granrheo import presets
+    from granrheo.dem.scene import load_scene
+    from granrheo.sweep import point_cost
+
+    measured = {"inclined_plane": 2.02e8, "shear_gravity": 2.69e8, "vertical_chute": 5.54e8}
+    cost = {name: point_cost(load_scene(*presets.gravity_scene("quick", name))) for name in measured}
+    assert sorted(cost, key=cost.get) == sorted(measured, key=measured.get)
+    assert all(1 / 2.2 < cost[k] / measured[k] < 2.2 for k in measured), cost
