@@ -1034,7 +1034,7 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
     (:func:`run_point`'s tuple), a finished one is read, not run again.
 
     ``neighbour_start=True`` (process pool, no replicas): a point that has not started yet starts from
-    the steady state of the finished point nearest in log I whose other swept keys are equal
+    the steady state of the finished point at a lower I, nearest in log I, whose other swept keys are equal
     (:func:`neighbour_of`, ``Simulation.from_neighbour``) instead of a preparation, when there is one
     at the time it is handed to a worker (``.neighbour_started``: point -> donor). Which points find a
     donor depends on the order in which points finish, so the results are not bit-identical between
