@@ -431,6 +431,74 @@ def test_points_table_has_the_momentum_balance():
                          {"run_dir": "I=0.4", "I": 0.3, "steady": False,
                           "balance": dict(bal, closes=False, S_gap_sigma=4.2)},
                          {"run_dir": "chute", "I": 0.1}])
-    assert rows[0].split()[:6] == ["point", "I", "nu", "mu_eff", "steady", "momentum"]
+    assert rows[0].split()[:7] == ["point", "I", "nu", "mu_eff", "steady", "intermittent", "momentum"]
     assert "0.2258 ± 0.0061" in rows[1] and rows[1].endswith("closes (S +1.1, P -0.4 sigma)")
     assert rows[2].endswith("OPEN (S +4.2, P -0.4 sigma)") and rows[3].endswith("-")
+
+
+def test_extra_runs_share_the_pool_and_are_not_points(scene, tmp_path):
+    """``run_sweep(extra=...)`` (the pipeline's gravity flows) runs other scenes in the sweep's pool: each
+    one's outcome is in ``.extra`` with its end time in ``.finish_s``; it is not in sweep.json nor in
+    sweep_points.json; a rerun reads it without running it; a folder holding another scene's run is that
+    run's failure, not an error of the sweep; a name clash with a point is a one-line ConfigError."""
+    from granrheo.config import ConfigError
+    from granrheo.dem.scene import load_scene
+
+    other = load_scene(scene, ["drive.I=0.2", "run.seed=3"])
+    out = tmp_path / "s"
+    res = run_sweep(scene, sweep_points(I=[0.2]), out, workers=2, extra={"other": (other, tmp_path / "other")})
+    kind, summary, how = res.extra["other"]
+    assert (kind, how) == ("ok", "new") and summary["scene"]["run"]["seed"] == 3
+    assert load(tmp_path / "other" / "summary.json")["steps"] == summary["steps"]
+    assert [s["run_dir"] for s in load(out / "sweep.json")] == ["I=0.2"]
+    regime = load(out / "sweep_regime.json")
+    assert len(regime) == 1 and regime[0]["keys"] == {} and regime == res.regimes
+    assert [p["folder"] for p in load(out / "sweep_points.json")["points"]] == ["I=0.2"]
+    assert set(res.finish_s) == {"I=0.2", "other"} and all(t > 0 for t in res.finish_s.values())
+    again = run_sweep(scene, sweep_points(I=[0.2]), out, extra={"other": (other, tmp_path / "other")})
+    assert again.extra["other"][0] == "ok" and again.extra["other"][2] == "done" and again.finish_s == {}
+    changed = load_scene(scene, ["drive.I=0.1"])
+    res3 = run_sweep(scene, sweep_points(I=[0.2]), out, extra={"other": (changed, tmp_path / "other")})
+    assert res3.extra["other"][0] == "failed" and "different scene" in res3.extra["other"][1]
+    assert res3.failures == [] and res3.skipped == ["I=0.2"]
+    with pytest.raises(ConfigError, match="name of a sweep point"):
+        run_sweep(scene, sweep_points(I=[0.2]), out, extra={"I=0.2": (other, tmp_path / "x")})
+
+
+def test_flow_regime_names_where_the_flow_becomes_intermittent():
+    """The sweep table and sweep.json name the lowest-I point that is steady and not intermittent and the
+    highest-I point that is intermittent (by target I), with their measured I; None where there is none."""
+    from granrheo.sweep import flow_regime, points_table
+
+    def s(I, steady, inter):
+        return {"run_dir": f"I={I}", "I_target": I, "I": 0.6 * I, "steady": steady, "intermittent": inter,
+                "nu": 0.8, "mu_eff": 0.3}
+
+    pts = [s(0.001, True, True), s(0.003, False, True), s(0.01, False, False), s(0.02, True, False),
+           s(0.1, True, False)]
+    r = flow_regime(pts)
+    assert r == {"lowest_steady_I": pytest.approx(0.012), "lowest_steady_point": "I=0.02",
+                 "highest_intermittent_I": pytest.approx(0.0018), "highest_intermittent_point": "I=0.003"}
+    table = points_table(pts)
+    assert "intermittent" in table[0]
+    assert table[-2].startswith("steady, not intermittent down to point I=0.02 (measured I = 0.012)")
+    assert table[-1] == "intermittent up to point I=0.003 (measured I = 0.0018)"
+    none = flow_regime([s(0.1, True, False)])
+    assert none["highest_intermittent_point"] is None and points_table([s(0.1, True, False)])[-1] == \
+        "no point is intermittent"
+    assert flow_regime([])["lowest_steady_point"] is None
+
+
+def test_gravity_flow_costs_follow_the_measured_order():
+    """The cost model puts the quick preset's gravity flows in the order of their measured particle-steps
+    (granrheo 0.1.0, 2026-12-17, ``benchmarks/pipeline_cost.py``: inclined plane 2.0e8, shear with gravity
+    2.7e8, vertical chute 5.5e8) and within a factor 2.2 of them (they count the 16 windows the flow-rate
+    test needs at least; the chute took 44)."""
+    from granrheo import presets
+    from granrheo.dem.scene import load_scene
+    from granrheo.sweep import point_cost
+
+    measured = {"inclined_plane": 2.02e8, "shear_gravity": 2.69e8, "vertical_chute": 5.54e8}
+    cost = {name: point_cost(load_scene(*presets.gravity_scene("quick", name))) for name in measured}
+    assert sorted(cost, key=cost.get) == sorted(measured, key=measured.get)
+    assert all(1 / 2.2 < cost[k] / measured[k] < 2.2 for k in measured), cost

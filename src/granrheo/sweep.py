@@ -8,6 +8,8 @@ writes
   (written before any run starts);
 * ``out/sweep.json``: the list of the finished points' ``summary.json``
   objects plus ``run_dir`` (the point's folder), in order of ``drive.I`` then of the other swept keys;
+* ``out/sweep_regime.json``: where the flow becomes intermittent, for each set of points that differ
+  only in I (:func:`flow_regime`; ``.regimes``);
 * ``out/failures.json``: ``[{"point", "folder", "reason"}]`` of the points
   that failed in this call (``[]`` if none).
 
@@ -79,6 +81,9 @@ PER_POINT = ("run.target_error",)
 #: (the wall slip: 0.79-0.85 at I = 0.1-0.3); with a target error and no strain the averaged strain is
 #: (TARGET_C / E)^2 (mu_eff_err = 0.0036 after 10 strain on the reference cell at I = 0.1)
 T_PREPARE, MIN_TRANSIENT, SLIP, TARGET_C = 60.0, 4.0, 0.8, 0.0036 * 10 ** 0.5
+#: the transient of a gravity flow lasts at least 16 windows (its flow-rate test compares the last 8 with
+#: the 8 before; the quick preset's flows took 31-44)
+MIN_TRANSIENT_GRAVITY = 16.0
 
 #: the fewest flowing grains for which a sweep hands an idle worker's core to its last running point
 #: (run.threads = 2 from a checkpoint on): two threads are 0.88x one at n = 1000 and 1.59x at n = 5000
@@ -137,6 +142,8 @@ class Point:
     replica: int | None = None                     # k of a replica (seed run.seed + k), else None
     replicas: list = field(default_factory=list)   # the replica Points of a replicated point
     threads: int = 0        # > 0: the next submission resumes it with this many threads (handover)
+    extra: bool = False     # a run sharing the pool, not a point of the sweep (``run_sweep(extra=...)``)
+    donor: Path | None = None  # the finished neighbour it starts from (``run_sweep(neighbour_start=True)``)
 
     @property
     def scene_dict(self) -> dict:
@@ -351,11 +358,14 @@ def point_cost(scene) -> float:
     ``MIN_TRANSIENT`` or ``run.transient_strain``) and the averaged strain (``run.strain``, or with a
     target error and no strain ``(TARGET_C / E)^2`` within ``[MIN_TARGET_SAMPLES / run.samples_per_strain,
     run.max_strain]``) at the central shear rate, about ``SLIP`` of ``drive.I sqrt(P/m)`` (``drive.V / H``
-    with ``H ~ n / L``; ``sqrt(g)`` for gravity flows without a moving wall; the Lees-Edwards cell imposes
-    its rate exactly). On the reference cell (n = 1000) this gives 4.27e5, 2.68e5 and 2.15e5 steps at
-    I = 0.1, 0.2, 0.3 (measured, seed 1-2: 4.21e5, 2.95e5, 2.57e5-3.10e5; the transient is longer at high
-    I) and 3.19e7 at I = 1e-3 (38.9e6 in issue 18's run). The cost per particle-step (contacts,
-    threads) is taken equal for all points: the estimate orders the points, it does not time them.
+    with ``H ~ n / L``; ``sqrt(g / h)`` with ``h ~ n / L`` for gravity flows without a moving wall, whose
+    transient lasts at least ``MIN_TRANSIENT_GRAVITY``; the Lees-Edwards cell imposes its rate exactly).
+    On the reference cell (n = 1000) this gives 4.27e5, 2.68e5 and 2.15e5 steps at I = 0.1, 0.2, 0.3
+    (measured, seed 1-2: 4.21e5, 2.95e5, 2.57e5-3.10e5; the transient is longer at high I) and 3.19e7 at
+    I = 1e-3 (38.9e6 in issue 18's run); for the quick preset's gravity flows 1.6e8, 2.1e8 and 2.6e8
+    particle-steps (inclined plane, shear with gravity, vertical chute; measured 2.0e8, 2.7e8, 5.5e8).
+    The cost per particle-step (contacts, threads) is taken equal for all points: the estimate orders the
+    points, it does not time them.
     """
     from .dem.simulation import MIN_TARGET_SAMPLES
 
@@ -365,14 +375,15 @@ def point_cost(scene) -> float:
     elif d.V > 0:
         rate = d.V / max(scene.n_flowing / scene.geometry.L, 1.0)
     else:
-        rate = math.sqrt(max(scene.geometry.gravity, 1e-12))
+        rate = math.sqrt(max(scene.geometry.gravity, 1e-12) / max(scene.n_flowing / scene.geometry.L, 1.0))
     if not scene.lees_edwards and (d.I > 0 or d.V > 0):
         rate *= SLIP
     averaged = r.strain
     if r.target_error > 0 and r.strain <= 0:
         averaged = min(max((TARGET_C / r.target_error) ** 2, MIN_TARGET_SAMPLES / r.samples_per_strain),
                        r.max_strain)
-    strain = max(r.transient_strain, MIN_TRANSIENT) + averaged
+    least = MIN_TRANSIENT_GRAVITY if scene.geometry.gravity > 0 else MIN_TRANSIENT
+    strain = max(r.transient_strain, least) + averaged
     return scene.n_flowing * (T_PREPARE + strain / rate) / scene.dt
 
 
@@ -396,6 +407,41 @@ def sort_key(point: Point, plan: list[Point]):
     return tuple(key)
 
 
+def flow_regime(summaries: list[dict]) -> dict:
+    """Where the flow of a sweep becomes intermittent (issue 13 item 4), from the points' summaries
+    (``steady``, ``intermittent``: the raw gap's relative fluctuation above 1 %, MODEL.md):
+    ``{"lowest_steady_I", "lowest_steady_point", "highest_intermittent_I", "highest_intermittent_point"}``,
+    the measured I and the folder of the lowest-I point that is steady and not intermittent, and of the
+    highest-I point that is intermittent (None where there is none). Ordered by target I (drive.I)."""
+    def target(s):
+        return float(s.get("I_target") or _lookup(s.get("scene") or {}, "drive.I") or 0.0)
+
+    flowing = [s for s in summaries if s.get("steady") and not s.get("intermittent")]
+    jammed = [s for s in summaries if s.get("intermittent")]
+    low = min(flowing, key=target) if flowing else None
+    high = max(jammed, key=target) if jammed else None
+    return {"lowest_steady_I": low.get("I") if low else None,
+            "lowest_steady_point": low.get("run_dir") if low else None,
+            "highest_intermittent_I": high.get("I") if high else None,
+            "highest_intermittent_point": high.get("run_dir") if high else None}
+
+
+def regime_lines(regime: dict) -> list[str]:
+    """The sweep table's footer: where the flow is steady and where it becomes intermittent."""
+    lines = []
+    if regime.get("lowest_steady_point"):
+        lines.append(f"steady, not intermittent down to point {regime['lowest_steady_point']} "
+                     f"(measured I = {regime['lowest_steady_I']:.4g})")
+    else:
+        lines.append("no point is steady and not intermittent")
+    if regime.get("highest_intermittent_point"):
+        lines.append(f"intermittent up to point {regime['highest_intermittent_point']} "
+                     f"(measured I = {regime['highest_intermittent_I']:.4g})")
+    else:
+        lines.append("no point is intermittent")
+    return lines
+
+
 def balance_cell(summary: dict) -> str:
     """The sweep table's momentum balance of one point: ``closes (S +1.1, P -0.4 sigma)``, ``OPEN (...)``
     when it does not close, ``-`` without one (scenes other than plane shear without gravity)."""
@@ -408,16 +454,18 @@ def balance_cell(summary: dict) -> str:
 
 def points_table(summaries: list[dict]) -> list[str]:
     """The finished points of a sweep (sweep.json entries), one line each under a header: the point's
-    folder, the measured I, nu and mu_eff with their errors, steady, and the momentum balance
-    (:func:`balance_cell`: the central stresses against the top wall's, in joint standard errors)."""
+    folder, the measured I, nu and mu_eff with their errors, steady, intermittent, and the momentum
+    balance (:func:`balance_cell`: the central stresses against the top wall's, in joint standard
+    errors); then where the flow becomes intermittent (:func:`regime_lines` of :func:`flow_regime`)."""
     from .report import value_with_error
 
-    head = ("point", "I", "nu", "mu_eff", "steady", "momentum balance")
+    head = ("point", "I", "nu", "mu_eff", "steady", "intermittent", "momentum balance")
     rows = [head] + [(str(s.get("run_dir", "")),
                       *(value_with_error(s.get(k), s.get(k + "_err"), digits=4) for k in ("I", "nu", "mu_eff")),
-                      str(s.get("steady")), balance_cell(s)) for s in summaries]
+                      str(s.get("steady")), str(s.get("intermittent")), balance_cell(s)) for s in summaries]
     width = [max(len(r[c]) for r in rows) for c in range(len(head))]
-    return ["  ".join(cell.ljust(w) for cell, w in zip(r, width)).rstrip() for r in rows]
+    return (["  ".join(cell.ljust(w) for cell, w in zip(r, width)).rstrip() for r in rows]
+            + regime_lines(flow_regime(summaries)))
 
 
 # --------------------------------------------------------------------------- one point (in a worker)
@@ -464,7 +512,8 @@ class _FolderLock:
             self.fd = None
 
 
-def run_point(scene_dict: dict, folder: str, register=None, stopped=None, threads: int = 0) -> tuple:
+def run_point(scene_dict: dict, folder: str, register=None, stopped=None, threads: int = 0,
+              donor: str = "") -> tuple:
     """Run (or resume, or just read) one point; never raises.
 
     ``register(sim)`` is called with the Simulation before it runs (so that a
@@ -473,10 +522,13 @@ def run_point(scene_dict: dict, folder: str, register=None, stopped=None, thread
     threads (``System.variant``; the sweep's handover of an idle core). A
     finished point whose scene differs only in the length of the averaging
     (``run.strain``, ``run.target_error``, ``run.max_strain``) is continued
-    from its checkpoint (``Simulation.resume``). Returns ``("ok", summary, how)``
-    with ``how`` one of ``"done"`` (already finished), ``"resumed"``,
-    ``"new"``; ``("interrupted", message)``; or ``("failed", one-line
-    reason)`` (with the traceback in ``folder/error.txt``).
+    from its checkpoint (``Simulation.resume``). ``donor``: a new point starts
+    from the steady state in that folder (``Simulation.from_neighbour``; a
+    donor it cannot start from is passed over: the point is prepared as
+    usual). Returns ``("ok", summary, how)`` with ``how`` one of ``"done"``
+    (already finished), ``"resumed"``, ``"new"``, ``"neighbour"``;
+    ``("interrupted", message)``; or ``("failed", one-line reason)`` (with the
+    traceback in ``folder/error.txt``).
     """
     from .dem.scene import scene_from_dict
     from .dem.simulation import Interrupted, Simulation
@@ -506,7 +558,7 @@ def run_point(scene_dict: dict, folder: str, register=None, stopped=None, thread
                     if threads > 0 and sim.sys.features.threads != threads:
                         sim.sys = sim.sys.variant(threads=threads)
                 else:
-                    sim, how = Simulation(scene, folder, quiet=True), "new"
+                    sim, how = _new_simulation(scene, folder, donor)
                 if register is not None:
                     register(sim)
                 sim.run()
@@ -522,6 +574,18 @@ def run_point(scene_dict: dict, folder: str, register=None, stopped=None, thread
         except OSError:
             pass
         return ("failed", reason)
+
+
+def _new_simulation(scene, folder: Path, donor: str):
+    """A new run of ``scene`` in ``folder``: from the neighbour ``donor`` if it is one, else prepared."""
+    from .dem.simulation import Simulation
+
+    if donor:
+        try:
+            return Simulation.from_neighbour(scene, folder, donor, quiet=True), "neighbour"
+        except ConfigError:
+            pass
+    return Simulation(scene, folder, quiet=True), "new"
 
 
 # process-pool workers: signal handling and the parent watchdog
@@ -596,7 +660,7 @@ def _signals_received() -> set:
     return got
 
 
-def _pool_task(scene_dict: dict, folder: str, threads: int = 0) -> tuple:
+def _pool_task(scene_dict: dict, folder: str, threads: int = 0, donor: str = "") -> tuple:
     _W["busy"] = True
 
     def register(sim):
@@ -605,7 +669,7 @@ def _pool_task(scene_dict: dict, folder: str, threads: int = 0) -> tuple:
             sim.request_stop(_W["stop"])
 
     try:
-        return run_point(scene_dict, folder, register, lambda: _W["stop"] is not None, threads)
+        return run_point(scene_dict, folder, register, lambda: _W["stop"] is not None, threads, donor)
     finally:
         _W["sim"] = None
         _W["busy"] = False
@@ -728,7 +792,8 @@ class _PoolRunner:
                 self.ex = ProcessPoolExecutor(self.workers, mp_context=self.ctx, initializer=_init_worker,
                                               initargs=(os.getpid(), self.report_end))
             try:
-                fut = self.ex.submit(_pool_task, point.scene_dict, str(point.folder.resolve()), point.threads)
+                fut = self.ex.submit(_pool_task, point.scene_dict, str(point.folder.resolve()), point.threads,
+                                     str(point.donor.resolve()) if point.donor else "")
             except BrokenProcessPool:
                 if self.running:
                     return False       # wait() sorts out the running points of the broken pool
@@ -905,6 +970,10 @@ class SweepResult:
     forced: bool = False    # a second signal killed the workers without their final checkpoint
     handed_over: list = field(default_factory=list)   # folder names resumed with more threads (idle cores)
     replicas: int | None = None   # K when every point ran as K replicas (skipped, ... then name replicas)
+    extra: dict = field(default_factory=dict)   # name -> run_point outcome of each run_sweep(extra=...) run
+    finish_s: dict = field(default_factory=dict)  # task name -> seconds from the start of the runs to its end
+    neighbour_started: dict = field(default_factory=dict)  # point -> the point whose steady state it started from
+    regimes: list = field(default_factory=list)   # sweep_regime.json: flow_regime per set of other swept values
 
     @property
     def ok(self) -> bool:
@@ -937,7 +1006,8 @@ class _Lock:
 
 def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: str | None = None,
               quiet: bool = True, sets=(), progress: bool | None = None, replicas: int | None = None,
-              handover_min_n: int | None = HANDOVER_MIN_N) -> SweepResult:
+              handover_min_n: int | None = HANDOVER_MIN_N, extra: dict | None = None,
+              neighbour_start: bool = False) -> SweepResult:
     """Run ``scene`` at every point (see the module docstring); returns a :class:`SweepResult`.
 
     ``scene`` is a scene file, a parsed scene table (dict) or a Scene;
@@ -956,14 +1026,32 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
     idle worker's core goes to the costliest running point with at least ``handover_min_n`` flowing
     grains (default ``HANDOVER_MIN_N``; ``None``: never): it checkpoints and goes on with more threads
     (``.handed_over``; process pool only).
+
+    ``extra = {name: (scene, folder)}``: other runs (a Scene or scene dict each, in its own folder) that
+    share the pool with the points, in the same costliest-first order, so that no core idles while one
+    of them runs after the sweep (``granrheo pipeline``'s gravity flows). They are not points: not in
+    sweep.json, sweep_points.json or failures.json; ``.extra[name]`` holds each one's outcome
+    (:func:`run_point`'s tuple), a finished one is read, not run again.
+
+    ``neighbour_start=True`` (process pool, no replicas): a point that has not started yet starts from
+    the steady state of the finished point at a lower I, nearest in log I, whose other swept keys are equal
+    (:func:`neighbour_of`, ``Simulation.from_neighbour``) instead of a preparation, when there is one
+    at the time it is handed to a worker (``.neighbour_started``: point -> donor). Which points find a
+    donor depends on the order in which points finish, so the results are not bit-identical between
+    sweeps that ran on different numbers of workers; off by default.
     """
     out = _check_out(out, workers)
     plan = plan_sweep(scene, points, out, sets, replicas)
+    extra_tasks = _extra_tasks(extra)
+    clash = sorted({p.name for p in plan} & {t.name for t in extra_tasks})
+    if clash:
+        raise ConfigError(f"extra run {clash[0]!r} has the name of a sweep point; name it otherwise")
     _, _, scene_path = _base_table(scene)
     header = {"scene": scene_path, "sets": list(sets or ()), "keys": list(plan[0].canon),
               **({"replicas": replicas} if replicas is not None else {}),
               "points": [{"point": p.canon, "folder": p.name, "scene": p.scene_dict} for p in plan]}
-    res = _run_plan(out, plan, replicas, workers, dask, quiet, progress, header, handover_min_n)
+    res = _run_plan(out, plan, replicas, workers, dask, quiet, progress, header, handover_min_n, extra_tasks,
+                    neighbour_start and replicas is None and not dask)
     if res.interrupted:
         how = ("the running ones were killed: they continue from their last periodic checkpoint" if res.forced
                else "the running ones wrote a checkpoint")
@@ -1000,6 +1088,26 @@ def run_replicated_scene(scene, replicas: int, out=None, workers: int | None = N
     return res
 
 
+def _extra_tasks(extra: dict | None) -> list[Point]:
+    """The ``run_sweep(extra=...)`` runs as Points (``extra=True``); a folder that holds a finished run
+    of another scene makes that run's outcome a failure, not an error of the sweep."""
+    from .dem.scene import Scene, scene_from_dict
+
+    tasks = []
+    for name, (scene, folder) in (extra or {}).items():
+        sc = scene if isinstance(scene, Scene) else scene_from_dict(scene, source=str(name))
+        t = Point({}, {}, str(name), Path(folder), sc, extra=True)
+        try:
+            _inspect_folder(t)
+        except ConfigError as exc:
+            t.status, t.summary = "done", ("failed", str(exc))
+        else:
+            if t.status == "done":
+                t.summary = ("ok", t.summary, "done")
+        tasks.append(t)
+    return tasks
+
+
 def _check_out(out, workers) -> Path:
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -1010,7 +1118,7 @@ def _check_out(out, workers) -> Path:
 
 
 def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, progress, header,
-              handover_min_n: int | None = HANDOVER_MIN_N) -> SweepResult:
+              handover_min_n: int | None = HANDOVER_MIN_N, extra_tasks=(), neighbour_start=False) -> SweepResult:
     """Run the tasks of a plan (its points, or their replicas) and collect the summaries.
 
     ``header`` (the sweep_points.json object) makes this a sweep: sweep_points.json, sweep.json and
@@ -1035,28 +1143,32 @@ def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, prog
         with _Lock(out):
             if header is not None:
                 write_json(out / "sweep_points.json", header)
-            todo = start_order([t for t in tasks if t.status != "done"])
+            todo = start_order([t for t in [*tasks, *extra_tasks] if t.status != "done"])
             res.skipped = [t.name for t in tasks if t.status == "done"]
             finished = {t.name: t.summary for t in tasks if t.status == "done"}
+            res.extra = {t.name: t.summary for t in extra_tasks if t.status == "done"}
             failures = []
             if todo and stop["sig"] is None:
                 runner = _DaskRunner(dask) if dask else _PoolRunner(min(workers or os.cpu_count() or 1, len(todo)))
                 try:
-                    _drive(runner, todo, tasks, finished, failures, res, progress, stop, handover_min_n)
+                    _drive(runner, todo, [*tasks, *extra_tasks], finished, failures, res, progress, stop,
+                           handover_min_n, neighbour_start)
                 finally:
                     runner.close()
             if stop["sig"] is not None:
                 res.interrupted = True
-                done = set(finished) | {f["folder"] for f in failures} | set(res.unfinished)
+                done = set(finished) | {f["folder"] for f in failures} | set(res.unfinished) | set(res.extra)
                 res.unfinished.extend(t.name for t in todo if t.name not in done)
             summaries = finished if replicas is None else _combine_points(plan, finished)
             # each entry is the point's summary.json plus "run_dir", its folder (relative to the sweep)
             res.summaries = [dict(summaries[p.name], run_dir=p.name)
                              for p in sorted(plan, key=lambda p: sort_key(p, plan)) if p.name in summaries]
+            res.regimes = _regimes(plan, res.summaries)
             order = {t.name: i for i, t in enumerate(tasks)}
             res.failures = sorted(failures, key=lambda f: order[f["folder"]])
             if header is not None:
                 write_json(out / "sweep.json", res.summaries)
+                write_json(out / "sweep_regime.json", res.regimes)
                 write_json(out / "failures.json", res.failures)
             else:
                 res.summaries = [summaries[p.name] for p in plan if p.name in summaries]
@@ -1064,6 +1176,22 @@ def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, prog
         for sig, h in handlers.items():
             signal.signal(sig, h)
     return res
+
+
+def _regimes(plan: list[Point], entries: list[dict]) -> list[dict]:
+    """sweep_regime.json: for each set of points that differ only in drive.I (the whole sweep when I is
+    the only swept key), its other swept values (``"keys"``) and :func:`flow_regime` of its points."""
+    def others(p):
+        return {k: v for k, v in p.canon.items() if k != "drive.I" and k not in PER_POINT}
+
+    groups = {}
+    for p in plan:
+        groups.setdefault(json.dumps(others(p), sort_keys=True, default=str), (others(p), []))[1].append(p.name)
+    out = []
+    for keys, names in groups.values():
+        members = [e for e in entries if e["run_dir"] in names]
+        out.append({"keys": keys, **flow_regime(members)})
+    return out
 
 
 def _combine_points(plan: list[Point], finished: dict) -> dict:
@@ -1079,6 +1207,36 @@ def _combine_points(plan: list[Point], finished: dict) -> dict:
         write_json(p.folder / "summary.json", combined)
         out[p.name] = combined
     return out
+
+
+def neighbour_of(point: Point, tasks: list[Point], summaries: dict) -> Path | None:
+    """The folder a new point may start from (``run_sweep(neighbour_start=True)``): of the finished
+    points at a lower I with the same values of the other swept keys, steady and not intermittent, with
+    a checkpoint, the one nearest in ``|log I|``; None for a point that has a checkpoint of its own, a
+    replica, an extra run, or when there is none.
+
+    Only slower neighbours: their denser packing dilates to the faster point's within the first
+    windows, while a packing started from a faster neighbour has to compact, which is slow (n = 200,
+    L = 10 d: from I = 0.2 to 0.1, 8 transient windows against 4 from a preparation, and nu still
+    0.0045 = 2.2 joint sigma below the fresh run's after 4 strain)."""
+    if (point.status != "new" or point.extra or point.replica is not None or point.I <= 0
+            or (point.folder / "checkpoint.npz").exists()):
+        return None
+
+    def others(p):
+        return {k: v for k, v in p.canon.items() if k != "drive.I" and k not in PER_POINT}
+
+    best = None
+    for q in tasks:
+        s = summaries.get(q.name)
+        if (q is point or q.extra or q.replica is not None or s is None or not 0 < q.I < point.I
+                or others(q) != others(point) or not s.get("steady") or s.get("intermittent")
+                or not (q.folder / "checkpoint.npz").exists()):
+            continue
+        d = abs(math.log(q.I / point.I))
+        if best is None or d < best[0]:
+            best = (d, q.folder)
+    return best[1] if best else None
 
 
 def _hand_over(runner, handed: dict, min_n: int | None) -> None:
@@ -1104,7 +1262,8 @@ def _handover_threads(idle: int) -> int:
     return min(1 + idle, os.cpu_count() or 1)
 
 
-def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handover_min_n=None):
+def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handover_min_n=None,
+           neighbour_start=False):
     """Submit the points as workers free up, collect the outcomes, stop on a signal; with
     ``handover_min_n`` give idle cores to the last running points (:func:`_hand_over`)."""
     bar = None
@@ -1116,6 +1275,7 @@ def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handove
                    dynamic_ncols=True)
         bar.set_postfix_str("failed 0", refresh=True)
     pending = deque(todo)
+    t_start = time.monotonic()
     lost = {}
     handed = {}     # point name -> the threads it is to resume with (once per point)
     killed = False
@@ -1132,6 +1292,8 @@ def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handove
                     killed = res.forced = True
             while pending and runner.free() > 0:
                 point = pending.popleft()
+                if neighbour_start:
+                    point.donor = neighbour_of(point, plan, summaries)
                 if not runner.submit(point):
                     pending.appendleft(point)  # the pool just broke: wait() collects its points first
                     break
@@ -1139,15 +1301,20 @@ def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handove
                 _hand_over(runner, handed, handover_min_n)
             for point, outcome in runner.wait(0.5):
                 kind = outcome[0]
+                res.finish_s[point.name] = time.monotonic() - t_start
                 if kind == "interrupted" and stop["sig"] is None and point.name in handed and point.threads == 0:
                     point.threads = handed[point.name]   # it yielded to the handover: resume it threaded
                     res.handed_over.append(point.name)
                     pending.appendleft(point)
                     continue
-                if kind == "ok":
+                if kind == "ok" and point.extra:
+                    res.extra[point.name] = outcome    # not a point of the sweep: the caller's to judge
+                elif kind == "ok":
                     summaries[point.name] = outcome[1]
                     if outcome[2] == "resumed":
                         res.resumed.append(point.name)
+                    elif outcome[2] == "neighbour":
+                        res.neighbour_started[point.name] = point.donor.name
                 elif kind == "lost" and stop["sig"] is None and lost.get(point.name, 0) < _MAX_LOST:
                     lost[point.name] = lost.get(point.name, 0) + 1
                     pending.appendleft(point)
@@ -1158,8 +1325,11 @@ def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handove
                     reason = outcome[1]
                     if kind == "interrupted":
                         reason = f"interrupted ({reason}); rerun to continue from the checkpoint"
-                    failures.append({"point": point.canon, "folder": point.name, "reason": reason,
-                                     **({"replica": point.replica} if point.replica is not None else {})})
+                    if point.extra:
+                        res.extra[point.name] = ("failed", reason)
+                    else:
+                        failures.append({"point": point.canon, "folder": point.name, "reason": reason,
+                                         **({"replica": point.replica} if point.replica is not None else {})})
                 if bar is not None and point.name not in res.unfinished:
                     bar.set_postfix_str(f"failed {len(failures)}", refresh=False)
                     bar.update(1)

@@ -9,8 +9,8 @@
    the wall velocity is corrected once per unit strain so that the measured
    central inertial number matches ``drive.I``; the state is steady when the
    gap and the kinetic energy do not drift over the last four units of
-   strain (and, in gravity flows, the flow rate over the last sixteen):
-   ``_is_steady``;
+   strain beyond what their window-to-window scatter allows (and, in gravity
+   flows, the flow rate over the last sixteen): ``_is_steady``;
 3. ``average``: samples every ``1 / run.samples_per_strain`` of strain, over
    ``run.strain``; with ``run.target_error`` on from there until the error bar
    of mu_eff is below the target (``target_reached``; ``run.strain = 0``: the
@@ -64,6 +64,34 @@ REST_WINDOWS = 2
 #: a decelerating flow's windows then last at most 1 / (REST_RATE_FLOOR sqrt(g / h)) (10 sqrt(h / g));
 #: the flowing scenes' bulk rates are 0.2-1 sqrt(g / h), above it
 REST_RATE_FLOOR = 0.1
+
+
+#: the kinetic energy of the last four transient windows drifts when the change of their least-squares
+#: line exceeds 15 % of their mean plus DRIFT_SIGMAS standard errors of that change (``window_trend``). At
+#: low I the window-to-window scatter of E is itself 20-40 % of E (quick cell at I = 0.01: windows of
+#: 1.6-5.6 around 3; the central I of the windows scatters by 23 %), so a change of 15 % is below what four
+#: windows can resolve: without the error term the transient ended only on a window that happened to
+#: lie on a line (19 windows at I = 0.01 against 4-5 at I >= 0.02), which selects a chance window, not a
+#: steadier state. A real relaxation is a smooth ramp, whose scatter about its line is small: it still
+#: fails the test (the gravity flows' E ramps, the gap H, whose test is unchanged)
+DRIFT_SIGMAS = 2.0
+
+
+def window_trend(values) -> tuple[float, float]:
+    """``(change, error)``: the change over the windows of the least-squares line through ``values`` (one
+    average per transient window), ``|slope| (k - 1)``, and its standard error from the scatter about the
+    line (``inf`` with fewer than three values)."""
+    y = np.asarray(values, dtype=float)
+    x = np.arange(y.size, dtype=float)
+    span = max(y.size - 1, 0)
+    if y.size < 2:
+        return 0.0, math.inf
+    slope, icpt = np.polyfit(x, y, 1)
+    if y.size < 3:
+        return abs(float(slope)) * span, math.inf
+    resid = y - (slope * x + icpt)
+    se = math.sqrt(float(resid @ resid) / (y.size - 2) / float(((x - x.mean()) ** 2).sum()))
+    return abs(float(slope)) * span, se * span
 
 
 class RunStopped(RuntimeError):
@@ -192,6 +220,8 @@ class RunState:
     steady: bool = False            # the transient ended in a steady state
     stopped: bool = False           # a gravity flow came to rest in the transient (``_has_stopped``)
     stop_reason: str = ""           # why the run ended otherwise (a note in summary.json)
+    start: dict | None = None       # started from a neighbour's steady state (``from_neighbour``): its
+                                    # folder, I and the velocity factor; None after a preparation
     t_prepare_end: float = 0.0      # time at which the preparation ended
     prep_last_H: float | None = None  # gap (or mean height) at the end of the last preparation chunk
     wall_time: float = 0.0          # seconds spent in run(), summed over resumes
@@ -346,6 +376,59 @@ class Simulation:
         if state.phase == "done" and (r.strain > state.strain_avg + 1e-9 or (
                 r.target_error > 0 and state.strain_avg < r.max_strain - 1e-9 and not self.target_reached())):
             state.phase = "average"  # extend a finished run: a longer run.strain or an unmet run.target_error
+        return self
+
+    @classmethod
+    def from_neighbour(cls, scene: Scene, out_dir: str | Path | None, donor: str | Path, quiet: bool = True,
+                       progress: bool | None = None) -> "Simulation":
+        """A run of ``scene`` that starts from the steady state of a neighbouring point instead of a
+        preparation: the last state of ``donor/checkpoint.npz``, a run of the same scene at another
+        ``drive.I`` (plane shear, ``drive.I`` set) whose transient ended in a steady state.
+
+        Every grain velocity and rotation rate is multiplied by ``drive.I / donor's drive.I`` (the
+        inertial scaling: at fixed structure the velocity field scales with the shear rate), the top
+        wall moves at the new target velocity, and the run goes through the usual transient (its steady
+        state is judged by ``_is_steady`` as after a preparation) and averaging. The contact network,
+        positions, gap and packing are the donor's; only the solid-fraction change between the two I
+        (about 0.005 between neighbouring points of the quick sweep) has to relax. ``summary.json``
+        records ``start = {"from": donor folder, "I": donor's drive.I, "velocity_factor": ...}``; its
+        ``steps`` and ``wall_time_s`` count this run only. A ConfigError names the first difference when
+        the donor is not such a run.
+        """
+        donor = Path(donor)
+        saved, system, _, dstate = load_run(donor / "checkpoint.npz")
+        a, b = saved.to_dict(), scene.to_dict()
+        for t in (a, b):
+            t.pop("name", None)
+            t["drive"].pop("I", None)
+            for k in ("strain", "target_error", "max_strain", "checkpoint_every_s"):
+                t["run"].pop(k, None)
+        if a != b:
+            diff = (first_difference(a, b) or ("(top)",))[0]
+            raise ConfigError(f"{donor}: not a neighbour of this point (its scene differs at {diff})")
+        if not (scene.geometry.walls == "shear" and scene.geometry.gravity == 0.0 and scene.drive.I > 0
+                and saved.drive.I > 0):
+            raise ConfigError(f"{donor}: a neighbour start needs plane shear without gravity driven at drive.I")
+        if dstate.phase not in ("average", "done") or not dstate.steady:
+            raise ConfigError(f"{donor}: its run has not reached a steady state (phase {dstate.phase})")
+        self = cls.__new__(cls)
+        self._attach(scene, out_dir, quiet, progress, system, Samples(), RunState())
+        s, st, n = self.sys, self.state, system.n
+        factor = float(scene.drive.I / saved.drive.I)
+        for arr in (s.vel, s.vp):
+            arr[:n] *= factor
+        for arr in (s.omega, s.wp):
+            arr[:n] *= factor
+        s.rebuild()   # the neighbour list's affine velocity profile, of the rescaled velocities
+        steps0 = s.steps   # this run's step count starts at zero (the donor's steps are the donor's cost)
+        s.ic[K.I_STEP] -= steps0
+        s.ic[K.I_SB] -= steps0
+        st.phase = "transient"
+        st.t_prepare_end = s.time
+        st.start = {"from": str(donor), "I": float(saved.drive.I), "velocity_factor": factor}
+        self._set_V(self._target_V())
+        st.gd_est = self._nominal_rate()
+        self._setup_bins()
         return self
 
     # ------------------------------------------------------------ properties
@@ -706,6 +789,10 @@ class Simulation:
         return all(math.sqrt(2.0 * max(w["E"], 0.0) / M) < REST_SPEED * v_scale for w in windows[-REST_WINDOWS:])
 
     def _is_steady(self) -> bool:
+        """The transient is over: at least ``run.transient_strain`` and four windows, no wall-velocity
+        correction in the last three, and over the last four windows the gap drifts by less than 0.3 %
+        + 0.02 d and the kinetic energy by less than 15 % + ``DRIFT_SIGMAS`` of its trend's error
+        (``window_trend``); gravity flows also need a stationary flow rate over sixteen windows."""
         sc, windows = self.scene, self.state.windows
         if self.state.strain_tr < sc.run.transient_strain or len(windows) < 4:
             return False
@@ -714,10 +801,9 @@ class Simulation:
             return False
         H = np.array([w["H"] for w in last])
         E = np.array([w["E"] for w in last])
-        x = np.arange(4.0)
-        dH = abs(np.polyfit(x, H, 1)[0]) * 3
-        dE = abs(np.polyfit(x, E, 1)[0]) * 3
-        ok = dH < 0.003 * H.mean() + 0.02 and dE < 0.15 * E.mean()
+        dH = window_trend(H)[0]
+        dE, dE_err = window_trend(E)
+        ok = dH < 0.003 * H.mean() + 0.02 and dE < 0.15 * E.mean() + DRIFT_SIGMAS * dE_err
         if ok and not self.shear_only:
             # gravity flows approach their steady state slowly (momentum diffuses over the depth in
             # ~h^2 rho gamma_dot / (mu P)): the mean velocity of the last 8 windows must differ from that
@@ -850,6 +936,7 @@ class Simulation:
             self.checkpoint()  # first, so that nothing is lost if the summary fails
         result = summary.summarize(self)
         result["stopped"] = bool(st.stopped)  # a gravity flow that came to rest (``_has_stopped``)
+        result["start"] = st.start or {"from": None}  # the neighbour it started from (``from_neighbour``)
         if self.out is not None:
             summary.write_outputs(self, result)
         return result
