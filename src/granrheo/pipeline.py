@@ -1,8 +1,8 @@
 """``granrheo pipeline --preset quick|paper [--out DIR]``: the main job, end to end.
 
 1. **sweep**: plane shear of the reference material at the preset's inertial numbers (``granrheo sweep``,
-   parallel, resumable; a point starts from the steady state of a finished slower neighbour unless
-   ``--fresh-starts``: ``run_sweep(neighbour_start=True)``) -> ``OUT/sweep/sweep.json``;
+   parallel, resumable; with ``--neighbour-start`` a point starts from the steady state of a finished
+   slower neighbour: ``run_sweep(neighbour_start=True)``) -> ``OUT/sweep/sweep.json``;
 2. **fit**: the laws with uncertainties and the figures (``granrheo fit``) -> ``OUT/sweep/LAW.json``,
    ``OUT/sweep/figures/``;
 3. **solve**: every shipped layer-flow case of ``continuum/`` with the fitted law -> ``OUT/solve/<case>/``;
@@ -53,8 +53,8 @@ def _say(quiet, msg):
 def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, quiet=True,
                  model: str = "local", neighbour_start: bool | None = None) -> dict:
     """The stages of the module docstring; returns the content of pipeline.json. ``neighbour_start``
-    (default: the preset's, on for both shipped presets; ``granrheo pipeline --fresh-starts`` turns it
-    off): a sweep point starts from the steady state of a finished slower neighbour
+    (default: the preset's, off for both shipped presets, whose results must not depend on the order in
+    which points finish; ``granrheo pipeline --neighbour-start`` turns it on): a sweep point starts from the steady state of a finished slower neighbour
     (``run_sweep(neighbour_start=True)``) instead of a preparation."""
     from .sweep import flow_regime, run_sweep, sweep_points
 

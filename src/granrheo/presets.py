@@ -27,7 +27,9 @@ class Preset:
     fit_law: str = "all"
     fit_include_unsteady: bool = False      # fit non-steady / intermittent points too (tiny test cells)
     nonlocal_fit: tuple = ("vertical_chute",)  # flows the nonlocal amplitude A is fitted on (--model nonlocal)
-    neighbour_start: bool = True            # sweep points start from a finished slower neighbour's steady state
+    neighbour_start: bool = False           # sweep points start from a finished slower neighbour's steady state
+                                            # (off: the donors depend on the finishing order, so results would
+                                            # differ between runs; granrheo pipeline --neighbour-start)
     description: str = ""
 
 

@@ -25,9 +25,9 @@ def add_parser(sub):
     p.add_argument("--model", choices=("local", "nonlocal"), default="local",
                    help="nonlocal: also fit the nonlocal amplitude A on the preset's chute and compare every "
                         "flow with local mu(I) and nonlocal fluidity side by side (default local)")
-    p.add_argument("--fresh-starts", action="store_true",
-                   help="prepare every sweep point (by default a point starts from the steady state of a "
-                        "finished slower neighbour, skipping its preparation)")
+    p.add_argument("--neighbour-start", action="store_true",
+                   help="start each sweep point from the steady state of a finished slower neighbour, "
+                        "skipping its preparation (faster; the results then depend on the finishing order)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=run)
     return p
@@ -45,7 +45,7 @@ def run(args) -> int:
         raise ConfigError(f"--workers {args.workers}: must be at least 1")
     try:
         st = run_pipeline(args.preset, args.out, workers=args.workers, dask=args.dask, quiet=args.quiet,
-                          model=args.model, neighbour_start=False if args.fresh_starts else None)
+                          model=args.model, neighbour_start=True if args.neighbour_start else None)
     except (KeyboardInterrupt, SweepInterrupted) as exc:
         detail = f" ({exc})" if isinstance(exc, SweepInterrupted) else ""
         print(f"granrheo pipeline: interrupted{detail}; rerun the same command to resume", file=sys.stderr)
