@@ -1,5 +1,5 @@
-"""Deck pieces that need no LAMMPS: the deck's scene file reads back, and the scenes LAMMPS cannot take are
-refused with a reason."""
+"""Deck pieces that need no LAMMPS: the deck's scene file reads back, and what LAMMPS cannot take (the Gear
+integrator, restitutions below the reach of its Tsuji damping) is refused with a reason."""
 
 import pytest
 
@@ -22,7 +22,7 @@ def test_deck_scene_reads_back(repo_root, tmp_path, name):
 def test_refusals(repo_root, tmp_path):
     from granrheo.config import ConfigError
 
-    with pytest.raises(ConfigError, match="lees-edwards"):
-        export_lammps(repo_root / "dem" / "lees_edwards.toml", tmp_path)
+    with pytest.raises(ConfigError, match="gear"):
+        export_lammps(repo_root / "dem" / "lees_edwards.toml", tmp_path, sets=["run.integrator=gear"])
     with pytest.raises(ConfigError, match="material.e"):
         tsuji_input(0.05)

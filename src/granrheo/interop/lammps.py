@@ -66,6 +66,8 @@ def differences(scene) -> list[str]:
     """Every way the deck's model departs from our engine running ``scene`` (the header of ``in.granrheo``)."""
     m, d = scene.material, scene.drive
     out = []
+    if scene.lees_edwards:
+        out += le_differences(scene)
     if m.mu > 0 and m.coulomb_normal == "elastic":
         out.append("Coulomb cap: LAMMPS applies |T| <= mu |N| to the total normal force (elastic plus viscous); "
                    "this scene caps on the elastic part k_n h (run ours with material.coulomb_normal = "
@@ -95,6 +97,25 @@ def differences(scene) -> list[str]:
     return out
 
 
+def le_differences(scene) -> list[str]:
+    """How the deck's Lees-Edwards cell departs from ours (``differences``; docs/dem.md "Lees-Edwards cell")."""
+    out = ["Lees-Edwards cell: a triclinic periodic box (boundary p p p) sheared by fix deform xy vel V remap v "
+           "flip yes: the tilt xy is our image offset (the image one period up at x + xy in both), a grain "
+           "crossing y gets v_x -+ V as ours; LAMMPS flips the box at |xy| = L/2 (xy -> xy -+ L, the same "
+           "lattice of images), we wrap the offset into [0, L)",
+           "imposed rate: LAMMPS keeps the tilt velocity V = gamma_dot Ly of the prepared cell, so gamma_dot = "
+           "V / Ly(t) follows the height's fluctuations; ours keeps gamma_dot = V / Ly exact (V rescaled with Ly)"]
+    if scene.drive.pressure_control:
+        out.append("height control: our law dLy/dt = (sigma_yy - P) L / g (g: our gain of the prepared cell) "
+                   "integrated by the deck from the running mean of LAMMPS's P_yy (virial plus sum m v_y^2 over "
+                   "the cell, our sigma_yy) and applied by fix deform y with remap v: the y positions are not "
+                   "remapped affinely as ours are (the cell's height changes by the fluctuations only, about "
+                   "0.2 %), and a grain crossing y also gets v_y -+ dLy/dt")
+    else:
+        out.append("fixed height: the box keeps the prepared Ly (constant volume), as ours")
+    return out
+
+
 def prepared_simulation(scene):
     """Our run of ``scene`` at the end of its preparation (the packing compacted under the walls, the
     top wall at ``V`` and the grains on the linear velocity profile): the start of the deck."""
@@ -108,6 +129,10 @@ def prepared_simulation(scene):
 def _rate(sim) -> float:
     """The shear rate that converts the scene's strains into times: V / H, or the engine's estimate."""
     sc = sim.scene
+    if sc.lees_edwards:
+        from ..dem import step as K
+
+        return float(sim.sys.sc[K.S_V]) / float(sim.sys.sc[K.S_YW])
     if sc.geometry.walls == "shear" and sim.state.V > 0:
         return sim.state.V / max(sim.H, 1e-9)
     return max(float(sim.state.gd_est), 1e-9)
@@ -122,6 +147,16 @@ def _tiled(pos, parts, L, tile):
             p[:, 0] += k * L
             out.append(p)
     return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+def le_cell(sim) -> tuple[float, float]:
+    """``(Ly, xy)`` of a prepared Lees-Edwards run: the cell height and the image offset as LAMMPS's tilt
+    ``xy`` in ``[-L/2, L/2)`` (the image one period up sits at ``x + xy`` in both codes, ``cells.le_image``)."""
+    from ..dem import step as K
+
+    L = sim.scene.geometry.L
+    Ly, off = float(sim.sys.sc[K.S_YW]), float(sim.sys.sc[K.S_XW])
+    return Ly, off - L * math.floor(off / L + 0.5)
 
 
 def write_data(path: Path, sim, tile: int = 1) -> dict:
@@ -141,14 +176,21 @@ def write_data(path: Path, sim, tile: int = 1) -> dict:
     vel[types == 3] = (sim.state.V, 0.0)
     rho = units.grain_density(sim.scene.grains.polydispersity)
     dmax = 1.0 + sim.scene.grains.polydispersity
-    ylo = float(min(pos[:, 1].min(), 0.0) - dmax)
-    yhi = float(pos[:, 1].max() + dmax + max(10.0, 0.5 * pos[:, 1].max()))
+    tilt = ""
+    if sim.scene.lees_edwards:  # the periodic cell [0, L) x [0, Ly), the image one period up at x + offset
+        Ly, off = le_cell(sim)
+        ylo, yhi = 0.0, Ly
+        pos[:, 1] = np.mod(pos[:, 1], Ly)
+        tilt = f"{off:.17g} 0 0 xy xz yz\n"
+    else:
+        ylo = float(min(pos[:, 1].min(), 0.0) - dmax)
+        yhi = float(pos[:, 1].max() + dmax + max(10.0, 0.5 * pos[:, 1].max()))
     N = len(types)
     with open(path, "w") as f:
         f.write(f"granrheo {sim.scene.name}: prepared packing ({n * tile} flowing, {nb * tile} bottom wall, "
                 f"{nt * tile} top wall grains)\n\n")
         f.write(f"{N} atoms\n3 atom types\n\n")
-        f.write(f"0 {L * tile:.17g} xlo xhi\n{ylo:.17g} {yhi:.17g} ylo yhi\n-0.5 0.5 zlo zhi\n\n")
+        f.write(f"0 {L * tile:.17g} xlo xhi\n{ylo:.17g} {yhi:.17g} ylo yhi\n-0.5 0.5 zlo zhi\n{tilt}\n")
         f.write("Atoms # sphere\n\n")
         # id type diameter density x y z (the mass is set by 'set ... density/disc' in the input)
         np.savetxt(f, np.column_stack([np.arange(1, N + 1), types, 2 * rad, np.full(N, rho), pos,
@@ -186,6 +228,38 @@ def deck_scene_toml(sc, tile: int = 1) -> str:
     return _scene_toml(table)
 
 
+def _le_lines(scene, sim, tile: int) -> list[str]:
+    """The Lees-Edwards part of ``in.granrheo``: the sheared triclinic box and its height control.
+
+    LAMMPS 20220106 has no barostat for a triclinic box that is also first order (``fix press/berendsen``
+    refuses triclinic boxes; ``fix nph`` is Nose-Hoover's second-order box and drags the grains), so the height
+    follows our law ``dLy/dt = (F_y - P L) / g`` (``step._le_stress_and_height``) integrated explicitly:
+    ``Ly(t) = Ly0 + (L / g) dt sum_k (P_yy,k - P)``, the sum from the running mean of LAMMPS's ``P_yy``
+    (``fix ave/time ... ave running`` every step) times the steps, fed to ``fix deform y variable`` (relative
+    to the box at the start of each run: ``lyrun``)."""
+    from ..dem import step as K
+
+    V = float(sim.sys.sc[K.S_V])
+    shear = f"fix             shear all deform 1 xy vel {V:.17g}"
+    if not scene.drive.pressure_control:
+        return [shear + " remap v flip yes   # V = gamma_dot Ly"]
+    g = float(sim.sys.prm[K.P_GP])  # our gain
+    P = scene.drive.P
+    return [
+        "compute         ps all pressure thermo_temp",
+        "variable        pyy equal c_ps[2]",
+        "fix             pavg all ave/time 1 1 1 v_pyy ave running   # mean P_yy since this line",
+        "variable        s0 equal $(step)",
+        "variable        ly0 equal $(ly)",
+        "variable        lyrun equal $(ly)",
+        f"variable        gain equal {scene.geometry.L * tile:.17g}/{g:.17g}   # L / g, g = our gain",
+        f"variable        lyt equal v_ly0+v_gain*dt*(step-v_s0+1)*(f_pavg-{P:.17g})",
+        "variable        dly equal v_lyt-v_lyrun",
+        f"variable        rly equal v_gain*(v_pyy-{P:.17g})",
+        shear + " y variable v_dly v_rly remap v flip yes   # V = gamma_dot Ly; Ly by our pressure law",
+    ]
+
+
 def input_script(scene, sim, counts: dict, tile: int = 1) -> str:
     """The LAMMPS input of the deck (``in.granrheo``)."""
     m, g, d = scene.material, scene.geometry, scene.drive
@@ -220,7 +294,7 @@ def input_script(scene, sim, counts: dict, tile: int = 1) -> str:
         "units           lj",
         "atom_style      sphere",
         "atom_modify     map array",
-        "boundary        p m p",
+        "boundary        p p p" if scene.lees_edwards else "boundary        p m p",
         "comm_modify     vel yes",
         "newton          off",
         f"read_data       {DATA}",
@@ -235,8 +309,11 @@ def input_script(scene, sim, counts: dict, tile: int = 1) -> str:
         f"timestep        {dt:.17g}   # {scene.run.dt_over_tau_c:g} tau_c",
         "",
         "fix             integ flow nve/sphere disc",
-        "fix             fr bot freeze",
     ]
+    if scene.lees_edwards:
+        lines += _le_lines(scene, sim, tile)
+    else:
+        lines += ["fix             fr bot freeze"]
     if has_top:
         if scene.pressure_controlled:
             lines += ["fix             wall top rigid single force * off on off torque * off off off",
@@ -250,23 +327,37 @@ def input_script(scene, sim, counts: dict, tile: int = 1) -> str:
         lines += [f"fix             grav flow gravity {g.gravity:.17g} vector {gx:.17g} {gy:.17g} 0.0"]
     lines += ["fix             e2d all enforce2d", ""]
     top = "xcm(top,y)" if has_top else "0.0"
+    if scene.lees_edwards:  # walls.txt: the cell height and L sigma_yy, L sigma_xy of LAMMPS's pressure tensor
+        lines += [
+            "variable        ytop equal ly",
+            "variable        tt equal time",
+            None if scene.drive.pressure_control else "compute         ps all pressure thermo_temp",
+            "variable        fxt equal c_ps[4]*lx   # -fxt / fyt = -sigma_xy / sigma_yy",
+            "variable        fyt equal c_ps[2]*lx",
+            "variable        fxb equal 0.0",
+            "variable        fyb equal 0.0",
+            "thermo_style    custom step time ly xy pyy pxy ke",
+        ]
+    else:
+        lines += [
+            f"variable        ytop equal {top}",
+            "variable        tt equal time",
+            "compute         fw top reduce sum fx fy" if has_top else "",
+            f"variable        fxt equal {'c_fw[1]' if has_top else '0.0'}",
+            (f"variable        fyt equal c_fw[2]+{d.P:.17g}*lx   # the grains' force on the top wall"
+             if has_top and scene.pressure_controlled else
+             f"variable        fyt equal {'c_fw[2]' if has_top else '0.0'}"),
+            "variable        fxb equal f_fr[1]",
+            "variable        fyb equal f_fr[2]",
+            "thermo_style    custom step time v_ytop v_fxt v_fyt ke"]
     lines += [
-        f"variable        ytop equal {top}",
-        "variable        tt equal time",
-        "compute         fw top reduce sum fx fy" if has_top else "",
-        f"variable        fxt equal {'c_fw[1]' if has_top else '0.0'}",
-        (f"variable        fyt equal c_fw[2]+{d.P:.17g}*lx   # the grains' force on the top wall"
-         if has_top and scene.pressure_controlled else
-         f"variable        fyt equal {'c_fw[2]' if has_top else '0.0'}"),
-        "variable        fxb equal f_fr[1]",
-        "variable        fyb equal f_fr[2]",
-        "thermo_style    custom step time v_ytop v_fxt v_fyt ke",
         "thermo_modify   norm no lost error",
         "thermo          10000",
         "",
         "# ---- transient (not measured)",
         f"run             $(round(v_ttrans/{dt:.17g}))",
         "",
+        "variable        lyrun equal $(ly)" if scene.lees_edwards and scene.drive.pressure_control else None,
         "# ---- averaging: frames every nevery steps, wall forces averaged over each interval",
         f"fix             walls all ave/time 1 ${{nevery}} ${{nevery}} v_tt v_ytop v_fxt v_fyt v_fxb v_fyb file {WALLS}",
         f"dump            grains all custom ${{nevery}} {GRAINS_DUMP} id type radius x y vx vy omegaz",
@@ -287,10 +378,6 @@ def _version() -> str:
 
 
 def _check_exportable(scene):
-    if scene.lees_edwards:
-        raise ConfigError("geometry.walls = 'lees-edwards': not exported; LAMMPS shears a periodic cell only at "
-                          "constant volume (fix deform xy erate with remap v) and has no pressure control of its "
-                          "height, and granrheo 0.1.0 writes decks for the walled scenes only")
     if scene.geometry.walls == "none":
         raise ConfigError("geometry.walls = 'none': nothing to export (no walls, no drive)")
     if scene.run.integrator != "verlet":

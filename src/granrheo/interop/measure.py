@@ -27,7 +27,11 @@ import numpy as np
 
 from .. import units
 from ..config import ConfigError
-from .frames import Frame, read_frames, read_walls
+from ..dem._jit import cold
+from ..dem.cells import le_image
+from ..dem.contact import COULOMB_TOTAL
+from ..dem.observers import SLIDING_MARGIN, add_contact
+from .frames import Frame, FrameSource, read_walls
 
 #: summary keys that need the contact forces
 FORCE_KEYS = ("P", "S", "sigma_xx", "sigma_yy", "sigma_xy", "mu_eff", "sigma_xx_over_sigma_yy",
@@ -64,6 +68,9 @@ class _Grains:
         self.rad = np.ascontiguousarray(fr.rad[order])
         self.mass = rho * math.pi * self.rad**2
         self.inv_m = np.where(self.kind == 0, 1.0 / self.mass, 0.0)
+        self.ly = float(fr.extra.get("ly", 0.0))   # the Lees-Edwards cell: height, image offset, image velocity
+        self.off = float(fr.extra.get("off", 0.0))
+        self.vle = float(fr.extra.get("vle", 0.0))
         self.pairs = None
         if fr.pairs is not None:
             inv = np.empty(self.N, dtype=np.int64)
@@ -92,50 +99,101 @@ class _Grains:
         """Pairs of overlapping disks (x periodic), walls included but no wall-wall pairs."""
         from scipy.spatial import cKDTree
 
-        y = self.pos[:, 1] - self.pos[:, 1].min()
-        span = float(y.max()) + 4.0 * float(self.rad.max()) + 1.0
-        tree = cKDTree(np.column_stack([self.pos[:, 0], y]), boxsize=[L, 2.0 * span])
-        p = tree.query_pairs(2.0 * float(self.rad.max()), output_type="ndarray")
+        cut = 2.0 * float(self.rad.max())
+        pos, owner = self.pos, np.arange(self.N)
+        if self.ly > 0:  # the Lees-Edwards cell: the grains near the top also one period down, shifted by -off
+            near = np.flatnonzero(pos[:, 1] > self.ly - cut)
+            img = pos[near] - (self.off, self.ly)
+            img[:, 0] = np.mod(img[:, 0], L)
+            pos, owner = np.concatenate([pos, img]), np.concatenate([owner, near])
+        y = pos[:, 1] - pos[:, 1].min()
+        span = float(y.max()) + 2.0 * cut + 1.0
+        tree = cKDTree(np.column_stack([pos[:, 0], y]), boxsize=[L, 2.0 * span])
+        p = tree.query_pairs(cut, output_type="ndarray")
         if len(p) == 0:
             return np.zeros((0, 2), dtype=np.int64)
-        p = p[(self.kind[p[:, 0]] == 0) | (self.kind[p[:, 1]] == 0)]
-        dx = self.pos[p[:, 1], 0] - self.pos[p[:, 0], 0]
+        dx = pos[p[:, 1], 0] - pos[p[:, 0], 0]
         dx -= L * np.round(dx / L)
-        dy = self.pos[p[:, 1], 1] - self.pos[p[:, 0], 1]
-        return p[np.hypot(dx, dy) < self.rad[p[:, 0]] + self.rad[p[:, 1]]].astype(np.int64)
+        dy = pos[p[:, 1], 1] - pos[p[:, 0], 1]
+        p = p[np.hypot(dx, dy) < self.rad[owner[p[:, 0]]] + self.rad[owner[p[:, 1]]]]
+        p = owner[p]
+        p = p[((self.kind[p[:, 0]] == 0) | (self.kind[p[:, 1]] == 0)) & (p[:, 0] != p[:, 1])]
+        return np.unique(np.sort(p, axis=1), axis=0).astype(np.int64)
+
+
+@cold
+def _sample_forces_le(pos, rad, n, L, ly, off, pi, pj, force, slide_in, kn, mu, law, y0, bw, nb, ya, yb, nphi, prof,
+                      cen, fab):
+    """``observers.sample_forces`` in the Lees-Edwards cell of height ``ly`` and image offset ``off``: the branch
+    vector of each pair by ``cells.le_image``, areas and branch fractions counted with the periodic images in y
+    (``observers.add_contact`` with ``ly``)."""
+    inv_L, inv_ly = 1.0 / L, 1.0 / ly
+    for k in range(pi.shape[0]):
+        i = pi[k]
+        j = pj[k]
+        dx, dy, _ = le_image(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], L, inv_L, ly, inv_ly, off)
+        dist = math.sqrt(dx * dx + dy * dy)
+        h = rad[i] + rad[j] - dist
+        if h <= 0.0 or dist == 0.0:  # apart, or two centres at one place (no normal: a broken frame)
+            continue
+        nx = dx / dist
+        ny = dy / dist
+        fx = force[k, 0]
+        fy = force[k, 1]
+        nf = fx * nx + fy * ny
+        tf = -fx * ny + fy * nx
+        if slide_in[k] >= 0:
+            slide = float(slide_in[k])
+        else:
+            nc = abs(nf) if law & COULOMB_TOTAL else kn * h
+            slide = 1.0 if (mu > 0.0 and abs(tf) >= mu * nc * (1.0 - SLIDING_MARGIN)) else 0.0
+        add_contact(i, j, n, pos, dx, dy, dist, nx, ny, fx, fy, nf, tf, slide, y0, bw, nb, ya, yb, nphi, ly, inv_ly,
+                    prof, cen, fab)
 
 
 class MeasuredRun:
     """The frames of another code's run, in the shape ``granrheo.dem.summary`` reads from a Simulation
-    (``scene``, ``samples``, ``bins``, ``state``, ``sys``, ``n``, ``H``, ``wall_time``, ``out``)."""
+    (``scene``, ``samples``, ``bins``, ``state``, ``sys``, ``n``, ``H``, ``wall_time``, ``out``).
 
-    def __init__(self, scene, frames: list[Frame], walls: np.ndarray | None = None, out=None):
+    ``frames``: a list of Frames or a ``FrameSource`` (read one frame at a time): they are iterated once, or
+    twice when they carry no reference profiles of the fluctuations (the first pass takes the mean velocity
+    profile), and never held together; memory is one frame plus the per-frame sums of the observation
+    (``samples``: ``nb x 16 + 19`` numbers per frame and the fabric's bins)."""
+
+    def __init__(self, scene, frames, walls: np.ndarray | None = None, out=None):
         from ..dem.simulation import Samples
 
-        if not frames:
-            raise ConfigError("no frames to measure")
         self.scene = scene
         self.out = Path(out) if out is not None else None
         self.frames = frames
         self.samples = Samples()
         self.wall_time = 0.0
-        self.forces = any(f.pairs is not None for f in frames)
         self.notes = []
         rho = units.grain_density(scene.grains.polydispersity)
         self._grains = lambda fr: _Grains(fr, rho, scene.geometry.L)
-        g0 = self._grains(frames[0])
+        first = next(iter(frames), None)
+        if first is None:
+            raise ConfigError("no frames to measure")
+        g0 = self._grains(first)
         if g0.n == 0:
             raise ConfigError("the frames hold no flowing grains (kind 0, LAMMPS type 1)")
+        if scene.lees_edwards and not g0.ly > 0:
+            raise ConfigError("geometry.walls = 'lees-edwards': the frames need the cell (a LAMMPS triclinic box, "
+                              "tilt xy the image offset; or 'ly' and 'off' in npz frames)")
         self.state = SimpleNamespace(bin_factor=1, stop_reason="", V=0.0, gd_est=0.0, strain_avg=0.0,
                                      strain_tr=0.0, steady=True, bins=None)
-        self._setup_bins(g0, frames[0])
+        self._setup_bins(g0, first)
         self._walls = walls
-        self._observe_all()
+        self._observe_all(first)
 
     # ------------------------------------------------------------ geometry
     @property
     def bins(self):
         return self.state.bins
+
+    def _height(self, g: _Grains) -> float:
+        """The frame's height: the Lees-Edwards cell's ``ly``, else the top wall's mean y (NaN without one)."""
+        return g.ly if g.ly > 0 else g.y_top()
 
     def _setup_bins(self, g: _Grains, fr: Frame):
         sc, st = self.scene, self.state
@@ -147,11 +205,13 @@ class MeasuredRun:
         cg = sc.measure.cg_width
         st.bin_factor = min(max(int(math.ceil(4.0 * sc.measure.bin_width / cg - 1e-9)), 1), 8) if cg > 0 else 1
         bw = sc.measure.bin_width / st.bin_factor
-        H = g.y_top()
+        H = self._height(g)
         ymax = 1.25 * H + 2.0 if math.isfinite(H) else 1.3 * float(g.pos[: g.n, 1].max()) + 2.0
         st.bins = [0.0, bw, int(math.ceil(ymax / bw))]
 
     def _central_slab(self, g: _Grains) -> tuple[float, float]:
+        if g.ly > 0:  # the whole Lees-Edwards cell, as our run
+            return 0.0, g.ly
         ex = self.scene.measure.exclude
         H = g.y_top()
         if math.isfinite(H):
@@ -168,31 +228,36 @@ class MeasuredRun:
         nphi = sc.measure.fabric_bins
         prof, cen, fab = O.empty_buffers(nb, nphi)
         m = sc.material
+        L = sc.geometry.L
         none = np.zeros(g.N + 1, dtype=np.int64)
         O.sample(g.pos, g.vel, g.omega, g.rad, g.mass, g.inv_m, none, np.zeros(0, np.int32), np.zeros(0), g.n,
-                 g.N, sc.geometry.L, sc.kn, m.kt_over_kn * sc.kn, 0.0, m.mu, m.mu > 0, y0, bw, nb, ya, yb, u_ref,
-                 w_ref, nphi, prof, cen, fab)
+                 g.N, L, sc.kn, m.kt_over_kn * sc.kn, 0.0, m.mu, m.mu > 0, y0, bw, nb, ya, yb, u_ref,
+                 w_ref, nphi, prof, cen, fab, 0, g.ly, g.off, g.vle)
         if with_contacts:
             law = law_code(m.clip_attractive, m.coulomb_normal == "total")
             if g.pairs is not None:
                 pairs, force, slide = g.pairs, g.force, g.sliding
             else:
-                pairs = g.overlap_pairs(sc.geometry.L)
+                pairs = g.overlap_pairs(L)
                 force = np.zeros((len(pairs), 2))
                 slide = np.zeros(len(pairs), dtype=np.int64)
-            O.sample_forces(g.pos, g.rad, g.n, sc.geometry.L, np.ascontiguousarray(pairs[:, 0]),
-                            np.ascontiguousarray(pairs[:, 1]), force, slide, sc.kn, m.mu, law, y0, bw, nb, ya, yb,
-                            nphi, prof, cen, fab)
+            pi, pj = np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
+            if g.ly > 0:
+                _sample_forces_le(g.pos, g.rad, g.n, L, g.ly, g.off, pi, pj, force, slide, sc.kn, m.mu, law, y0, bw,
+                                  nb, ya, yb, nphi, prof, cen, fab)
+            else:
+                O.sample_forces(g.pos, g.rad, g.n, L, pi, pj, force, slide, sc.kn, m.mu, law, y0, bw, nb, ya, yb,
+                                nphi, prof, cen, fab)
         return prof, cen, fab
 
-    def _references(self, grains):
-        """The mean velocity and rotation profiles of all frames (reference of the fluctuations)."""
+    def _references(self):
+        """The mean velocity and rotation profiles of all frames (reference of the fluctuations): a first pass."""
         from ..dem import observers as O
 
         nb = self.state.bins[2]
         acc = np.zeros((nb, O.NF))
-        for g in grains:
-            prof, _, _ = self._sums(g, 0.0, 0.0, np.zeros(nb), np.zeros(nb), False)
+        for fr in self.frames:
+            prof, _, _ = self._sums(self._grains(fr), 0.0, 0.0, np.zeros(nb), np.zeros(nb), False)
             acc += prof
         m, c = acc[:, O.F_M], acc[:, O.F_COUNT]
         u = np.where(m > 0, acc[:, O.F_MVX] / np.where(m > 0, m, 1.0), 0.0)
@@ -207,14 +272,20 @@ class MeasuredRun:
             return self._walls[k]
         return None
 
-    def _wall_forces(self, g: _Grains, step):
+    def _wall_forces(self, g: _Grains, step, cen):
         """(Fx_top, Fy_top, Fx_bot, Fy_bot): the grains' forces on the walls, from the wall file (averaged
-        over the interval before the frame), else from the frame's pair forces, else NaN."""
+        over the interval before the frame), else from the frame's pair forces, else NaN. In the Lees-Edwards
+        cell (no walls) ``Fy_top = L sigma_yy`` of the frame (contact plus kinetic, over the cell: what our
+        height control acts on, ``step._le_stress_and_height``) and ``Fx_top`` NaN."""
+        from ..dem import observers as O
+
         row = self._wall_row(step)
         if row is not None:
             return tuple(float(v) for v in row[3:7])
         if g.pairs is None:
             return (math.nan,) * 4
+        if g.ly > 0:
+            return (math.nan, (cen[O.C_CYY] + cen[O.C_KYY]) / g.ly, 0.0, 0.0)
         out = []
         for kind in (2, 1):
             on_i = g.kind[g.pairs[:, 0]] == kind  # force on the wall grain = - force it exerts
@@ -223,18 +294,26 @@ class MeasuredRun:
             out += [float(f[0]), float(f[1])]
         return tuple(out)
 
-    def _observe_all(self):
+    def _observe_all(self, first: Frame):
         sc, smp = self.scene, self.samples
-        grains = [self._grains(fr) for fr in self.frames]
-        have_refs = all("u_ref" in fr.extra and "w_ref" in fr.extra for fr in self.frames)
+        have_refs = "u_ref" in first.extra and "w_ref" in first.extra
         if not have_refs:
-            u_ref, w_ref = self._references(grains)
+            u_ref, w_ref = self._references()
         L = sc.geometry.L
         friction = sc.material.mu > 0
-        Vs = []
-        for fr, g in zip(self.frames, grains):
+        Vs, steps = [], []
+        self.forces, self.time_from_index, self.n_frames = False, False, 0
+        last = None
+        for fr in self.frames:
+            g = self._grains(fr)
             if have_refs:
+                if "u_ref" not in fr.extra:
+                    raise ConfigError(f"frame at t = {fr.time:g}: no u_ref, w_ref where the first frame has them")
                 u_ref, w_ref = fr.extra["u_ref"], fr.extra["w_ref"]
+            self.n_frames += 1
+            self.forces |= g.pairs is not None
+            self.time_from_index |= bool(fr.extra.get("time_from_index"))
+            steps.append(fr.step)
             ya, yb = self._central_slab(g)
             prof, cen, fab = self._sums(g, ya, yb, u_ref, w_ref, True)
             smp.cen.append(cen)
@@ -242,27 +321,31 @@ class MeasuredRun:
             smp.prof.append(prof)
             if sc.measure.fabric:
                 smp.fab.append(fab)
-            fxt, fyt, fxb, fyb = self._wall_forces(g, fr.step)
-            V = float(g.vel[g.top, 0].mean()) if g.top.any() else 0.0
-            Vs.append(V)
-            row = self._wall_row(fr.step)
-            if row is not None and g.top.any():  # the height averaged over the interval, as the forces
-                H = float(row[2])
+            fxt, fyt, fxb, fyb = self._wall_forces(g, fr.step, cen)
+            if g.ly > 0:
+                V = g.vle
             else:
-                H = g.y_top() if g.top.any() else float(np.percentile(g.pos[: g.n, 1], 99))
-            smp.add_ts(t=fr.time, H=H, P_wall=fyt / L, mu_wall=(-fxt / fyt) if fyt > 0 else math.nan,
+                V = float(g.vel[g.top, 0].mean()) if g.top.any() else 0.0
+            Vs.append(V)
+            H_raw = self._height(g)
+            if not math.isfinite(H_raw):
+                H_raw = float(np.percentile(g.pos[: g.n, 1], 99))
+            row = self._wall_row(fr.step)
+            # the height averaged over the interval, as the forces
+            H = float(row[2]) if row is not None and (g.top.any() or g.ly > 0) else H_raw
+            smp.add_ts(t=fr.time, H=H, H_raw=H_raw, P_wall=fyt / L, P_bottom=-fyb / L,
+                       mu_wall=(-fxt / fyt) if fyt > 0 else math.nan,
                        mu_bottom=(fxb / -fyb) if fyb < 0 else math.nan, E_kin=g.kinetic_energy(friction), V=V,
                        phase=2)
-        last = grains[-1]
+            last = g
         self.state.V = float(np.mean(Vs))
         self._H = float(np.mean(smp.ts["H"]))
         t = np.asarray(smp.ts["t"])
-        steps = [fr.step for fr in self.frames]
-        self.sys = SimpleNamespace(steps=int(steps[-1] - steps[0]) if steps[0] >= 0 else len(self.frames),
+        self.sys = SimpleNamespace(steps=int(steps[-1] - steps[0]) if steps[0] >= 0 else self.n_frames,
                                    n=last.n, nb=last.nb, N=last.N, time=float(t[-1]), ic=np.zeros(8, np.int64),
                                    pos=last.pos, vel=last.vel, omega=last.omega, rad=last.rad,
                                    features=SimpleNamespace(threads=sc.run.threads))
-        if sc.geometry.walls == "shear" and self._H > 0:
+        if sc.geometry.walls in ("shear", "lees-edwards") and self._H > 0:
             self.state.gd_est = self.state.V / self._H
 
     @property
@@ -278,8 +361,8 @@ class MeasuredRun:
         from ..dem import summary as S
         from ..stats import estimate
 
-        if len(self.frames) < 2 and (self.scene.has_top_wall or self.scene.lees_edwards):
-            raise ConfigError(f"{len(self.frames)} frame: the averages and their errors need at least two frames")
+        if self.n_frames < 2 and (self.scene.has_top_wall or self.scene.lees_edwards):
+            raise ConfigError(f"{self.n_frames} frame: the averages and their errors need at least two frames")
         out = S.summarize(self)
         left = []
         if not self.forces:
@@ -300,13 +383,13 @@ class MeasuredRun:
         if "P_wall" in out and not math.isfinite(out["P_wall"]):
             self.notes.append("no wall forces (walls file or pair forces): P_wall and mu_wall are NaN")
         t = np.asarray(self.samples.ts["t"])
-        if any(fr.extra.get("time_from_index") for fr in self.frames):
+        if self.time_from_index:
             self.notes.append("VTU frames without a 'time' field: their times are the frame indices (the "
                               "strain and the time series are in frames, not time units)")
-        self.notes.append(f"measured by granrheo measure from {len(self.frames)} frames (t = {t[0]:.6g} to "
+        self.notes.append(f"measured by granrheo measure from {self.n_frames} frames (t = {t[0]:.6g} to "
                           f"{t[-1]:.6g}), all taken as steady (the source's transient must be left out)")
         out["notes"] = "; ".join(x for x in [out.get("notes", "")] + self.notes if x)
-        out["source"] = {"files": [str(p) for p in sources], "frames": len(self.frames),
+        out["source"] = {"files": [str(p) for p in sources], "frames": self.n_frames,
                          "contact_forces": bool(self.forces), "left_out": left}
         out["wall_time_s"] = 0.0
         out["particle_steps_per_s"] = 0.0
@@ -345,13 +428,8 @@ def measure_frames(paths, scene, out=None, walls=None, sets=(), skip: float = 0.
     sc = _scene(scene, sets)
     t0 = _time.perf_counter()
     paths = [Path(p) for p in paths]
-    frames, wall_rows = read_frames(paths, dt=sc.dt)
-    if walls is not None:
-        wall_rows = read_walls(Path(walls))
-    if skip > 0:
-        frames = [f for f in frames if f.time >= frames[0].time + skip]
-        if not frames:
-            raise ConfigError(f"--skip {skip:g}: no frame is left")
+    frames = FrameSource(paths, dt=sc.dt, skip=skip)
+    wall_rows = read_walls(Path(walls)) if walls is not None else frames.walls
     run = MeasuredRun(sc, frames, wall_rows, out)
     result = run.summary(sources=paths + ([Path(walls)] if walls else []))
     result["measure_time_s"] = float(_time.perf_counter() - t0)
