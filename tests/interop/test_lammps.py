@@ -113,3 +113,43 @@ print "RESULT $(-(v_v1-v_v2))"
     lammps(deck)
     line = [l for l in (deck / "log.lammps").read_text().splitlines() if l.startswith("RESULT")][0]
     assert float(line.split()[1]) == pytest.approx(e, rel=discretisation_bound(e, frac))
+
+
+#: a small Lees-Edwards cell (120 grains, about 11 d x 11 d) sheared at I = 0.1 for 25 time units
+SMALL_LE = ["geometry.n=120", "geometry.L=11", "drive.I=0.1", "run.transient_strain=0.5", "run.strain=2.5",
+            "run.samples_per_strain=20", "material.coulomb_normal=total", "measure.vtu=false"]
+
+
+@pytest.fixture(scope="module")
+def le_run(tmp_path_factory, repo_root):
+    """The exported Lees-Edwards deck run on one rank, measured."""
+    d = tmp_path_factory.mktemp("le_deck")
+    export_lammps(repo_root / "dem" / "lees_edwards.toml", d, sets=SMALL_LE)
+    lammps(d)
+    return d, measure(d, tmp_path_factory.mktemp("le_measured"))
+
+
+def test_lees_edwards_deck_runs_and_measures(le_run):
+    """The triclinic deck: LAMMPS shears the periodic cell (the tilt moves at V and flips), our height law holds
+    the imposed sigma_yy, and the contact stress measured from the dumped pair forces is LAMMPS's own virial
+    stress (walls.txt: its pressure tensor averaged over each frame interval) within the errors."""
+    import numpy as np
+
+    from granrheo.interop.frames import read_walls
+
+    deck, m = le_run
+    header = (deck / "in.granrheo").read_text().split("\n\n")[0]
+    assert "Lees-Edwards cell" in header and "height control" in header
+    assert "xy xz yz" in (deck / "data.granrheo").read_text()[:600]
+    assert m["source"]["contact_forces"] is True and m["n_samples"] >= 40
+    # the height control: <sigma_yy> = P (LAMMPS's P_yy over the averaging)
+    assert m["P_wall"] == pytest.approx(1.0, abs=4 * m["P_wall_err"] + 0.02)
+    # our contact stress (plus kinetic) of the dumped frames against LAMMPS's pressure tensor
+    assert m["P"] == pytest.approx(m["P_wall"], abs=4 * math.hypot(m["P_err"], m["P_wall_err"]))
+    w = read_walls(deck / "walls.txt")
+    mu_lmp = -np.mean(w[:, 3]) / np.mean(w[:, 4])  # -sigma_xy / sigma_yy of LAMMPS (fxt = L sigma_xy)
+    assert m["mu_eff"] == pytest.approx(mu_lmp, abs=4 * m["mu_eff_err"])
+    # the image velocity from the tilts is the deck's V = gamma_dot Ly; the cell shears at about that rate
+    assert m["V"] / m["H_mean"] == pytest.approx(0.1, rel=0.05)
+    assert m["gamma_dot"] == pytest.approx(m["V"] / m["H_mean"], abs=4 * m["gamma_dot_err"])
+    assert 0.70 < m["nu"] < 0.85 and 0.2 < m["mu_eff"] < 0.6

@@ -109,8 +109,8 @@ def le_differences(scene) -> list[str]:
         out.append("height control: our law dLy/dt = (sigma_yy - P) L / g (g: our gain of the prepared cell) "
                    "integrated by the deck from the running mean of LAMMPS's P_yy (virial plus sum m v_y^2 over "
                    "the cell, our sigma_yy) and applied by fix deform y with remap v: the y positions are not "
-                   "remapped affinely as ours are (the cell's height changes by the fluctuations only, about "
-                   "0.2 %), and a grain crossing y also gets v_y -+ dLy/dt")
+                   "remapped affinely as ours are (the cell's height changes by its fluctuations only, about "
+                   "0.2 %); the images get no v_y shift, as ours")
     else:
         out.append("fixed height: the box keeps the prepared Ly (constant volume), as ours")
     return out
@@ -236,7 +236,11 @@ def _le_lines(scene, sim, tile: int) -> list[str]:
     follows our law ``dLy/dt = (F_y - P L) / g`` (``step._le_stress_and_height``) integrated explicitly:
     ``Ly(t) = Ly0 + (L / g) dt sum_k (P_yy,k - P)``, the sum from the running mean of LAMMPS's ``P_yy``
     (``fix ave/time ... ave running`` every step) times the steps, fed to ``fix deform y variable`` (relative
-    to the box at the start of each run: ``lyrun``)."""
+    to the box at the start of each run: ``lyrun``). Its rate variable is 0: LAMMPS adds that rate to the y
+    velocity of every image across y (ghost atoms, ``remap v``), and the instantaneous ``(L / g) (P_yy - P)``
+    of a 1000-grain cell (about 0.1 sqrt(P/m)) acting on the boundary's contacts made the mean velocity
+    jump there (the measured shear rate 3 % below ``V / Ly``, 2.4 sigma, at I = 0.1; with rate 0 it is
+    ``V / Ly`` within 0.3 %, docs/lammps.md); our images carry no such velocity."""
     from ..dem import step as K
 
     V = float(sim.sys.sc[K.S_V])
@@ -255,7 +259,7 @@ def _le_lines(scene, sim, tile: int) -> list[str]:
         f"variable        gain equal {scene.geometry.L * tile:.17g}/{g:.17g}   # L / g, g = our gain",
         f"variable        lyt equal v_ly0+v_gain*dt*(step-v_s0+1)*(f_pavg-{P:.17g})",
         "variable        dly equal v_lyt-v_lyrun",
-        f"variable        rly equal v_gain*(v_pyy-{P:.17g})",
+        "variable        rly equal 0.0   # no v_y shift of the images (ours has none; see the docstring)",
         shear + " y variable v_dly v_rly remap v flip yes   # V = gamma_dot Ly; Ly by our pressure law",
     ]
 
