@@ -57,6 +57,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", required=True)
     ap.add_argument("--pythonpath", default=None, help="PYTHONPATH of the measuring child (default: this one)")
     ap.add_argument("--reuse", action="store_true", help="keep an existing long dump in --out")
+    ap.add_argument("--scene", default=None, help="the scene to measure with (default: the deck's scene.toml)")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
     args = ap.parse_args(argv)
     src, out = Path(args.src), Path(args.out)
     if not (args.reuse and (out / "grains.dump").exists()):
@@ -68,7 +70,9 @@ def main(argv=None) -> int:
     if args.pythonpath:
         env["PYTHONPATH"] = args.pythonpath
     cmd = [sys.executable, "-m", "granrheo.cli", "measure", str(out / "grains.dump"), str(out / "pairs.dump"),
-           "--scene", str(src / "scene.toml"), "--out", str(out / "measured"), "--quiet"]
+           "--scene", args.scene or str(src / "scene.toml"), "--out", str(out / "measured"), "--quiet"]
+    for kv in args.sets:
+        cmd += ["--set", kv]
     t0 = time.perf_counter()
     subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL)
     wall = time.perf_counter() - t0
@@ -78,6 +82,7 @@ def main(argv=None) -> int:
     res = {"frames": args.frames, "grains": grains, "dump_MB": round(size / 2**20, 1), "cpu_s": round(cpu, 2),
            "wall_s": round(wall, 2), "cpu_ms_per_frame": round(1e3 * cpu / args.frames, 2),
            "peak_rss_MB": round(ru.ru_maxrss / 1024, 1), "pythonpath": env.get("PYTHONPATH", ""),
+           "scene": args.scene or str(src / "scene.toml"), "sets": args.sets,
            "load": os.getloadavg()[0]}
     print(json.dumps(res))
     return 0

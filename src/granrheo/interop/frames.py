@@ -78,11 +78,17 @@ class Block:
 
 
 def _skip_lines(f, count: int, path) -> None:
-    """Move the binary file ``f`` past ``count`` lines (counted in 1 MiB chunks, not line by line)."""
+    """Move the binary file ``f`` past ``count`` lines (newlines counted in chunks sized from the first line,
+    not line by line)."""
     left = count
+    if left <= 0:
+        return
+    pos = f.tell()
+    width = len(f.readline()) + 1
+    f.seek(pos)
     while left > 0:
         pos = f.tell()
-        chunk = f.read(1 << 20)
+        chunk = f.read(max(4096, int(1.1 * left * width)))
         if not chunk:
             raise ConfigError(f"{path}: the dump ends inside a block ({left} of its rows missing)")
         nl = np.flatnonzero(np.frombuffer(chunk, np.uint8) == 10)
@@ -352,10 +358,10 @@ class FrameSource:
     def has_pairs(self) -> bool:
         return bool(self._pairs)
 
-    def _load(self, kind, what) -> Frame:
+    def _load(self, kind, what, pairs: bool = True) -> Frame:
         if kind == "atoms":
             fr = atoms_frame(what, self.dt, self.vle)
-            if fr.step in self._pairs:
+            if pairs and fr.step in self._pairs:
                 attach_pair_block(fr, *local_pairs(self._pairs[fr.step]))
             return fr
         if kind == "npz":
@@ -365,6 +371,11 @@ class FrameSource:
     def __iter__(self):
         for _, kind, what in self._entries:
             yield self._load(kind, what)
+
+    def grains(self):
+        """The frames without their pair forces (the LAMMPS pair dumps left unparsed)."""
+        for _, kind, what in self._entries:
+            yield self._load(kind, what, pairs=False)
 
 
 def read_frames(paths, dt: float | None = None) -> tuple[list[Frame], np.ndarray | None]:

@@ -256,7 +256,7 @@ class MeasuredRun:
 
         nb = self.state.bins[2]
         acc = np.zeros((nb, O.NF))
-        for fr in self.frames:
+        for fr in (self.frames.grains() if hasattr(self.frames, "grains") else self.frames):
             prof, _, _ = self._sums(self._grains(fr), 0.0, 0.0, np.zeros(nb), np.zeros(nb), False)
             acc += prof
         m, c = acc[:, O.F_M], acc[:, O.F_COUNT]
