@@ -23,6 +23,6 @@ def test_refusals(repo_root, tmp_path):
     from granrheo.config import ConfigError
 
     with pytest.raises(ConfigError, match="gear"):
-        export_lammps(repo_root / "dem" / "lees_edwards.toml", tmp_path, sets=["run.integrator=gear"])
+        export_lammps(repo_root / "dem" / "plane_shear.toml", tmp_path, sets=["run.integrator=gear"])
     with pytest.raises(ConfigError, match="material.e"):
         tsuji_input(0.05)

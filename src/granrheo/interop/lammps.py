@@ -62,12 +62,12 @@ def tsuji_input(e: float) -> float:
     return 0.5 * (lo + hi)
 
 
-def differences(scene) -> list[str]:
+def differences(scene, tile: int = 1) -> list[str]:
     """Every way the deck's model departs from our engine running ``scene`` (the header of ``in.granrheo``)."""
     m, d = scene.material, scene.drive
     out = []
     if scene.lees_edwards:
-        out += le_differences(scene)
+        out += le_differences(scene, tile)
     if m.mu > 0 and m.coulomb_normal == "elastic":
         out.append("Coulomb cap: LAMMPS applies |T| <= mu |N| to the total normal force (elastic plus viscous); "
                    "this scene caps on the elastic part k_n h (run ours with material.coulomb_normal = "
@@ -97,7 +97,7 @@ def differences(scene) -> list[str]:
     return out
 
 
-def le_differences(scene) -> list[str]:
+def le_differences(scene, tile: int = 1) -> list[str]:
     """How the deck's Lees-Edwards cell departs from ours (``differences``; docs/dem.md "Lees-Edwards cell")."""
     out = ["Lees-Edwards cell: a triclinic periodic box (boundary p p p) sheared by fix deform xy vel V remap v "
            "flip yes: the tilt xy is our image offset (the image one period up at x + xy in both), a grain "
@@ -107,6 +107,7 @@ def le_differences(scene) -> list[str]:
            "V / Ly(t) follows the height's fluctuations; ours keeps gamma_dot = V / Ly exact (V rescaled with Ly)"]
     if scene.drive.pressure_control:
         out.append("height control: our law dLy/dt = (sigma_yy - P) L / g (g: our gain of the prepared cell) "
+                   + ("times the tile, " if tile > 1 else "") +
                    "integrated by the deck from the running mean of LAMMPS's P_yy (virial plus sum m v_y^2 over "
                    "the cell, our sigma_yy) and applied by fix deform y with remap v: the y positions are not "
                    "remapped affinely as ours are (the cell's height changes by its fluctuations only, about "
@@ -247,7 +248,10 @@ def _le_lines(scene, sim, tile: int) -> list[str]:
     shear = f"fix             shear all deform 1 xy vel {V:.17g}"
     if not scene.drive.pressure_control:
         return [shear + " remap v flip yes   # V = gamma_dot Ly"]
-    g = float(sim.sys.prm[K.P_GP])  # our gain
+    # our gain, times the tile: K copies along x have K times the contacts and the stiffness of the height,
+    # and the same relaxation rate of Ly (the prepared cell's gain on a K times longer cell would relax K
+    # times faster than the step that checked it can, System.le_pressure_gain)
+    g = float(sim.sys.prm[K.P_GP]) * tile
     P = scene.drive.P
     return [
         "compute         ps all pressure thermo_temp",
@@ -284,7 +288,7 @@ def input_script(scene, sim, counts: dict, tile: int = 1) -> str:
              "#   nevery (steps between dumped frames). Reduced units: d = 1, m = 1, P = 1 (units lj).",
              "#",
              "# Differences from granrheo's engine running this scene:"]
-    lines += [f"#  - {t}" for t in differences(scene)]
+    lines += [f"#  - {t}" for t in differences(scene, tile)]
     tangential = (f"tangential linear_history {m.kt_over_kn * kn:.17g} 0.0 {m.mu:.17g}" if m.mu > 0
                   else "tangential linear_nohistory 0.0 0.0")
     limit = " limit_damping" if m.clip_attractive else ""
@@ -414,4 +418,4 @@ def export_lammps(scene, out, sets=(), tile: int = 1, quiet: bool = True) -> dic
     (out / INPUT).write_text(input_script(sc, sim, counts, tile=int(tile)))
     (out / SCENE).write_text(deck_scene_toml(sc, int(tile)))
     return {"dir": str(out), "input": str(out / INPUT), "data": str(out / DATA), "scene": str(out / SCENE),
-            "differences": differences(sc), "atoms": counts["atoms"]}
+            "differences": differences(sc, int(tile)), "atoms": counts["atoms"]}
