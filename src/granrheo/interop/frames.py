@@ -12,9 +12,15 @@ force exerted by the first on the second. The readers:
 * npz files, one frame each: ``pos (N, 2)``, ``vel (N, 2)``, ``omega (N,)``, ``rad (N,)``, ``kind (N,)``,
   ``time``; optional ``pairs (K, 2)`` and ``force (K, 2)`` (by ``pairs[:, 0]`` on ``pairs[:, 1]``),
   ``sliding (K,)``, and ``u_ref``, ``w_ref``, ``bins`` (the reference profiles of the velocity
-  fluctuations, on the slabs ``bins = (y0, width, count)``);
+  fluctuations, on the slabs ``bins = (y0, width, count)``), and for the Lees-Edwards cell ``ly``,
+  ``off``, ``vle`` (height, image offset, image velocity);
 * VTU files (meshio) as our ``particles.vtu``: point data ``radius``, ``velocity``, ``omega``, ``kind``; the
   time from field data ``time`` if present.
+
+A LAMMPS dump with a triclinic box (``ITEM: BOX BOUNDS xy xz yz``, the Lees-Edwards decks) gives each frame
+the cell height and the tilt ``xy`` as the image offset (``atoms_frame``). ``FrameSource`` reads the frames
+one at a time (the dumps indexed first, each block parsed when it is reached); ``read_frames`` holds them
+all.
 """
 
 from __future__ import annotations
