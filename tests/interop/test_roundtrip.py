@@ -137,3 +137,33 @@ def test_vtu_frames(recorded, tmp_path):
     assert m["n_samples"] == len(frames) and math.isnan(m["mu_eff"])
     assert m["nu"] == pytest.approx(summary["nu"], rel=1e-9)
     assert m["gamma_dot"] == pytest.approx(summary["gamma_dot"], rel=1e-9)
+
+
+def test_frames_are_streamed(recorded, tmp_path, monkeypatch):
+    """``granrheo measure`` reads the frames one at a time: while it measures LAMMPS dumps no more than three
+    frames are alive at once (the first, kept for the run's setup, the one being observed and the one the loop
+    lets go), however many the dumps hold; and the summary is that of the frames held in memory."""
+    import weakref
+
+    from granrheo.interop import frames as F
+    from granrheo.interop.measure import MeasuredRun
+
+    sc, summary, prof, frames, walls, d = recorded
+    write_lammps_dumps(frames, tmp_path / "grains.dump", tmp_path / "pairs.dump")
+    paths = [tmp_path / "grains.dump", tmp_path / "pairs.dump"]
+    alive, most = [], [0]
+    load = F.FrameSource._load
+
+    def counting(self, *a, **k):
+        fr = load(self, *a, **k)
+        alive[:] = [r for r in alive if r() is not None] + [weakref.ref(fr)]
+        most[0] = max(most[0], len(alive))
+        return fr
+
+    monkeypatch.setattr(F.FrameSource, "_load", counting)
+    streamed = MeasuredRun(sc, F.FrameSource(paths, dt=sc.dt)).summary()
+    assert len(frames) >= 12 and most[0] <= 3
+    held, _ = F.read_frames(paths, dt=sc.dt)
+    in_memory = MeasuredRun(sc, held).summary()
+    for k in KEYS:
+        assert streamed[k] == in_memory[k] or (math.isnan(streamed[k]) and math.isnan(in_memory[k])), k
