@@ -309,11 +309,20 @@ def profile_blocks(sim) -> int:
 
 
 def fabric_distributions(fab_sum: np.ndarray):
-    """p(phi), zeta_N(phi), zeta_T(phi) over ``[0, pi)`` from summed (count, sum N, sum T) per bin."""
+    """p(phi), zeta_N(phi), zeta_T(phi) over ``[0, pi)`` from summed (count, sum N, sum t) per bin.
+
+    Sign of ``zeta_T`` (MODEL.md, the seed paper's convention): ``T`` is positive when it turns the
+    grain counterclockwise. The observers sum ``t = F . t_ij`` with ``F`` the force of ``i`` on ``j`` and
+    ``t_ij`` the unit normal ``n_ij`` (from ``i`` to ``j``) turned counterclockwise by 90 degrees; that
+    force acts on ``j`` at ``-(d_j / 2) n_ij`` and its reaction on ``i`` at ``+(d_i / 2) n_ij``, so both
+    torques are ``-(d / 2) t``: a positive ``t`` turns both grains clockwise, and ``T = -t``. With it
+    ``mu_contact = int (-zeta_N sin 2phi + zeta_T cos 2phi) dphi`` (:func:`fabric_parts`): a positive
+    ``f_T`` is a tangential force that adds to the shear resistance.
+    """
     nphi = fab_sum.shape[0]
     dphi = math.pi / nphi
     phi = (np.arange(nphi) + 0.5) * dphi
-    count, sN, sT = fab_sum[:, 0], fab_sum[:, 1], fab_sum[:, 2]
+    count, sN, sT = fab_sum[:, 0], fab_sum[:, 1], -fab_sum[:, 2]
     ctot = max(count.sum(), 1.0)
     Ntot = sN.sum() if sN.sum() != 0 else 1.0
     p = count / ctot / dphi
@@ -326,16 +335,16 @@ def fabric_parts(fab_sum: np.ndarray):
     """(mu normal part, mu tangential part, f_T) from the distributions (bin-width corrected).
 
     With the branch length taken uncorrelated with the forces,
-    ``mu_contact = -int (zeta_N sin 2phi + zeta_T cos 2phi) dphi``; the bin
-    averages of ``sin 2phi``/``cos 2phi`` are ``sinc(dphi)`` times their centre
-    values, which is divided out. ``f_T`` is the least-squares amplitude of
-    ``zeta_T / zeta_N = f_T cos 2phi`` weighted by ``zeta_N``.
+    ``mu_contact = int (-zeta_N sin 2phi + zeta_T cos 2phi) dphi`` (``S = -sigma_xy``, ``T`` in the
+    convention of :func:`fabric_distributions`); the bin averages of ``sin 2phi``/``cos 2phi`` are
+    ``sinc(dphi)`` times their centre values, which is divided out. ``f_T`` is the least-squares
+    amplitude of ``zeta_T / zeta_N = f_T cos 2phi`` weighted by ``zeta_N``.
     """
     phi, p, zN, zT = fabric_distributions(fab_sum)
     dphi = phi[1] - phi[0]
     sinc = math.sin(dphi) / dphi
     muN = -np.sum(zN * np.sin(2 * phi)) * dphi / sinc
-    muT = -np.sum(zT * np.cos(2 * phi)) * dphi / sinc
+    muT = np.sum(zT * np.cos(2 * phi)) * dphi / sinc
     den = np.sum(zN * np.cos(2 * phi) ** 2) * dphi
     fT = np.sum(zT * np.cos(2 * phi)) * dphi / den if den > 0 else math.nan
     return muN, muT, fT
