@@ -182,3 +182,68 @@ def test_a_slow_input_of_small_amplitude_sets_the_window():
     assert np.mean(err**2) / v == pytest.approx(1.0, abs=0.25)
     single = np.array([estimate(0.05 * x[i] + w[i]).err for i in range(m)])
     assert np.all(single < 0.5 * math.sqrt(v))
+
+
+def test_a_series_of_five_correlation_times_is_extrapolated():
+    """AR(1) with phi = 0.98 (tau_int = 49.5) over 500 samples, 300 draws: a window a fifth of the series
+    long sums what the subtracted mean leaves, giving mean squared error bars 0.82-0.86 of the exact
+    variance of the mean with 20-22 % of them below half the true error; the block-curve fit that
+    estimate adds for such (flagged) series gives 1.68-1.89 (conservative: the fitted mode's time
+    scatters by 50 % at five correlation times) and 7-15 % below half (seeds 11-13). Bounds: 1.2-2.5
+    and 0.2, beyond that scatter of three seeds by about its own width."""
+    rng = np.random.default_rng(11)
+    phi, n = 0.98, 500
+    est = [estimate(r) for r in ar1(phi, n, 300, rng)]
+    err = np.array([e.err for e in est])
+    v = var_mean_exact(phi, n)
+    assert 1.2 < np.mean(err**2) / v < 2.5
+    assert np.mean(err < 0.5 * math.sqrt(v)) < 0.2
+    # still flagged: five correlation times are not fifty (measured 98 % of the draws; the others had a
+    # chance decorrelation that made tau_int 10x too small)
+    assert np.mean([not e.ok for e in est]) >= 0.9
+
+
+def test_a_window_longer_than_the_series_own_keeps_the_correlation():
+    """The window a slow input of a derived quantity sets (N/4 = 100 lags here) on an AR(1) whose own
+    window is about 60: the mean-subtracted autocovariance summed that far loses a third of tau_int in a
+    third of the draws (measured 31-36 % of the error bars below half the true one, mean squared error
+    0.82-0.90 of exact); with the block-curve fit, 1.27-1.32 and at most 0.3 % below half (seeds 11-13,
+    300 draws). Bounds 1.05-1.6 and 2 %: four times the scatter of the mean of 300 squared errors (the
+    fit's variance scatters by 0.7 of itself per draw: 4 %) around the measured range."""
+    rng = np.random.default_rng(12)
+    phi, n = 0.9, 400
+    err = np.array([estimate(r, min_window=100).err for r in ar1(phi, n, 300, rng)])
+    v = var_mean_exact(phi, n)
+    assert 1.05 < np.mean(err**2) / v < 1.6
+    assert np.mean(err < 0.5 * math.sqrt(v)) < 0.02
+
+
+def test_a_sum_of_a_fast_and_a_slow_ar1():
+    """x = AR(1, phi = 0.5) + 0.3 AR(1, phi = 0.95) over 400 samples: the slow mode (tau_int 19.5) holds
+    39 % of the variance of the mean. Mean squared error bar 0.94-1.00 of the exact variance of the mean,
+    4-5 % of the error bars below half the true error (seeds 11-13, 300 draws); bounds 0.8-1.25 and 10 %
+    (4 x the 4 % scatter of the mean of 300 squared errors, plus the spread between seeds)."""
+    rng = np.random.default_rng(13)
+    n = 400
+    x = ar1(0.5, n, 300, rng) + 0.3 * ar1(0.95, n, 300, rng)
+    v = var_mean_exact(0.5, n) + 0.09 * var_mean_exact(0.95, n)
+    err = np.array([estimate(r).err for r in x])
+    assert 0.8 < np.mean(err**2) / v < 1.25
+    assert np.mean(err < 0.5 * math.sqrt(v)) < 0.1
+
+
+def test_block_fit_finds_the_mode_of_ar1_and_none_in_white_noise():
+    """block_fit on 300 draws of 400 samples: white noise is called white in 298-300 (seeds 11-13; the
+    bound 97 % is 4 binomial standard deviations below); an AR(1) with phi = 0.9 (exponential time
+    -1/ln 0.9 = 9.5 samples) always has its mode (deviance gains 240-300 and more against
+    MODE_DCHI2 = 40), median fitted time 9.1 (sd 4.4-4.9 per draw), mean variance of the mean 1.10-1.16 of
+    exact (sd 0.7 per draw, so 4 % for the mean of 300): bounds 7.5-11.5 and 0.95-1.35."""
+    from granrheo.stats import block_fit
+
+    rng = np.random.default_rng(14)
+    kinds = [block_fit(r).kind for r in ar1(0.0, 400, 300, rng)]
+    assert kinds.count("white") >= 0.97 * 300
+    fits = [block_fit(r) for r in ar1(0.9, 400, 300, rng)]
+    assert all(f.kind == "correlated" for f in fits)
+    assert 7.5 < np.median([f.tau_exp for f in fits]) < 11.5
+    assert 0.95 < np.mean([f.var_mean for f in fits]) / var_mean_exact(0.9, 400) < 1.35

@@ -28,6 +28,20 @@ Integrated autocorrelation time (``estimate``)
     (``Estimate.ok = False``); the estimate is still returned, and the
     summary lists such quantities (``granrheo.dem.summary``).
 
+Slow modes: the block-curve fit (``block_fit``)
+    A windowed sum loses what the subtracted sample mean absorbs: for a
+    series only a few correlation times long, and for a window longer than
+    the series' own (set by a slow input of a derived quantity), the
+    mean-subtracted autocovariance sums towards zero (over all lags it sums
+    to exactly zero). The block variances instead have an exact expectation
+    with the mean subtracted, ``n_b / (n_b - 1) (V(b) - V(N))``; fitting them
+    with white noise plus one exponential mode gives ``V(N)`` directly, the
+    slow mode extrapolated beyond what a window could sum. ``estimate`` takes
+    the larger of the two estimates for such series (flagged short or with a
+    forced window); on AR(1) series of 5-20 correlation times the windowed
+    sum alone gives error bars 5-25 % low on average and the larger one
+    1-20 % high (tests/test_stats.py).
+
 Derived quantities (``derived``)
     A function ``f`` of the means of several series (a ratio ``S / P``, the
     slope of a velocity profile, ...) is linearised at the means (delta
@@ -58,6 +72,10 @@ import numpy as np
 SOKAL_C = 6.0
 #: a series shorter than this many integrated correlation times gets a flagged (unreliable) error bar
 MIN_TAUS = 50.0
+#: the block-curve fit (``block_fit``) adds an exponential mode to white noise only when that lowers the
+#: deviance of the block variances by more than this: white noise of 400 samples passes it in about 1 %
+#: of series, an AR(1) of tau_int = 9.5 in every one (its gain is about 500; tests/test_stats.py)
+MODE_DCHI2 = 40.0
 
 
 @dataclass(frozen=True)
@@ -120,7 +138,11 @@ def estimate(x, c: float = SOKAL_C, min_taus: float = MIN_TAUS, min_window: int 
     """Mean, standard error and integrated autocorrelation time of a correlated series.
 
     Non-finite samples are dropped. The window is Sokal's, or ``min_window``
-    if that is longer (capped at N/4). See the module docstring.
+    if that is longer (capped at N/4). A series that Sokal's estimate finds
+    short (``N < min_taus tau_int`` or the window not closed), or whose window
+    ``min_window`` is longer than its own, gets the larger of that estimate
+    and the block-curve fit's (:func:`block_fit`), which extrapolates one slow
+    mode with the exact bias of the subtracted mean. See the module docstring.
     """
     x = np.asarray(x, dtype=float)
     x = x[np.isfinite(x)]
@@ -133,16 +155,121 @@ def estimate(x, c: float = SOKAL_C, min_taus: float = MIN_TAUS, min_window: int 
     g = autocovariance(x)
     if not g[0] > 0:  # a constant series
         return Estimate(mean, 0.0, 0.5, 0.0, 0, n, True)
-    W, closed = _sokal_window(g, c)
-    W = min(max(W, int(min_window)), max(n // 4, 1))
+    W_own, closed = _sokal_window(g, c)
+    W = min(max(W_own, int(min_window)), max(n // 4, 1))
     cf = g[0] + 2.0 * g[1:W + 1].sum()                  # sum_{|t| <= W} C(t)
     cfw = cf * (1.0 + (2 * W + 1) / n)                  # mean-subtraction bias corrected (Wolff)
     g0 = g[0] + cf / n
     tau = max(0.5 * cfw / g0, 0.5)
-    var_mean = 2.0 * tau * g0 / n
-    tau_err = tau * math.sqrt(2.0 * (2 * W + 1) / n)
     ok = bool(closed and n >= min_taus * tau)
+    # a short series, or a window longer than the series' own (set by a slow input): the windowed sum
+    # has lost the part of the correlation that the subtracted mean absorbs; the block-curve fit keeps it
+    if (not ok or W > W_own) and n >= MIN_FIT_SAMPLES:
+        fit = block_fit(x)
+        tau_fit = fit.var_mean * n / (2.0 * g0)
+        if fit.kind == "correlated" and tau_fit > tau:
+            tau = tau_fit
+            W = min(max(W, int(math.ceil(c * fit.tau_exp))), max(n // 4, 1))
+            ok = bool(closed and n >= min_taus * tau)
+    var_mean = 2.0 * tau * g0 / n
+    tau_err = max(tau, 0.5) * math.sqrt(2.0 * (2 * W + 1) / n)
     return Estimate(mean, math.sqrt(var_mean), float(tau), float(tau_err), W, n, ok)
+
+
+#: the block-curve fit needs this many samples (blocks of 1 to N/5 samples, at least 5 of them)
+MIN_FIT_SAMPLES = 40
+
+
+@dataclass(frozen=True)
+class BlockFit:
+    """The block-curve fit of :func:`block_fit`: ``var_mean`` the variance of the mean of the whole
+    series, ``tau_exp`` the fitted mode's exponential time (samples; 0 for white noise), ``kind``
+    ``"white"`` or ``"correlated"`` (a mode kept), ``dchi2`` the deviance gain of the mode over white
+    noise."""
+
+    var_mean: float
+    tau_exp: float
+    kind: str
+    dchi2: float
+
+
+def _lag_sum(phi: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """``sum_{|t| < m} (m - |t|) phi^|t|`` for modes ``phi`` (G,) and lengths ``m`` (B,): shape (G, B)."""
+    p = phi[:, None]
+    m = m[None, :].astype(float)
+    return m * (1 + p) / (1 - p) - 2 * p * (1 - p ** m) / (1 - p) ** 2
+
+
+def block_fit(x, n_grid: int = 60, min_blocks: int = 5) -> BlockFit:
+    """Fit the block curve of ``x`` with white noise plus one positive exponential mode.
+
+    For about 30 block lengths ``b``, geometric from 1 to N / ``min_blocks``, the sample variance ``s_b^2`` of the ``n_b = N // b`` block means (ddof = 1, the last ``n_b b`` samples) has the exact
+    expectation ``n_b / (n_b - 1) (V(b) - V(n_b b))`` for a stationary series, ``V(m)`` the variance of
+    the mean of ``m`` consecutive samples: the subtraction of the sample mean, which makes the block
+    curve of a series a few correlation times long bend down, is part of the model rather than a bias.
+    The model's autocovariance is ``a delta_t0 + A phi^|t|`` (``a >= 0``, ``A > 0``), for which
+    ``V(m) = (a m + A sum_{|t|<m} (m - |t|) phi^|t|) / m^2``; ``(a, A)`` are linear weighted least squares
+    at each ``phi = exp(-1/tau_exp)`` of a log grid of ``tau_exp`` from 0.3 to N / 2 samples, iteratively
+    reweighted with the weights ``(n_b - 1) / (2 E[s_b^2]^2)`` of a chi2 variable. Each fit is scored by
+    its deviance ``2 sum k_b (ln m_b + s_b^2 / m_b)``, ``k_b = (n_b - 1) / 2`` (the Gamma likelihood of
+    a variance with ``n_b - 1`` degrees of freedom and expectation ``m_b``). The best mode is kept when it
+    lowers the deviance below white noise's by ``MODE_DCHI2``, else the series is white. The block
+    variances share their samples, so that threshold is set by the measured false-alarm rate on white
+    noise, not by a chi2 table. Beyond the window of an autocorrelation sum this extrapolates a slow
+    mode that the series holds only a few times.
+    """
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    n = x.size
+    c0 = float(x.var())
+    if n < 2 * min_blocks or not c0 > 0:
+        return BlockFit(c0 / max(n, 1), 0.0, "white", 0.0)
+    bs = np.unique(np.round(np.geomspace(1, n // min_blocks, 30)).astype(int))
+    nb = n // bs
+    y = np.array([x[n - k * b:].reshape(k, b).mean(axis=1).var(ddof=1) for b, k in zip(bs, nb)]) / c0
+    nt = nb * bs
+    taus = np.geomspace(0.3, 0.5 * n, n_grid)
+    phis = np.exp(-1.0 / taus)
+    fw = nb / (nb - 1.0)
+    Xa = fw * (1.0 / bs - 1.0 / nt)
+    XA = fw * (_lag_sum(phis, bs) / bs ** 2 - _lag_sum(phis, nt) / nt ** 2)
+    hN = _lag_sum(phis, np.array([n]))[:, 0]
+    k = 0.5 * (nb - 1.0)                      # s_b^2 ~ Gamma(shape k, mean m_b): weights k / m_b^2
+    floor = 1e-9 * float(y.max())
+
+    def deviance(m):
+        """-2 ln L + const of the block variances for the expectations ``m`` (..., B)."""
+        m = np.maximum(m, floor)
+        return 2.0 * np.sum(k * (np.log(m) + y / m), axis=-1)
+
+    a0 = float(np.sum(k * y / Xa) / np.sum(k))        # white noise: the Gamma maximum likelihood of a
+    d0 = float(deviance(a0 * Xa))
+    G = phis.size
+    m = np.broadcast_to(np.maximum(y, floor), (G, y.size))
+    for _ in range(4):                        # iteratively reweighted least squares, per grid point
+        w = k / np.maximum(m, floor) ** 2
+        saa, say = w @ Xa ** 2, w @ (Xa * y)
+        sAA, sAy, saA = np.sum(w * XA ** 2, axis=1), np.sum(w * XA * y, axis=1), np.sum(w * XA * Xa, axis=1)
+        det = saa * sAA - saA ** 2
+        with np.errstate(invalid="ignore", divide="ignore"):
+            a = (sAA * say - saA * sAy) / det
+            A = (saa * sAy - saA * say) / det
+            A_only = sAy / sAA
+        neg_a = ~(a >= 0)
+        a = np.where(neg_a, 0.0, a)
+        A = np.where(neg_a, A_only, A)
+        m = a[:, None] * Xa[None, :] + A[:, None] * XA
+    dev = deviance(m)
+    vN = a * n + A * hN
+    dev = np.where(np.isfinite(dev) & np.all(m > 0, axis=1) & (A > 0), dev, np.inf)
+    g = int(np.argmin(dev))
+    if d0 - dev[g] > MODE_DCHI2:
+        kind, dchi = "correlated", float(d0 - dev[g])
+    else:
+        kind, g, dchi = "white", None, 0.0
+    if g is None:
+        return BlockFit(a0 * c0 / n, 0.0, kind, 0.0)
+    return BlockFit(float(vN[g] / n ** 2 * c0), float(taus[g]), kind, float(dchi))
 
 
 def _gradient(fn, means: dict, scales: dict, rel: float = 1e-6):

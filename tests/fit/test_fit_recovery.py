@@ -185,3 +185,23 @@ def test_too_few_points_is_a_config_error():
         fit_linear_dilatancy([0.01, 0.02], [0.8, 0.79], [0.001, 0.001])
     with pytest.raises(ConfigError, match="usable point"):
         fit_saturating_friction([0.01, 0.02, 0.05], [0.26, 0.27, 0.3], [0.01] * 3)
+
+
+def test_model_error_is_the_scatter_the_point_errors_miss():
+    """200 points of a linear law with errors 0.005 and an extra scatter 0.01 that no error bar holds:
+    model_error recovers it (measured 0.0100 +- 0.00066 over 300 draws, seed 3: bound about 4 sigma,
+    0.0025); with honest errors the model error is 0 or small (at most 0.0024 in 300 draws: bound
+    0.005); a power law reports it relative, in ln y (0.0489 +- 0.0024 for 5 % scatter beside 1 %
+    errors: bound 0.01)."""
+    rng = np.random.default_rng(21)
+    I = np.linspace(0.01, 0.2, 200)
+    mu = 0.26 + 0.9 * I
+    err = np.full(I.size, 0.005)
+    noisy = fit_linear_friction(I, mu + err * rng.standard_normal(I.size) + 0.01 * rng.standard_normal(I.size),
+                                err, I_max=1.0)
+    assert noisy.model_error == pytest.approx(0.01, abs=0.0025)
+    honest = fit_linear_friction(I, mu + err * rng.standard_normal(I.size), err, I_max=1.0)
+    assert honest.model_error < 0.005
+    y = 2.0 * I ** -0.5
+    p = fit_power_law(I, y * np.exp(0.05 * rng.standard_normal(I.size)), 0.01 * y)
+    assert p.model_error == pytest.approx(0.049, abs=0.01)   # sqrt(0.05^2 - 0.01^2)

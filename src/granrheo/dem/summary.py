@@ -144,12 +144,13 @@ def central_averages(sim) -> dict:
         # P_wall: the top wall's normal force per length, or in the Lees-Edwards cell the step's sigma_yy
         # over the cell (what the height control acts on; there is no wall friction)
         Pw = ts["P_wall"][avg]
-        put("P_wall", estimate(Pw))
+        put("P_wall", wall_pressure_estimate(sim, Pw, ts, avg))
         if sc.has_top_wall:
             # wall shear force per length, counted positive (0 in samples where the wall touched no grain)
             fx = np.where(Pw > 0, ts["mu_wall"][avg] * Pw, 0.0)
             put("mu_wall", derived(lambda fx, fy: fx / fy, {"fx": fx, "fy": Pw}))
         put("H_mean", estimate(ts["H"][avg]))
+        out["H_mean_preparation_sd"] = preparation_sd_of_height(sc, out["H_mean"])
         # intermittency (MODEL.md: relative fluctuations of H above about 1 %) is judged on the raw gap,
         # the instantaneous H at each sample: the mean over a sampling interval hides fluctuations faster
         # than the interval (``H_relative_fluctuation_interval`` is that of the interval means)
@@ -173,6 +174,47 @@ def central_averages(sim) -> dict:
     out["uncertainty"] = info
     out["errors_unreliable"] = sorted(k for k, v in info.items() if not v["reliable"])
     return out
+
+
+def preparation_sd_of_height(scene, H: float) -> float:
+    """The standard deviation of the mean gap between preparations (seeds) that the draw of the grain
+    sizes alone makes: ``H`` scales with the grains' total area ``sum d^2``, whose relative standard
+    deviation for ``n`` diameters uniform in ``[1 - p, 1 + p]`` is ``sqrt(var(d^2) / n) / <d^2>``, with
+    ``<d^2> = 1 + p^2/3`` and ``var(d^2) = 4 p^2/3 + 4 p^4/45``. ``H_mean_err`` is the error of the time
+    average of one packing; this is the part of the seed-to-seed spread that no time average sees
+    (reference cell: 0.19 d against 0.20 d measured between 8 seeds and H_mean_err = 0.02)."""
+    p, n = scene.grains.polydispersity, max(scene.geometry.n, 1)
+    d2 = 1.0 + p * p / 3.0
+    var = 4.0 * p * p / 3.0 + 4.0 * p ** 4 / 45.0
+    return float(H * math.sqrt(var / n) / d2)
+
+
+def wall_pressure_estimate(sim, Pw, ts: dict, avg) -> Estimate:
+    """The mean of the top wall's pressure ``P_wall`` with the error that its pressure control sets.
+
+    The viscous law ``g_p dH/dt = (P_w - P) L`` (MODEL.md) integrates to ``<P_w> = P + g_p Delta H /
+    (L T)`` over the averaging time ``T``: the feedback pins the long-time mean, and the sample
+    autocorrelation of ``P_w``, whose negative tail reaches past any window a run can resolve, gives an
+    error 7x too large on the reference cell (docs/uncertainty.md). The error is therefore that of
+    ``g_p Delta H / (L T)``, ``sqrt(2 var(H)) g_p / (L T)`` for a stationary gap (:func:`storage_term`,
+    from the instantaneous gap ``H_raw``). The Lees-Edwards cell's height control, the inertial wall and a
+    fixed gap keep the error of the series (``granrheo.stats.estimate``).
+    """
+    sc = sim.scene
+    est = estimate(Pw)
+    if not (sc.has_top_wall and sc.geometry.walls == "shear" and sc.drive.pressure_control
+            and sc.drive.wall == "viscous") or Pw.size < 2:
+        return est
+    H = ts["H_raw"][avg] if "H_raw" in ts else ts["H"][avg]
+    t = ts["t"][avg]
+    T = float(t[-1] - t[0] + (t[1] - t[0]))
+    gp = sc.drive.gp * math.sqrt(sc.kn)            # g_p in units of sqrt(m k_n), m = 1
+    _, err = storage_term(gp * H, sc.geometry.L, T)
+    if not (math.isfinite(err) and est.err > 0):
+        return est
+    tau = est.tau * (err / est.err) ** 2           # the statistical inefficiency that this error means
+    return Estimate(est.mean, float(err), float(tau), float(est.tau_err * (err / est.err) ** 2), est.window,
+                    est.n, est.ok)
 
 
 def stored_momentum(sim) -> tuple[np.ndarray, np.ndarray]:

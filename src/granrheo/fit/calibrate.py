@@ -189,6 +189,25 @@ class ParamFit:
     def normalized_residuals(self) -> np.ndarray:
         return (self.y - self.predict(self.x)) / self.sigma
 
+    @property
+    def model_error(self) -> float:
+        """The misfit as a model error: the scatter ``s`` that, added in quadrature to every point's
+        error, brings ``sum r_i^2 / (sigma_i^2 + s^2)`` to ``dof`` at the fitted parameters (0 when
+        chi2/dof <= 1; NaN unweighted or without dof). In the units of the fitted quantity (of ``ln y``
+        for the power laws)."""
+        if not self.weighted or self.dof <= 0:
+            return math.nan
+        r2, s2 = (self.y - self.predict(self.x)) ** 2, self.sigma ** 2
+        if self.form == "power_law":        # fitted in ln y, with sigma_ln y = sigma / y
+            r2, s2 = np.log(self.y / self.predict(self.x)) ** 2, (self.sigma / self.y) ** 2
+        if np.sum(r2 / s2) <= self.dof:
+            return 0.0
+        lo, hi = 0.0, float(np.max(r2))
+        for _ in range(100):                 # sum r2 / (s2 + m^2) falls monotonically in m
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if np.sum(r2 / (s2 + mid)) > self.dof else (lo, mid)
+        return float(math.sqrt(0.5 * (lo + hi)))
+
     def to_dict(self) -> dict:
         d = {
             "form": self.form,
@@ -201,6 +220,7 @@ class ParamFit:
             "dof": self.dof,
             "chi2_dof": float(self.reduced_chi2),
             "p_value": float(self.p_value),
+            "model_error": float(self.model_error),
             "aic": float(self.aic),
             "bic": float(self.bic),
             "n_points": self.n,

@@ -1,0 +1,188 @@
+"""Between-run spread against the reported single-run error, per quantity (docs/accuracy.md, "Independent runs").
+
+Independent runs of one scene (different seeds: the replica folders of ``granrheo run SCENE --replicas K``)
+are re-summarized from their checkpoints (every sample is kept there), with the estimator of the code on
+``PYTHONPATH`` ("after") and optionally with that of another source tree ("before", e.g. the main checkout),
+so that both columns come from the same samples. The ratio ``sd / mean error`` is 1 for honest error bars,
+within ``1 / sqrt(2 (K - 1))`` (the relative uncertainty of a standard deviation of K runs).
+
+    # the runs (10 strain each; docs/accuracy.md gives the seeds)
+    granrheo run dem/plane_shear.toml --replicas 8 --set drive.I=0.1 --set run.strain=10 --out RUNS/I0.1
+    # the tables, written into docs/accuracy.md between the <!-- replicas:NAME --> markers
+    python benchmarks/replica_table.py table --name I0.1 --before /path/to/old/src RUNS/I0.1/replica-*
+
+``summarize DIR... --json OUT`` (what ``table`` runs in a subprocess per source tree) writes the values,
+errors and reliability flags of every run. A checkpoint of an older system layout is read for its
+samples and scene only (all that the summary needs).
+
+``fits SWEEPDIR`` (docs/fitting.md, "Goodness of fit") fits the laws to a finished sweep twice, with the
+point errors of its sweep.json ("before", the code that ran it) and with those of the point summaries
+recomputed from the checkpoints by the code on ``PYTHONPATH``, and prints chi2/dof and p of every fit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+KEYS = ("I", "gamma_dot", "nu", "mu_eff", "P", "S", "sigma_xx", "sigma_yy", "sigma_xx_over_sigma_yy", "Z",
+        "Z_sliding", "M", "dv_over_gamma_dot_d", "dw_over_gamma_dot", "omega_over_gamma_dot", "dE_over_E",
+        "E_kin_per_grain", "kinetic_pressure_fraction", "kinetic_shear_fraction", "P_wall", "mu_wall", "H_mean",
+        "f_T", "mu_eff_normal_part", "mu_eff_tangential_part")
+DOC = Path(__file__).resolve().parent.parent / "docs" / "accuracy.md"
+
+
+def _load(folder: Path):
+    """A finished run as ``granrheo.dem.summary`` reads it (samples and scene only for older layouts)."""
+    from types import SimpleNamespace
+
+    from granrheo.dem.scene import scene_from_dict
+    from granrheo.dem.simulation import Samples, Simulation
+
+    try:
+        return Simulation.resume(folder)
+    except Exception:  # noqa: BLE001 - another layout of the system arrays: read the samples
+        pass
+    with np.load(folder / "checkpoint.npz", allow_pickle=False) as z:
+        d = {k: z[k] for k in z.files if not k.startswith("sys_")}
+    meta = json.loads(str(d["meta"]))
+    scene = scene_from_dict(meta["scene"], source=str(folder))
+    state = SimpleNamespace(**meta["state"])
+    return SimpleNamespace(scene=scene, samples=Samples.from_arrays({k[4:]: v for k, v in d.items()
+                                                                     if k.startswith("smp_")}),
+                           bins=state.bins, n=scene.geometry.n, state=state, H=meta["state"]["prep_last_H"],
+                           out=folder)
+
+
+def summarize(folders: list[str], out: str) -> None:
+    from granrheo import __version__
+    from granrheo.dem.summary import central_averages
+
+    runs = []
+    for f in folders:
+        s = central_averages(_load(Path(f)))
+        runs.append({"folder": str(f), "seed": None,
+                     **{k: [s.get(k), s.get(k + "_err"), k not in s.get("errors_unreliable", [])] for k in KEYS}})
+        try:
+            runs[-1]["seed"] = json.loads((Path(f) / "summary.json").read_text())["seed"]
+        except (OSError, KeyError, ValueError):
+            pass
+    Path(out).write_text(json.dumps({"version": __version__, "runs": runs}, indent=1))
+
+
+def _run_summarize(src: str | None, folders: list[str], out: Path) -> dict:
+    env = dict(os.environ)
+    if src:
+        env["PYTHONPATH"] = src
+    subprocess.run([sys.executable, __file__, "summarize", "--json", str(out), *folders], check=True, env=env)
+    return json.loads(out.read_text())
+
+
+def table(after: dict, before: dict | None) -> str:
+    runs = after["runs"]
+    K = len(runs)
+    head = ["quantity", "mean", "between-run sd"]
+    if before:
+        head += ["mean error, before", "sd / error, before"]
+    head += ["mean error", "sd / error", "flagged unreliable"]
+    lines = ["| " + " | ".join(head) + " |", "| " + " | ".join("---" for _ in head) + " |"]
+    for k in KEYS:
+        vals = [r[k][0] for r in runs]
+        if any(v is None or not math.isfinite(v) for v in vals):
+            continue
+        sd = float(np.std(vals, ddof=1))
+        row = [k, f"{np.mean(vals):.4g}", f"{sd:.3g}"]
+        if before:
+            eb = float(np.mean([r[k][1] for r in before["runs"]]))
+            row += [f"{eb:.3g}", f"{sd / eb:.2f}"]
+        ea = float(np.mean([r[k][1] for r in runs]))
+        row += [f"{ea:.3g}", f"**{sd / ea:.2f}**" if not 0.7 <= sd / ea <= 1.4 else f"{sd / ea:.2f}",
+                f"{sum(not r[k][2] for r in runs)}/{K}"]
+        lines.append("| " + " | ".join(row) + " |")
+    seeds = sorted(r["seed"] for r in runs if r["seed"] is not None)
+    lines.append("")
+    lines.append(f"{K} runs (seeds {', '.join(map(str, seeds))}); the sd of {K} runs is uncertain by "
+                 f"1/sqrt(2 x {K - 1}) = {1 / math.sqrt(2 * (K - 1)):.0%}; bold: outside 0.7-1.4. "
+                 f"granrheo {after['version']}.")
+    return "\n".join(lines)
+
+
+def write_doc(name: str, text: str, doc: Path = DOC) -> None:
+    src = doc.read_text()
+    a, b = f"<!-- replicas:{name} -->", f"<!-- /replicas:{name} -->"
+    block = f"{a}\n{text}\n{b}"
+    if a in src:
+        src = re.sub(re.escape(a) + r".*?" + re.escape(b), lambda _: block, src, flags=re.S)
+    else:
+        src = src.rstrip("\n") + "\n\n" + block + "\n"
+    doc.write_text(src)
+
+
+def refit(sweep_dir: str) -> str:
+    """The chi2/dof table of ``fits`` (markdown)."""
+    from granrheo.dem.summary import summarize as summarize_run
+    from granrheo.fit.calibrate import fit_sweep, load_sweep
+
+    old = load_sweep(sweep_dir)
+    new = []
+    for p in old:
+        q = dict(p)
+        if not p.get("failed") and p.get("run_dir"):
+            folder = Path(p["run_dir"])
+            folder = folder if folder.is_absolute() and folder.exists() else Path(sweep_dir) / folder.name
+            fresh = summarize_run(_load(folder))
+            q.update({k: v for k, v in fresh.items() if k not in ("scene", "run_dir", "wall_time_s")})
+        new.append(q)
+    res = {"before": fit_sweep(old), "after": fit_sweep(new)}
+    lines = ["| fit | points | chi2/dof, before | p, before | chi2/dof | p | model error |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for name, f in res["after"].fits.items():
+        b = res["before"].fits.get(name)
+        before = f"{b.reduced_chi2:.2f} | {b.p_value:.2g}" if b is not None else " | "
+        unit = " (relative)" if f.form == "power_law" else ""
+        lines.append(f"| {name} | {f.n} | {before} | {f.reduced_chi2:.2f} | {f.p_value:.2g} | "
+                     f"{f.model_error:.3g}{unit if f.model_error > 0 else ''} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    s = sub.add_parser("summarize")
+    s.add_argument("--json", required=True)
+    s.add_argument("folders", nargs="+")
+    t = sub.add_parser("table")
+    t.add_argument("--name", required=True, help="marker name in docs/accuracy.md, e.g. I0.1")
+    t.add_argument("--before", help="source tree (PYTHONPATH) of the estimator to compare with")
+    t.add_argument("--cache", default="runs/replica_table", help="folder of the per-run JSON")
+    t.add_argument("--no-doc", action="store_true", help="print only")
+    t.add_argument("folders", nargs="+")
+    fp = sub.add_parser("fits")
+    fp.add_argument("sweep_dir")
+    a = ap.parse_args(argv)
+    if a.cmd == "fits":
+        print(refit(a.sweep_dir))
+        return
+    if a.cmd == "summarize":
+        summarize(a.folders, a.json)
+        return
+    cache = Path(a.cache)
+    cache.mkdir(parents=True, exist_ok=True)
+    after = _run_summarize(os.environ.get("PYTHONPATH"), a.folders, cache / f"{a.name}_after.json")
+    before = _run_summarize(a.before, a.folders, cache / f"{a.name}_before.json") if a.before else None
+    text = table(after, before)
+    print(text)
+    if not a.no_doc:
+        write_doc(a.name, text)
+
+
+if __name__ == "__main__":
+    main()

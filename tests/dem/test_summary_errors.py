@@ -1,0 +1,64 @@
+"""Error bars of granrheo.dem.summary that follow from the cell's physics rather than from a series alone:
+the pressure-controlled wall's P_wall and the grain-size part of the gap's seed-to-seed spread."""
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from granrheo.dem.scene import load_scene
+from granrheo.dem.summary import preparation_sd_of_height, wall_pressure_estimate
+from granrheo.stats import estimate
+
+
+@pytest.fixture(scope="module")
+def scene(repo_root):
+    return load_scene(repo_root / "dem" / "plane_shear.toml", [])
+
+
+def controlled_wall(rng, m, n=400, relax=0.05, sigma=0.05, L=40.0, gp=100.0, dt=0.3):
+    """m realisations of the viscous law ``g_p dH/dt = (P_w - P) L`` (P = 1) with a layer that answers a
+    higher gap by a lower pressure, ``P_w = 1 - k (H - H0) + sigma xi``, ``k dt L / g_p = relax``: the
+    gap relaxes in 1/relax samples and ``mean(P_w) - 1 = g_p (H_end - H_start) / (L T)`` exactly."""
+    k = relax * gp / (dt * L)
+    H = np.zeros((m, n + 1))
+    Pw = np.zeros((m, n))
+    for t in range(n):
+        Pw[:, t] = 1.0 - k * H[:, t] + sigma * rng.standard_normal(m)
+        H[:, t + 1] = H[:, t] + dt * (Pw[:, t] - 1.0) * L / gp
+    return H[:, 1:], Pw, dt, L, gp
+
+
+def test_wall_pressure_error_from_the_control_law(scene, repo_root):
+    """Over 300 realisations (400 samples each, gap relaxation 20 samples) the means of P_w scatter by
+    0.73-0.75 of the control-law error sqrt(2 var H) g_p / (L T) (seeds 5-7; below 1 because it is an
+    upper bound: var(Delta H) = 2 var(H) (1 - rho(T)), and the gap starts at rest), while the
+    autocorrelation estimate of the P_w series is 6x too large (sd / error 0.16: the feedback's
+    negative tail lies beyond its window). Bounds 0.55-1.0 and below 0.3: the sd of 300 means is
+    uncertain by 4 %, far less than these margins."""
+    rng = np.random.default_rng(5)
+    H, Pw, dt, L, gp = controlled_wall(rng, 300)
+    n = Pw.shape[1]
+    sc = load_scene(repo_root / "dem" / "plane_shear.toml", [f"geometry.L={L}", f"drive.gp={gp / math.sqrt(scene.kn)}"])
+    avg = np.ones(n, bool)
+    errs, sokal = [], []
+    for r in range(Pw.shape[0]):
+        ts = {"t": np.arange(n) * dt, "H_raw": H[r], "H": H[r], "P_wall": Pw[r]}
+        e = wall_pressure_estimate(SimpleNamespace(scene=sc), Pw[r], ts, avg)
+        assert e.mean == pytest.approx(Pw[r].mean())
+        errs.append(e.err)
+        sokal.append(estimate(Pw[r]).err)
+    sd = Pw.mean(axis=1).std()
+    assert 0.55 < sd / np.mean(errs) < 1.0
+    assert sd / np.mean(sokal) < 0.3
+
+
+def test_the_height_spread_of_the_grain_size_draw(scene):
+    """The formula against 4000 draws of 1000 diameters uniform in [0.8, 1.2]: the relative sd of their
+    sum of d^2 is 0.00722 (exact to the draws' own scatter, 1/sqrt(2 x 3999) = 1.1 %: bound 5 %)."""
+    rng = np.random.default_rng(6)
+    d = rng.uniform(0.8, 1.2, size=(4000, 1000))
+    s = (d**2).sum(axis=1)
+    assert preparation_sd_of_height(scene, 1.0) == pytest.approx(s.std() / s.mean(), rel=0.05)
+    assert preparation_sd_of_height(scene, 26.5) == pytest.approx(26.5 * 0.00722, rel=0.01)
