@@ -91,7 +91,7 @@ def table(after: dict, before: dict | None) -> str:
     K = len(runs)
     head = ["quantity", "mean", "between-run sd"]
     if before:
-        head += ["mean error, before", "sd / error, before"]
+        head += ["mean error, Sokal window only", "sd / error, Sokal window only"]
     head += ["mean error", "sd / error", "flagged unreliable"]
     lines = ["| " + " | ".join(head) + " |", "| " + " | ".join("---" for _ in head) + " |"]
     for k in KEYS:

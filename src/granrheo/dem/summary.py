@@ -10,7 +10,11 @@ quantity, the correlation time behind its error bar under ``uncertainty``
 (``tau_int`` and ``tau_int_err`` in samples, ``window``, ``n_samples``,
 ``reliable``), and under ``errors_unreliable`` the quantities whose series is
 shorter than ``granrheo.stats.MIN_TAUS`` correlation times (their error bars
-are likely low; average longer).
+are likely low; average longer). Two errors follow from the cell's physics instead: ``P_wall_err``
+from the viscous pressure law of the top wall (:func:`wall_pressure_estimate`), and
+``H_mean_preparation_sd``, the seed-to-seed spread of the gap that the draw of the grain sizes makes
+(:func:`preparation_sd_of_height`; ``H_mean_err`` is the error of one packing's time average).
+``zeta_T`` and ``f_T`` follow the seed paper's sign (:func:`fabric_distributions`).
 
 The functions here read a run through these attributes only (a :class:`~granrheo.dem.simulation.Simulation`
 has them; ``granrheo.interop.measure`` builds the same from recorded frames): ``scene``, ``samples``
