@@ -64,7 +64,7 @@ ratios of distributions and for the benchmarks.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -95,6 +95,8 @@ class Estimate:
     window: int
     n: int
     ok: bool
+    #: the series whose mean this is (for ``derived``: the projected series), for cross-correlations
+    series: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def err_upper(self) -> float:
@@ -173,7 +175,7 @@ def estimate(x, c: float = SOKAL_C, min_taus: float = MIN_TAUS, min_window: int 
             ok = bool(closed and n >= min_taus * tau)
     var_mean = 2.0 * tau * g0 / n
     tau_err = max(tau, 0.5) * math.sqrt(2.0 * (2 * W + 1) / n)
-    return Estimate(mean, math.sqrt(var_mean), float(tau), float(tau_err), W, n, ok)
+    return Estimate(mean, math.sqrt(var_mean), float(tau), float(tau_err), W, n, ok, x)
 
 
 #: the block-curve fit needs this many samples (blocks of 1 to N/5 samples, at least 5 of them)
@@ -323,7 +325,7 @@ def derived(fn, series: dict, c: float = SOKAL_C, min_taus: float = MIN_TAUS) ->
             window, closed = max(window, wk), closed and ck
         y += yk
     e = estimate(y, c, min_taus, min_window=window)
-    return Estimate(value, e.err, e.tau, e.tau_err, e.window, e.n, e.ok and closed)
+    return Estimate(value, e.err, e.tau, e.tau_err, e.window, e.n, e.ok and closed, y)
 
 
 # ----------------------------------------------------------------- block averaging

@@ -62,3 +62,25 @@ def test_the_height_spread_of_the_grain_size_draw(scene):
     s = (d**2).sum(axis=1)
     assert preparation_sd_of_height(scene, 1.0) == pytest.approx(s.std() / s.mean(), rel=0.05)
     assert preparation_sd_of_height(scene, 26.5) == pytest.approx(26.5 * 0.00722, rel=0.01)
+
+
+def test_quantities_that_move_with_a_short_shear_rate_are_flagged():
+    """A slow shear-rate series (AR(1), phi = 0.99, 400 samples: 2 correlation times of 100 samples), a
+    quantity that follows it (-0.5 g plus noise of the same size: block correlation about -0.9) and one
+    that does not (independent noise): only the follower inherits the flag, and only while the shear
+    rate's own error is flagged."""
+    from granrheo.dem.summary import slow_mode_followers
+
+    rng = np.random.default_rng(8)
+    n = 400
+    g = np.zeros(n)
+    for t in range(1, n):
+        g[t] = 0.99 * g[t - 1] + rng.standard_normal()
+    series = {"gamma_dot": g, "Z": -0.5 * g + rng.standard_normal(n) * g.std() * 0.5,
+              "mu_eff": rng.standard_normal(n)}
+    gd = estimate(g)
+    assert not gd.ok
+    info = {"gamma_dot": gd.info(), "Z": {"reliable": True}, "mu_eff": {"reliable": True}}
+    assert slow_mode_followers(series, info) == ["Z"]
+    info["gamma_dot"]["reliable"] = True
+    assert slow_mode_followers(series, info) == []

@@ -9,8 +9,9 @@ which holds the cross-covariances of their inputs. ``summary.json`` lists, per
 quantity, the correlation time behind its error bar under ``uncertainty``
 (``tau_int`` and ``tau_int_err`` in samples, ``window``, ``n_samples``,
 ``reliable``), and under ``errors_unreliable`` the quantities whose series is
-shorter than ``granrheo.stats.MIN_TAUS`` correlation times (their error bars
-are likely low; average longer). Two errors follow from the cell's physics instead: ``P_wall_err``
+shorter than ``granrheo.stats.MIN_TAUS`` correlation times, or that move with a
+shear rate whose series is (:func:`slow_mode_followers`; their error bars are
+likely low: average longer or run replicas). Two errors follow from the cell's physics instead: ``P_wall_err``
 from the viscous pressure law of the top wall (:func:`wall_pressure_estimate`), and
 ``H_mean_preparation_sd``, the seed-to-seed spread of the gap that the draw of the grain sizes makes
 (:func:`preparation_sd_of_height`; ``H_mean_err`` is the error of one packing's time average).
@@ -97,7 +98,7 @@ def central_averages(sim) -> dict:
     prof = np.asarray(sim.samples.prof)
     mvx, mass = prof[:, :, O.F_MVX], prof[:, :, O.F_M]
     ya, yb = float(slab[:, 0].mean()), float(slab[:, 1].mean())
-    out, info = {}, {}
+    out, info, series = {}, {}, {}
 
     def rate(mvx, m):
         return rate_from_profile(mvx, m, yc, ya, yb)
@@ -106,6 +107,7 @@ def central_averages(sim) -> dict:
         out[name] = float(est.mean if value is None else value)
         out[name + "_err"] = float(est.err)
         info[name] = est.info()
+        series[name] = est.series
 
     for name, x in (("nu", nu), ("P", P), ("S", S), ("sigma_xx", sxx), ("sigma_yy", syy),
                     ("sigma_xy", sxy)):
@@ -170,9 +172,13 @@ def central_averages(sim) -> dict:
     out["n_samples"] = int(cen.shape[0])
     # fabric
     if sim.samples.fab:
-        fab_out, fab_info = fabric_scalars(sim, P)
+        fab_out, fab_info, fab_series = fabric_scalars(sim, P)
         out.update(fab_out)
         info.update(fab_info)
+        series.update(fab_series)
+    for name in slow_mode_followers(series, info):
+        info[name]["reliable"] = False
+        info[name]["follows_slow_mode"] = True
     # blocks of the profile errors (profiles.npz): at least 4 tau_int of the central solid fraction
     out["n_blocks"] = profile_blocks(sim)
     out["uncertainty"] = info
@@ -219,6 +225,41 @@ def wall_pressure_estimate(sim, Pw, ts: dict, avg) -> Estimate:
     tau = est.tau * (err / est.err) ** 2           # the statistical inefficiency that this error means
     return Estimate(est.mean, float(err), float(tau), float(est.tau_err * (err / est.err) ** 2), est.window,
                     est.n, est.ok)
+
+
+#: a quantity whose block means correlate with those of the shear rate at least this much follows the
+#: slow shear-rate mode (docs/uncertainty.md): at I = 0.01 the quantities above it (nu, Z, M, the
+#: fluctuations, the fabric amplitudes) scatter between seeds by 1.3-1.8x their errors, those below
+#: (mu_eff, S, P, mu_wall) by 0.8-1.3x
+SLOW_MODE_CORRELATION = 0.5
+
+
+def slow_mode_followers(series: dict, info: dict, slow: str = "gamma_dot") -> list[str]:
+    """The quantities whose error bars a short series of the slow mode ``slow`` makes unreliable.
+
+    When the shear rate's own error is flagged (its series spans fewer than MIN_TAUS of its correlation
+    times, so that its variation between runs can exceed what the run shows), every quantity whose means
+    over blocks of half the shear rate's window correlate with the shear rate's at ``|r| >=
+    SLOW_MODE_CORRELATION`` moves with that mode and shares its blind spot. ``series``: name -> the
+    (projected) series behind each error; ``info``: the ``uncertainty`` entries."""
+    g = series.get(slow)
+    if g is None or info.get(slow, {}).get("reliable", True):
+        return []
+    b = max(int(info[slow].get("window", 2)) // 2, 1)
+    nb = g.size // b
+    if nb < 4:
+        return []
+    gb = blocks(g, nb)
+    if not np.std(gb) > 0:
+        return []
+    out = []
+    for name, x in series.items():
+        if name == slow or x is None or x.size != g.size or not info[name]["reliable"]:
+            continue
+        xb = blocks(x, nb)
+        if np.std(xb) > 0 and abs(float(np.corrcoef(gb, xb)[0, 1])) >= SLOW_MODE_CORRELATION:
+            out.append(name)
+    return out
 
 
 def stored_momentum(sim) -> tuple[np.ndarray, np.ndarray]:
@@ -396,9 +437,9 @@ def fabric_parts(fab_sum: np.ndarray):
     return muN, muT, fT
 
 
-def fabric_scalars(sim, P) -> tuple[dict, dict]:
-    """The fabric amplitudes with errors (delta method on the mean distributions and pressures), and
-    their ``uncertainty`` entries."""
+def fabric_scalars(sim, P) -> tuple[dict, dict, dict]:
+    """The fabric amplitudes with errors (delta method on the mean distributions and pressures), their
+    ``uncertainty`` entries and their projected series."""
     fab = np.asarray(sim.samples.fab)
     out, info = {}, {}
     full = fabric_parts(fab.sum(axis=0))
@@ -408,19 +449,20 @@ def fabric_scalars(sim, P) -> tuple[dict, dict]:
     A = sim.scene.geometry.L * (slab[:, 1] - slab[:, 0])
     Pc = 0.5 * (cen[:, O.C_CXX] + cen[:, O.C_CYY]) / A
     frac = float(np.mean(Pc) / np.mean(P))
-    series = {"fab": fab, "Pc": Pc, "P": P}
+    series, projected = {"fab": fab, "Pc": Pc, "P": P}, {}
     for k, name in enumerate(("mu_eff_normal_part", "mu_eff_tangential_part", "f_T")):
         scale = (lambda Pc, P: Pc / P) if k < 2 else (lambda Pc, P: 1.0)
         est = derived(lambda fab, Pc, P, k=k, scale=scale: fabric_parts(fab)[k] * scale(Pc, P), series)
         out[name] = float(full[k] * frac) if k < 2 else float(full[k])
         out[name + "_err"] = float(est.err)
         info[name] = est.info()
+        projected[name] = est.series
     # exact branch-weighted split of the contact part (no l-N decorrelation assumed)
     ln = cen[:, O.C_LN].sum()
     if ln > 0:
         out["mu_eff_normal_part_exact"] = float(-cen[:, O.C_LNS2].sum() / ln * frac)
         out["mu_eff_tangential_part_exact"] = float(-cen[:, O.C_LTC2].sum() / ln * frac)
-    return out, info
+    return out, info, projected
 
 
 def _profile_fields(p, A):
@@ -572,8 +614,9 @@ def summarize(sim) -> dict:
     if bal and balance_note(bal):
         notes.append(balance_note(bal))
     if out.get("errors_unreliable"):
-        notes.append(f"error bars from fewer than {MIN_TAUS:g} correlation times (likely low; average "
-                     f"longer): {', '.join(out['errors_unreliable'])}")
+        notes.append(f"error bars likely low (series shorter than {MIN_TAUS:g} correlation times, or moving "
+                     f"with the slow shear-rate mode; average longer or run replicas): "
+                     f"{', '.join(out['errors_unreliable'])}")
     out.update({
         "n": int(s.n), "L": float(sc.geometry.L),
         "H_mean": out.get("H_mean", float(np.mean(ts["H"][avg])) if avg.any() else float(sim.H)),
