@@ -215,7 +215,7 @@ def wall_pressure_estimate(sim, Pw, ts: dict, avg) -> Estimate:
     if not (sc.has_top_wall and sc.geometry.walls == "shear" and sc.drive.pressure_control
             and sc.drive.wall == "viscous") or Pw.size < 2:
         return est
-    H = ts["H_raw"][avg] if "H_raw" in ts else ts["H"][avg]
+    H = ts["H"][avg]
     t = ts["t"][avg]
     T = float(t[-1] - t[0] + (t[1] - t[0]))
     gp = sc.drive.gp * math.sqrt(sc.kn)            # g_p in units of sqrt(m k_n), m = 1
@@ -228,10 +228,10 @@ def wall_pressure_estimate(sim, Pw, ts: dict, avg) -> Estimate:
 
 
 #: a quantity whose block means correlate with those of the shear rate at least this much follows the
-#: slow shear-rate mode (docs/uncertainty.md): at I = 0.01 the quantities above it (nu, Z, M, the
-#: fluctuations, the fabric amplitudes) scatter between seeds by 1.3-1.8x their errors, those below
-#: (mu_eff, S, P, mu_wall) by 0.8-1.3x
-SLOW_MODE_CORRELATION = 0.5
+#: slow shear-rate mode (docs/uncertainty.md): at I = 0.01 nu, Z, M, the fluctuations and the fabric
+#: amplitudes (mean |r| 0.6-1.0 over five seeds) scatter between seeds by 1.3-1.8x their errors, mu_eff,
+#: S, P and mu_wall (mean |r| 0.2-0.47, at most 0.59 in one run) by 0.8-1.3x
+SLOW_MODE_CORRELATION = 0.6
 
 
 def slow_mode_followers(series: dict, info: dict, slow: str = "gamma_dot") -> list[str]:
