@@ -229,8 +229,8 @@ def wall_pressure_estimate(sim, Pw, ts: dict, avg) -> Estimate:
 
 #: a quantity whose block means correlate with those of the shear rate at least this much follows the
 #: slow shear-rate mode (docs/uncertainty.md): at I = 0.01 nu, Z, M, the fluctuations and the fabric
-#: amplitudes (mean |r| 0.6-1.0 over five seeds) scatter between seeds by 1.3-1.8x their errors, mu_eff,
-#: S, P and mu_wall (mean |r| 0.2-0.47, at most 0.59 in one run) by 0.8-1.3x
+#: amplitudes (mean |r| 0.6-1.0 over five seeds) scatter between seeds by 1.1-1.7x their errors (seven
+#: seeds), mu_eff, S, P and mu_wall (mean |r| 0.2-0.47, at most 0.59 in one run) by 0.8-1.3x
 SLOW_MODE_CORRELATION = 0.6
 
 
