@@ -84,3 +84,36 @@ def test_quantities_that_move_with_a_short_shear_rate_are_flagged():
     assert slow_mode_followers(series, info) == ["Z"]
     info["gamma_dot"]["reliable"] = True
     assert slow_mode_followers(series, info) == []
+
+
+def test_central_normal_stress_next_to_the_controlled_wall():
+    """sigma_yy = P_w + a snapshot residual (white, sd 0.02) and sigma_xx = sigma_yy + an unpinned normal
+    stress difference (AR(1), phi = 0.5, innovations 0.01), on the controlled walls above (no stored
+    momentum): the means over 300 realisations scatter by 0.87-0.96 (sigma_yy) and 0.92-1.05 (sigma_xx)
+    of pinned_estimate's error (seeds 9-11), but by 0.37-0.55 of the series' own autocorrelation error,
+    which misses the feedback. Bounds 0.75-1.2 (the sd of 300 means: 4 %, plus the seeds' spread) and
+    below 0.65."""
+    from granrheo.dem.summary import pinned_estimate
+
+    rng = np.random.default_rng(9)
+    H, Pw, dt, L, gp = controlled_wall(rng, 300)
+    m, n = Pw.shape
+    syy = Pw + 0.02 * rng.standard_normal((m, n))
+    f = np.zeros((m, n))
+    for t in range(1, n):
+        f[:, t] = 0.5 * f[:, t - 1] + 0.01 * rng.standard_normal(m)
+    sxx = syy + f
+    t = np.arange(n) * dt
+    errs = {"yy": [], "xx": []}
+    own = {"yy": [], "xx": []}
+    for r in range(m):
+        wall = SimpleNamespace(err=float(np.sqrt(2 * H[r].var()) * gp / (L * n * dt)))
+        for key, x in (("yy", syy[r]), ("xx", sxx[r])):
+            e = pinned_estimate(x, syy[r], Pw[r], np.zeros(n), t, L, wall)
+            assert e.mean == pytest.approx(x.mean())
+            errs[key].append(e.err)
+            own[key].append(estimate(x).err)
+    for key, x in (("yy", syy), ("xx", sxx)):
+        sd = x.mean(axis=1).std()
+        assert 0.75 < sd / np.mean(errs[key]) < 1.2, key
+        assert sd / np.mean(own[key]) < 0.65, key

@@ -150,7 +150,13 @@ def central_averages(sim) -> dict:
         # P_wall: the top wall's normal force per length, or in the Lees-Edwards cell the step's sigma_yy
         # over the cell (what the height control acts on; there is no wall friction)
         Pw = ts["P_wall"][avg]
-        put("P_wall", wall_pressure_estimate(sim, Pw, ts, avg))
+        pw = wall_pressure_estimate(sim, Pw, ts, avg)
+        put("P_wall", pw)
+        if viscous_wall(sc) and Pw.size >= 3:   # the balance ties sigma_yy to the controlled wall
+            _, My = stored_momentum(sim)
+            t = ts["t"][avg]
+            for name, x in (("P", P), ("sigma_xx", sxx), ("sigma_yy", syy)):
+                put(name, pinned_estimate(x, syy, Pw, My, t, sc.geometry.L, pw))
         if sc.has_top_wall:
             # wall shear force per length, counted positive (0 in samples where the wall touched no grain)
             fx = np.where(Pw > 0, ts["mu_wall"][avg] * Pw, 0.0)
@@ -199,6 +205,12 @@ def preparation_sd_of_height(scene, H: float) -> float:
     return float(H * math.sqrt(var / n) / d2)
 
 
+def viscous_wall(scene) -> bool:
+    """Plane shear between walls whose top wall follows the viscous pressure law of MODEL.md."""
+    return bool(scene.has_top_wall and scene.geometry.walls == "shear" and scene.drive.pressure_control
+                and scene.drive.wall == "viscous")
+
+
 def wall_pressure_estimate(sim, Pw, ts: dict, avg) -> Estimate:
     """The mean of the top wall's pressure ``P_wall`` with the error that its pressure control sets.
 
@@ -212,8 +224,7 @@ def wall_pressure_estimate(sim, Pw, ts: dict, avg) -> Estimate:
     """
     sc = sim.scene
     est = estimate(Pw)
-    if not (sc.has_top_wall and sc.geometry.walls == "shear" and sc.drive.pressure_control
-            and sc.drive.wall == "viscous") or Pw.size < 2:
+    if not viscous_wall(sc) or Pw.size < 2:
         return est
     H = ts["H"][avg]
     t = ts["t"][avg]
@@ -260,6 +271,39 @@ def slow_mode_followers(series: dict, info: dict, slow: str = "gamma_dot") -> li
         if np.std(xb) > 0 and abs(float(np.corrcoef(gb, xb)[0, 1])) >= SLOW_MODE_CORRELATION:
             out.append(name)
     return out
+
+
+def pinned_estimate(x, syy, Pw, My, t, L: float, wall: Estimate) -> Estimate:
+    """The mean of a central normal stress ``x`` (``sigma_yy``, ``P``, ``sigma_xx``) with the error that
+    the momentum balance gives it next to a pressure-controlled wall.
+
+    Per sampling interval ``k`` the balance of the grains between the central window and the top wall
+    (:func:`stored_momentum`) splits ``sigma_yy,k = P_w,k + Delta K_y,k / (L dt_k) + r_k``: the wall's
+    pressure (whose mean the control pins: ``wall``, :func:`wall_pressure_estimate`), the change of the
+    stored momentum (whose sum is ``(K_y(end) - K_y(start)) / L``: error ``storage_term``'s rms) and the
+    residual ``r_k`` of a snapshot against an interval mean, which decorrelates within a few samples.
+    ``x = sigma_yy + (x - sigma_yy)`` adds the normal-stress difference, which no wall pins. The error is
+    ``sqrt(wall.err^2 + storage_rms^2 + err(r + x - sigma_yy)^2)``, the last from the series
+    (``granrheo.stats.estimate``): the slow negative tail that the feedback gives the autocorrelation of
+    ``x`` is in the first two terms instead of beyond a window (on the reference cell at I = 0.1 the
+    between-seed spread of P is 1.07 of this error and 0.51 of the series' own, docs/accuracy.md)."""
+    x, syy, Pw, My, t = (np.asarray(a, dtype=float) for a in (x, syy, Pw, My, t))
+    n = min(x.size, Pw.size, My.size, t.size)
+    own = estimate(x)
+    if n < 3:
+        return own
+    x, syy, Pw, My, t = x[-n:], syy[-n:], Pw[-n:], My[-n:], t[-n:]
+    dt = np.diff(t, prepend=2 * t[0] - t[1])
+    dMy = np.diff(My, prepend=My[0])
+    rest = estimate(syy - Pw - dMy / (L * dt) + (x - syy))
+    T = float(t[-1] - t[0] + dt[0])
+    _, rms = storage_term(My, L, T)
+    err = math.sqrt(wall.err ** 2 + (rms if math.isfinite(rms) else 0.0) ** 2 + rest.err ** 2)
+    if not (math.isfinite(err) and own.err > 0):
+        return own
+    scale = (err / own.err) ** 2
+    return Estimate(own.mean, float(err), float(own.tau * scale), float(own.tau_err * scale), rest.window,
+                    own.n, own.ok and rest.ok, own.series)
 
 
 def stored_momentum(sim) -> tuple[np.ndarray, np.ndarray]:
