@@ -9,8 +9,13 @@ which holds the cross-covariances of their inputs. ``summary.json`` lists, per
 quantity, the correlation time behind its error bar under ``uncertainty``
 (``tau_int`` and ``tau_int_err`` in samples, ``window``, ``n_samples``,
 ``reliable``), and under ``errors_unreliable`` the quantities whose series is
-shorter than ``granrheo.stats.MIN_TAUS`` correlation times (their error bars
-are likely low; average longer).
+shorter than ``granrheo.stats.MIN_TAUS`` correlation times, or that move with a
+shear rate whose series is (:func:`slow_mode_followers`; their error bars are
+likely low: average longer or run replicas). Two errors follow from the cell's physics instead: ``P_wall_err``
+from the viscous pressure law of the top wall (:func:`wall_pressure_estimate`), and
+``H_mean_preparation_sd``, the seed-to-seed spread of the gap that the draw of the grain sizes makes
+(:func:`preparation_sd_of_height`; ``H_mean_err`` is the error of one packing's time average).
+``zeta_T`` and ``f_T`` follow the seed paper's sign (:func:`fabric_distributions`).
 
 The functions here read a run through these attributes only (a :class:`~granrheo.dem.simulation.Simulation`
 has them; ``granrheo.interop.measure`` builds the same from recorded frames): ``scene``, ``samples``
@@ -93,7 +98,7 @@ def central_averages(sim) -> dict:
     prof = np.asarray(sim.samples.prof)
     mvx, mass = prof[:, :, O.F_MVX], prof[:, :, O.F_M]
     ya, yb = float(slab[:, 0].mean()), float(slab[:, 1].mean())
-    out, info = {}, {}
+    out, info, series = {}, {}, {}
 
     def rate(mvx, m):
         return rate_from_profile(mvx, m, yc, ya, yb)
@@ -102,6 +107,7 @@ def central_averages(sim) -> dict:
         out[name] = float(est.mean if value is None else value)
         out[name + "_err"] = float(est.err)
         info[name] = est.info()
+        series[name] = est.series
 
     for name, x in (("nu", nu), ("P", P), ("S", S), ("sigma_xx", sxx), ("sigma_yy", syy),
                     ("sigma_xy", sxy)):
@@ -144,12 +150,19 @@ def central_averages(sim) -> dict:
         # P_wall: the top wall's normal force per length, or in the Lees-Edwards cell the step's sigma_yy
         # over the cell (what the height control acts on; there is no wall friction)
         Pw = ts["P_wall"][avg]
-        put("P_wall", estimate(Pw))
+        pw = wall_pressure_estimate(sim, Pw, ts, avg)
+        put("P_wall", pw)
+        if viscous_wall(sc) and Pw.size >= 3:   # the balance ties sigma_yy to the controlled wall
+            _, My = stored_momentum(sim)
+            t = ts["t"][avg]
+            for name, x in (("P", P), ("sigma_xx", sxx), ("sigma_yy", syy)):
+                put(name, pinned_estimate(x, syy, Pw, My, t, sc.geometry.L, pw))
         if sc.has_top_wall:
             # wall shear force per length, counted positive (0 in samples where the wall touched no grain)
             fx = np.where(Pw > 0, ts["mu_wall"][avg] * Pw, 0.0)
             put("mu_wall", derived(lambda fx, fy: fx / fy, {"fx": fx, "fy": Pw}))
         put("H_mean", estimate(ts["H"][avg]))
+        out["H_mean_preparation_sd"] = preparation_sd_of_height(sc, out["H_mean"])
         # intermittency (MODEL.md: relative fluctuations of H above about 1 %) is judged on the raw gap,
         # the instantaneous H at each sample: the mean over a sampling interval hides fluctuations faster
         # than the interval (``H_relative_fluctuation_interval`` is that of the interval means)
@@ -165,14 +178,132 @@ def central_averages(sim) -> dict:
     out["n_samples"] = int(cen.shape[0])
     # fabric
     if sim.samples.fab:
-        fab_out, fab_info = fabric_scalars(sim, P)
+        fab_out, fab_info, fab_series = fabric_scalars(sim, P)
         out.update(fab_out)
         info.update(fab_info)
+        series.update(fab_series)
+    for name in slow_mode_followers(series, info):
+        info[name]["reliable"] = False
+        info[name]["follows_slow_mode"] = True
     # blocks of the profile errors (profiles.npz): at least 4 tau_int of the central solid fraction
     out["n_blocks"] = profile_blocks(sim)
     out["uncertainty"] = info
     out["errors_unreliable"] = sorted(k for k, v in info.items() if not v["reliable"])
     return out
+
+
+def preparation_sd_of_height(scene, H: float) -> float:
+    """The standard deviation of the mean gap between preparations (seeds) that the draw of the grain
+    sizes alone makes: ``H`` scales with the grains' total area ``sum d^2``, whose relative standard
+    deviation for ``n`` diameters uniform in ``[1 - p, 1 + p]`` is ``sqrt(var(d^2) / n) / <d^2>``, with
+    ``<d^2> = 1 + p^2/3`` and ``var(d^2) = 4 p^2/3 + 4 p^4/45``. ``H_mean_err`` is the error of the time
+    average of one packing; this is the part of the seed-to-seed spread that no time average sees
+    (reference cell: 0.19 d against 0.20 d measured between 8 seeds and H_mean_err = 0.02)."""
+    p, n = scene.grains.polydispersity, max(scene.geometry.n, 1)
+    d2 = 1.0 + p * p / 3.0
+    var = 4.0 * p * p / 3.0 + 4.0 * p ** 4 / 45.0
+    return float(H * math.sqrt(var / n) / d2)
+
+
+def viscous_wall(scene) -> bool:
+    """Plane shear between walls whose top wall follows the viscous pressure law of MODEL.md."""
+    return bool(scene.has_top_wall and scene.geometry.walls == "shear" and scene.drive.pressure_control
+                and scene.drive.wall == "viscous")
+
+
+def wall_pressure_estimate(sim, Pw, ts: dict, avg) -> Estimate:
+    """The mean of the top wall's pressure ``P_wall`` with the error that its pressure control sets.
+
+    The viscous law ``g_p dH/dt = (P_w - P) L`` (MODEL.md) integrates to ``<P_w> = P + g_p Delta H /
+    (L T)`` over the averaging time ``T``: the feedback pins the long-time mean, and the sample
+    autocorrelation of ``P_w``, whose negative tail reaches past any window a run can resolve, gives an
+    error 7x too large on the reference cell (docs/uncertainty.md). The error is therefore that of
+    ``g_p Delta H / (L T)``, ``sqrt(2 var(H)) g_p / (L T)`` for a stationary gap (:func:`storage_term`,
+    from the instantaneous gap ``H_raw``). The Lees-Edwards cell's height control, the inertial wall and a
+    fixed gap keep the error of the series (``granrheo.stats.estimate``).
+    """
+    sc = sim.scene
+    est = estimate(Pw)
+    if not viscous_wall(sc) or Pw.size < 2:
+        return est
+    H = ts["H"][avg]
+    t = ts["t"][avg]
+    T = float(t[-1] - t[0] + (t[1] - t[0]))
+    gp = sc.drive.gp * math.sqrt(sc.kn)            # g_p in units of sqrt(m k_n), m = 1
+    _, err = storage_term(gp * H, sc.geometry.L, T)
+    if not (math.isfinite(err) and est.err > 0):
+        return est
+    tau = est.tau * (err / est.err) ** 2           # the statistical inefficiency that this error means
+    return Estimate(est.mean, float(err), float(tau), float(est.tau_err * (err / est.err) ** 2), est.window,
+                    est.n, est.ok)
+
+
+#: a quantity whose block means correlate with those of the shear rate at least this much follows the
+#: slow shear-rate mode (docs/uncertainty.md): at I = 0.01 nu, Z, M, the fluctuations and the fabric
+#: amplitudes (mean |r| 0.6-1.0 over five seeds) scatter between seeds by 1.0-1.7x their errors (eight
+#: seeds), mu_eff, S, P and mu_wall (mean |r| 0.2-0.47, at most 0.59 in one run) by 0.8-1.3x
+SLOW_MODE_CORRELATION = 0.6
+
+
+def slow_mode_followers(series: dict, info: dict, slow: str = "gamma_dot") -> list[str]:
+    """The quantities whose error bars a short series of the slow mode ``slow`` makes unreliable.
+
+    When the shear rate's own error is flagged (its series spans fewer than MIN_TAUS of its correlation
+    times, so that its variation between runs can exceed what the run shows), every quantity whose means
+    over blocks of half the shear rate's window correlate with the shear rate's at ``|r| >=
+    SLOW_MODE_CORRELATION`` moves with that mode and shares its blind spot. ``series``: name -> the
+    (projected) series behind each error; ``info``: the ``uncertainty`` entries."""
+    g = series.get(slow)
+    if g is None or info.get(slow, {}).get("reliable", True):
+        return []
+    b = max(int(info[slow].get("window", 2)) // 2, 1)
+    nb = g.size // b
+    if nb < 4:
+        return []
+    gb = blocks(g, nb)
+    if not np.std(gb) > 0:
+        return []
+    out = []
+    for name, x in series.items():
+        if name == slow or x is None or x.size != g.size or not info[name]["reliable"]:
+            continue
+        xb = blocks(x, nb)
+        if np.std(xb) > 0 and abs(float(np.corrcoef(gb, xb)[0, 1])) >= SLOW_MODE_CORRELATION:
+            out.append(name)
+    return out
+
+
+def pinned_estimate(x, syy, Pw, My, t, L: float, wall: Estimate) -> Estimate:
+    """The mean of a central normal stress ``x`` (``sigma_yy``, ``P``, ``sigma_xx``) with the error that
+    the momentum balance gives it next to a pressure-controlled wall.
+
+    Per sampling interval ``k`` the balance of the grains between the central window and the top wall
+    (:func:`stored_momentum`) splits ``sigma_yy,k = P_w,k + Delta K_y,k / (L dt_k) + r_k``: the wall's
+    pressure (whose mean the control pins: ``wall``, :func:`wall_pressure_estimate`), the change of the
+    stored momentum (whose sum is ``(K_y(end) - K_y(start)) / L``: error ``storage_term``'s rms) and the
+    residual ``r_k`` of a snapshot against an interval mean, which decorrelates within a few samples.
+    ``x = sigma_yy + (x - sigma_yy)`` adds the normal-stress difference, which no wall pins. The error is
+    ``sqrt(wall.err^2 + storage_rms^2 + err(r + x - sigma_yy)^2)``, the last from the series
+    (``granrheo.stats.estimate``): the slow negative tail that the feedback gives the autocorrelation of
+    ``x`` is in the first two terms instead of beyond a window (on the reference cell at I = 0.1 the
+    between-seed spread of P is 1.07 of this error and 0.51 of the series' own, docs/accuracy.md)."""
+    x, syy, Pw, My, t = (np.asarray(a, dtype=float) for a in (x, syy, Pw, My, t))
+    n = min(x.size, Pw.size, My.size, t.size)
+    own = estimate(x)
+    if n < 3:
+        return own
+    x, syy, Pw, My, t = x[-n:], syy[-n:], Pw[-n:], My[-n:], t[-n:]
+    dt = np.diff(t, prepend=2 * t[0] - t[1])
+    dMy = np.diff(My, prepend=My[0])
+    rest = estimate(syy - Pw - dMy / (L * dt) + (x - syy))
+    T = float(t[-1] - t[0] + dt[0])
+    _, rms = storage_term(My, L, T)
+    err = math.sqrt(wall.err ** 2 + (rms if math.isfinite(rms) else 0.0) ** 2 + rest.err ** 2)
+    if not (math.isfinite(err) and own.err > 0):
+        return own
+    scale = (err / own.err) ** 2
+    return Estimate(own.mean, float(err), float(own.tau * scale), float(own.tau_err * scale), rest.window,
+                    own.n, own.ok and rest.ok, own.series)
 
 
 def stored_momentum(sim) -> tuple[np.ndarray, np.ndarray]:
@@ -309,11 +440,20 @@ def profile_blocks(sim) -> int:
 
 
 def fabric_distributions(fab_sum: np.ndarray):
-    """p(phi), zeta_N(phi), zeta_T(phi) over ``[0, pi)`` from summed (count, sum N, sum T) per bin."""
+    """p(phi), zeta_N(phi), zeta_T(phi) over ``[0, pi)`` from summed (count, sum N, sum t) per bin.
+
+    Sign of ``zeta_T`` (MODEL.md, the seed paper's convention): ``T`` is positive when it turns the
+    grain counterclockwise. The observers sum ``t = F . t_ij`` with ``F`` the force of ``i`` on ``j`` and
+    ``t_ij`` the unit normal ``n_ij`` (from ``i`` to ``j``) turned counterclockwise by 90 degrees; that
+    force acts on ``j`` at ``-(d_j / 2) n_ij`` and its reaction on ``i`` at ``+(d_i / 2) n_ij``, so both
+    torques are ``-(d / 2) t``: a positive ``t`` turns both grains clockwise, and ``T = -t``. With it
+    ``mu_contact = int (-zeta_N sin 2phi + zeta_T cos 2phi) dphi`` (:func:`fabric_parts`): a positive
+    ``f_T`` is a tangential force that adds to the shear resistance.
+    """
     nphi = fab_sum.shape[0]
     dphi = math.pi / nphi
     phi = (np.arange(nphi) + 0.5) * dphi
-    count, sN, sT = fab_sum[:, 0], fab_sum[:, 1], fab_sum[:, 2]
+    count, sN, sT = fab_sum[:, 0], fab_sum[:, 1], -fab_sum[:, 2]
     ctot = max(count.sum(), 1.0)
     Ntot = sN.sum() if sN.sum() != 0 else 1.0
     p = count / ctot / dphi
@@ -326,24 +466,24 @@ def fabric_parts(fab_sum: np.ndarray):
     """(mu normal part, mu tangential part, f_T) from the distributions (bin-width corrected).
 
     With the branch length taken uncorrelated with the forces,
-    ``mu_contact = -int (zeta_N sin 2phi + zeta_T cos 2phi) dphi``; the bin
-    averages of ``sin 2phi``/``cos 2phi`` are ``sinc(dphi)`` times their centre
-    values, which is divided out. ``f_T`` is the least-squares amplitude of
-    ``zeta_T / zeta_N = f_T cos 2phi`` weighted by ``zeta_N``.
+    ``mu_contact = int (-zeta_N sin 2phi + zeta_T cos 2phi) dphi`` (``S = -sigma_xy``, ``T`` in the
+    convention of :func:`fabric_distributions`); the bin averages of ``sin 2phi``/``cos 2phi`` are
+    ``sinc(dphi)`` times their centre values, which is divided out. ``f_T`` is the least-squares
+    amplitude of ``zeta_T / zeta_N = f_T cos 2phi`` weighted by ``zeta_N``.
     """
     phi, p, zN, zT = fabric_distributions(fab_sum)
     dphi = phi[1] - phi[0]
     sinc = math.sin(dphi) / dphi
     muN = -np.sum(zN * np.sin(2 * phi)) * dphi / sinc
-    muT = -np.sum(zT * np.cos(2 * phi)) * dphi / sinc
+    muT = np.sum(zT * np.cos(2 * phi)) * dphi / sinc
     den = np.sum(zN * np.cos(2 * phi) ** 2) * dphi
     fT = np.sum(zT * np.cos(2 * phi)) * dphi / den if den > 0 else math.nan
     return muN, muT, fT
 
 
-def fabric_scalars(sim, P) -> tuple[dict, dict]:
-    """The fabric amplitudes with errors (delta method on the mean distributions and pressures), and
-    their ``uncertainty`` entries."""
+def fabric_scalars(sim, P) -> tuple[dict, dict, dict]:
+    """The fabric amplitudes with errors (delta method on the mean distributions and pressures), their
+    ``uncertainty`` entries and their projected series."""
     fab = np.asarray(sim.samples.fab)
     out, info = {}, {}
     full = fabric_parts(fab.sum(axis=0))
@@ -353,19 +493,20 @@ def fabric_scalars(sim, P) -> tuple[dict, dict]:
     A = sim.scene.geometry.L * (slab[:, 1] - slab[:, 0])
     Pc = 0.5 * (cen[:, O.C_CXX] + cen[:, O.C_CYY]) / A
     frac = float(np.mean(Pc) / np.mean(P))
-    series = {"fab": fab, "Pc": Pc, "P": P}
+    series, projected = {"fab": fab, "Pc": Pc, "P": P}, {}
     for k, name in enumerate(("mu_eff_normal_part", "mu_eff_tangential_part", "f_T")):
         scale = (lambda Pc, P: Pc / P) if k < 2 else (lambda Pc, P: 1.0)
         est = derived(lambda fab, Pc, P, k=k, scale=scale: fabric_parts(fab)[k] * scale(Pc, P), series)
         out[name] = float(full[k] * frac) if k < 2 else float(full[k])
         out[name + "_err"] = float(est.err)
         info[name] = est.info()
+        projected[name] = est.series
     # exact branch-weighted split of the contact part (no l-N decorrelation assumed)
     ln = cen[:, O.C_LN].sum()
     if ln > 0:
         out["mu_eff_normal_part_exact"] = float(-cen[:, O.C_LNS2].sum() / ln * frac)
         out["mu_eff_tangential_part_exact"] = float(-cen[:, O.C_LTC2].sum() / ln * frac)
-    return out, info
+    return out, info, projected
 
 
 def _profile_fields(p, A):
@@ -517,8 +658,9 @@ def summarize(sim) -> dict:
     if bal and balance_note(bal):
         notes.append(balance_note(bal))
     if out.get("errors_unreliable"):
-        notes.append(f"error bars from fewer than {MIN_TAUS:g} correlation times (likely low; average "
-                     f"longer): {', '.join(out['errors_unreliable'])}")
+        notes.append(f"error bars likely low (series shorter than {MIN_TAUS:g} correlation times, or moving "
+                     f"with the slow shear-rate mode; average longer or run replicas): "
+                     f"{', '.join(out['errors_unreliable'])}")
     out.update({
         "n": int(s.n), "L": float(sc.geometry.L),
         "H_mean": out.get("H_mean", float(np.mean(ts["H"][avg])) if avg.any() else float(sim.H)),
