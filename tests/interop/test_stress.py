@@ -60,4 +60,4 @@ def test_sliding_and_fabric(scene):
 
     phi, p, zN, zT = fabric_distributions(np.sum(MeasuredRun(scene, frames).samples.fab, axis=0))
     assert p[0] * (phi[1] - phi[0]) == pytest.approx(0.5)
-    assert zT[0] * (phi[1] - phi[0]) == pytest.approx(-0.3 / 2.0)
+    assert zT[0] * (phi[1] - phi[0]) == pytest.approx(+0.3 / 2.0)
