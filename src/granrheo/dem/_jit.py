@@ -55,7 +55,11 @@ def specialised(dispatcher, flags: tuple, args: tuple):
 
     found = [cres for sig, cres in dispatcher.overloads.items() if matches(sig)]
     if not found:
-        dispatcher(*args)  # compile or load from the disk cache
+        # compile, or load from the disk cache, the literal signature at once: a plain call first types
+        # the flags as non-literal, and that attempt runs numba's untyped passes (the IR inlining of every
+        # ``inline`` helper, seconds per kernel) before ``literally`` asks for the literal retry
+        sig = tuple(types.literal(v) for v in flags) + tuple(dispatcher.typeof_pyval(a) for a in args[len(flags):])
+        dispatcher.compile(sig)
         found = [cres for sig, cres in dispatcher.overloads.items() if matches(sig)]
     fn = found[0].entry_point
     _ENTRY_CACHE[key] = fn

@@ -24,6 +24,16 @@ _PARTICLE_FIELDS = {
     "theta": (), "omega": (), "alpha": (), "alpha_dot": (), "wp": (), "torque": (),
     "rad": (), "inv_m": (), "inv_I": (), "mass": (), "ua": (),
 }
+#: from this many flowing grains on, the grains are renumbered in bands along y every ``REORDER_EVERY``
+#: steps (``System.reorder``): measured at n = 1e5 (docs/dem.md, "Measured"), 98 ns per particle-step in
+#: the order of a tiled steady state, 163 in a random order, 57 in bands; at n = 5000 the order makes
+#: no difference beyond the noise, and below this size a run is not renumbered at all.
+REORDER_MIN = 20000
+#: steps between two renumberings (deterministic in the step index, so that a run does not depend on
+#: where its chunks end): the grains' order decays by diffusion and shear over a strain of order 1,
+#: thousands of steps at any I, and a renumbering costs about as much as two steps.
+REORDER_EVERY = 4096
+
 #: the arrays that make up the dynamical state (what a checkpoint must keep)
 STATE_FIELDS = ("pos", "vel", "acc", "jerk", "theta", "omega", "alpha", "alpha_dot", "vp", "wp",
                 "ref", "ua", "rad", "inv_m", "inv_I", "mass")
@@ -112,6 +122,7 @@ class System:
         self.order = np.zeros(N, dtype=np.int32)
         self.start = np.zeros(N + 1, dtype=np.int64)
         self.tmp_start = np.zeros(N + 1, dtype=np.int64)
+        self.ids = np.arange(N, dtype=np.int64)
         self._alloc_list(initial_capacity(N))
         self.rebuild()
         self.refresh_forces()
@@ -196,14 +207,59 @@ class System:
         self.jerk[:] = 0.0
         self.alpha_dot[:] = 0.0
 
+    # ------------------------------------------------------------- ordering
+    def reorder(self):
+        """Renumber the flowing grains in bands along y, each band in x order, and rebuild the list.
+
+        Bands are ``2 R_max + skin`` thick (one row of list cells): a grain's partners then lie in its own
+        band and the two next to it, at indices that advance with its own along the force loop (three
+        streams through memory, which the hardware prefetches; a Morton order of the same cells was
+        slower, 86-93 against 57 ns per particle-step at n = 1e5). Every per-grain array is permuted in
+        place (references to them stay valid), ``ids`` follows the grains (``ids[i]`` is grain ``i``'s
+        number at the start of the run), the tangential history is carried over (it is symmetric in the
+        two grains of a pair), and the list is rebuilt. The dynamics is the same up to the order of the
+        force sums (rounding) and the extra list build (tests/dem/test_reorder.py)."""
+        n, N = self.n, self.N
+        cut = 2.0 * float(self.rad[:N].max()) + self.prm[K.P_SKIN]
+        x, y = self.pos[:n, 0], self.pos[:n, 1]
+        perm = np.lexsort((x, np.floor((y - y.min()) / cut)))
+        if np.array_equal(perm, np.arange(n)):
+            return
+        full = np.concatenate([perm, np.arange(n, N)])
+        inv = np.empty(N, dtype=np.int64)
+        inv[full] = np.arange(N)
+        for name in _PARTICLE_FIELDS:
+            a = getattr(self, name)
+            a[:] = a[full]
+        self.ids[:] = self.ids[full]
+        # the old list in the new numbering, each pair owned by its lower index
+        k = self.npairs
+        own = inv[np.repeat(np.arange(n), np.diff(self.start[:n + 1]))]
+        par = inv[self.nbr[:k]]
+        lo, hi = np.minimum(own, par), np.maximum(own, par)
+        o = np.argsort(lo, kind="stable")
+        self.start[:] = np.searchsorted(lo[o], np.arange(N + 1))
+        self.nbr[:k] = hi[o]
+        self.delta[:k] = self.delta[:k][o]
+        self.rebuild()
+
     # --------------------------------------------------------------- stepping
     def advance(self, nsteps: int) -> int:
-        """Advance exactly ``nsteps`` steps; return the last status (OK or a guard code)."""
+        """Advance exactly ``nsteps`` steps; return the last status (OK or a guard code).
+
+        From ``REORDER_MIN`` flowing grains on, the grains are renumbered (``reorder``) before the steps
+        whose index is a multiple of ``REORDER_EVERY``."""
         f = self.features
         target = int(self.ic[K.I_STEP]) + int(nsteps)
         status = K.OK
+        sort = self.n >= REORDER_MIN
         while self.ic[K.I_STEP] < target:
-            left = target - int(self.ic[K.I_STEP])
+            step = int(self.ic[K.I_STEP])
+            left = target - step
+            if sort:
+                if step % REORDER_EVERY == 0:
+                    self.reorder()
+                left = min(left, REORDER_EVERY - step % REORDER_EVERY)
             flags = (f.integrator, f.friction, f.gravity, f.wall, f.law, int(f.threads) > 1)
             args = (self.pos, self.vel, self.acc, self.jerk, self.theta, self.omega,
                     self.alpha, self.alpha_dot, self.vp, self.wp, self.force, self.torque,
@@ -289,7 +345,7 @@ class System:
         k = self.npairs
         d.update(start=self.start.copy(), nbr=self.nbr[:k].copy(), delta=self.delta[:k].copy(),
                  prm=self.prm.copy(), sc=self.sc.copy(), ic=self.ic.copy(), wall_x0=self.wall_x0.copy(),
-                 features=self.features.to_array())
+                 features=self.features.to_array(), ids=self.ids.copy())
         return d
 
     @classmethod
@@ -313,6 +369,7 @@ class System:
         self.order = np.zeros(self.N, dtype=np.int32)
         self.start = np.array(d["start"], dtype=np.int64)
         self.tmp_start = np.zeros(self.N + 1, dtype=np.int64)
+        self.ids = np.array(d["ids"], dtype=np.int64) if "ids" in d else np.arange(self.N, dtype=np.int64)
         k = len(d["nbr"])
         self._alloc_list(max(initial_capacity(self.N), int(k / 0.6) + 1))
         self.nbr[:k] = d["nbr"]
