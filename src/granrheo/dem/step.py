@@ -394,23 +394,6 @@ def _le_geometry(sc):
     return (Ly, 1.0 / Ly, sc[S_XW], sc[S_V])
 
 
-@hot
-def compute_forces(FRICTION, LAW, WALL, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta, force, torque,
-                   prm, sc, n, N, top0):
-    """Forces and torques of the current state (start-up, after edits: ``System.refresh_forces``)."""
-    FRICTION = literally(FRICTION)
-    LAW = literally(LAW)
-    WALL = literally(WALL)
-    for i in range(N):
-        force[i, 0] = 0.0
-        force[i, 1] = 0.0
-        torque[i] = 0.0
-    L = prm[P_L]
-    return _pair_forces(FRICTION, LAW, WALL, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                        force, torque, prm[P_KN], prm[P_KT], prm[P_MU], prm[P_DT], L,
-                        1.0 / L, _le_geometry(sc), top0)
-
-
 @njit(inline="always", fastmath=False, error_model="numpy", boundscheck=False, cache=True)
 def _verlet_grain(FRICTION, GRAVITY, WALL, KICK, DRIFT, i, pos, vel, acc, theta, omega, alpha, vp, wp, force, torque,
                   inv_m, inv_I, ref, ua, tsb, gx, gy, dt, hdt, L, inv_L, le):
@@ -675,7 +658,9 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, LAW, THREADED, nsteps,
               force, torque, rad, inv_m, inv_I, wall_x0,
               ref, ua, start, nbr, own, ck, delta, zeta_k, tmp_start, tmp_nbr, tmp_delta, cell_of, order,
               pbounds, psj, psf, pred, prm, sc, ic):
-    """Advance ``nsteps`` time steps; return a status code (``OK``, ``LIST_FULL``, ...).
+    """Advance ``nsteps`` time steps; return a status code (``OK``, ``LIST_FULL``, ...). ``nsteps < 0``: only
+    the forces and torques of the current state, from the velocities ``vp, wp`` (the tangential history is
+    advanced over ``dt`` as in a step), so that a scene compiles one kernel, not a second one for this.
 
     Arrays: ``pos, vel, acc, jerk, force, vp, ref`` are ``(N, 2)``; ``theta,
     omega, alpha, alpha_dot, torque, wp, rad, inv_m, inv_I, ua`` are ``(N,)``;
@@ -721,6 +706,18 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, LAW, THREADED, nsteps,
     gy = prm[P_GY]
     dt2 = dt * dt
     status = OK
+
+    if nsteps < 0:  # the forces and torques of the current state only (``System.refresh_forces``)
+        for i in range(N):
+            force[i, 0] = 0.0
+            force[i, 1] = 0.0
+            torque[i] = 0.0
+        le = (0.0, 0.0, 0.0, 0.0)
+        if WALL_LE <= WALL <= WALL_LE_P:
+            le = _le_geometry(sc)
+        _forces(THREADED, FRICTION, LAW, WALL, T, n, N, pos, vp, wp, rad, zeta_k, start, nbr, own, ck, delta, force,
+                torque, kn, kt, mu, dt, L, inv_L, le, top0, pbounds, psj, psf, pred)
+        return OK
 
     # positions are at step index ic[I_STEP] + 1 once a step's drift is done; the list was built at
     # step index ic[I_SB]

@@ -195,10 +195,7 @@ class System:
         f = self.features
         self.vp[:] = self.vel
         self.wp[:] = self.omega
-        flags = (f.friction, f.law, f.wall)
-        args = (self.pos, self.vp, self.wp, self.rad, self.zeta_k, self.start, self.nbr, self.own, self.ck, self.delta,
-                self.force, self.torque, self.prm, self.sc, self.n, self.N, self.n + self.nb)
-        specialised(K.compute_forces, flags, flags + args)(*flags, *args)
+        self._kernel()(*self._flags(), -1, *self._kernel_args())
         n = self.n
         self.acc[:n] = self.force[:n] * self.inv_m[:n, None]
         if f.gravity:
@@ -244,15 +241,36 @@ class System:
         self.rebuild()
 
     # --------------------------------------------------------------- stepping
+    def _flags(self) -> tuple:
+        """The compile-time switches of ``step.run_chunk``."""
+        f = self.features
+        return (f.integrator, f.friction, f.gravity, f.wall, f.law, int(f.threads) > 1)
+
+    def _kernel_args(self) -> tuple:
+        """The arrays of ``step.run_chunk`` after ``nsteps`` (looked up at each call: ``_alloc_list``
+        replaces the list arrays)."""
+        return (self.pos, self.vel, self.acc, self.jerk, self.theta, self.omega,
+                self.alpha, self.alpha_dot, self.vp, self.wp, self.force, self.torque,
+                self.rad, self.inv_m, self.inv_I, self.wall_x0,
+                self.ref, self.ua, self.start, self.nbr, self.own, self.ck, self.delta, self.zeta_k, self.tmp_start,
+                self.tmp_nbr, self.tmp_delta, self.cell_of, self.order,
+                self.pbounds, self.psj, self.psf, self.pred, self.prm, self.sc, self.ic)
+
+    def _kernel(self):
+        """This system's compiled ``step.run_chunk`` variant (compiled, or loaded from the disk cache, once)."""
+        flags = self._flags()
+        return specialised(K.run_chunk, flags, flags + (0,) + self._kernel_args())
+
     def advance(self, nsteps: int) -> int:
         """Advance exactly ``nsteps`` steps; return the last status (OK or a guard code).
 
         From ``REORDER_MIN`` flowing grains on, the grains are renumbered (``reorder``) before the steps
         whose index is a multiple of ``REORDER_EVERY``."""
-        f = self.features
         target = int(self.ic[K.I_STEP]) + int(nsteps)
         status = K.OK
         sort = self.n >= REORDER_MIN
+        kernel = self._kernel()
+        flags = self._flags()
         while self.ic[K.I_STEP] < target:
             step = int(self.ic[K.I_STEP])
             left = target - step
@@ -260,15 +278,7 @@ class System:
                 if step % REORDER_EVERY == 0:
                     self.reorder()
                 left = min(left, REORDER_EVERY - step % REORDER_EVERY)
-            flags = (f.integrator, f.friction, f.gravity, f.wall, f.law, int(f.threads) > 1)
-            args = (self.pos, self.vel, self.acc, self.jerk, self.theta, self.omega,
-                    self.alpha, self.alpha_dot, self.vp, self.wp, self.force, self.torque,
-                    self.rad, self.inv_m, self.inv_I, self.wall_x0,
-                    self.ref, self.ua, self.start, self.nbr, self.own, self.ck, self.delta, self.zeta_k, self.tmp_start,
-                    self.tmp_nbr, self.tmp_delta, self.cell_of, self.order,
-                    self.pbounds, self.psj, self.psf, self.pred, self.prm, self.sc, self.ic)
-            kernel = specialised(K.run_chunk, flags, flags + (0,) + args)
-            status = kernel(*flags, left, *args)
+            status = kernel(*flags, left, *self._kernel_args())
             if status == K.LIST_FULL:
                 self._alloc_list(int(self.nbr.size * 1.5), keep=self.npairs)
                 continue
