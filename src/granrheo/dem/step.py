@@ -27,7 +27,8 @@ each variant is cached on disk after its first compilation.
   attractive force, the Coulomb cap on the total normal force);
 * ``THREADED``: ``run.threads > 1``, the force loop and the Verlet sweeps on threads (numba's parallel
   mode, ``forces_threaded``, ``verlet_pass_threaded``); chosen by overloads, so that a one-thread
-  step does not even compile them.
+  step does not even compile them (and so is the Lees-Edwards cell's list build: ``_build_list``,
+  ``_list_reference``).
 
 Particle layout: flowing grains ``[0, n)``, then bottom-wall grains
 ``[n, n + nb)``, then top-wall grains ``[n + nb, N)``. Wall grains have
@@ -652,6 +653,44 @@ def _verlet_impl(THREADED, FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel,
     return impl
 
 
+def _is_le(WALL) -> bool:
+    """Whether the literal wall mode ``WALL`` (a numba type when compiling) is the Lees-Edwards cell's."""
+    return WALL_LE <= getattr(WALL, "literal_value", -1) <= WALL_LE_P
+
+
+def _build_list(WALL, pos, rad, n, N, L, skin, sc, start, nbr, cell_of, order):
+    """The list build of the cell: ``cells.build_half_list_le`` or ``cells.build_half_list``."""
+
+
+@overload(_build_list, prefer_literal=True, jit_options=dict(fastmath=FASTMATH, error_model="numpy", boundscheck=False))
+def _build_list_impl(WALL, pos, rad, n, N, L, skin, sc, start, nbr, cell_of, order):
+    # an overload, as ``_forces``: a scene compiles only its cell's list build (``if`` branches on a literal
+    # are typed, and their callees compiled, before LLVM removes them)
+    if _is_le(WALL):
+        def impl(WALL, pos, rad, n, N, L, skin, sc, start, nbr, cell_of, order):
+            return build_half_list_le(pos, rad, n, L, sc[S_YW], sc[S_XW], skin, start, nbr, cell_of, order)
+    else:
+        def impl(WALL, pos, rad, n, N, L, skin, sc, start, nbr, cell_of, order):
+            return build_half_list(pos, rad, n, N, L, skin, start, nbr, cell_of, order)
+    return impl
+
+
+def _list_reference(WALL, pos, vel, rad, n, nb, N, skin, ua, sc):
+    """The skin criterion's state at a list build: ``le_reference`` or ``cells.affine_profile``."""
+
+
+@overload(_list_reference, prefer_literal=True,
+          jit_options=dict(fastmath=FASTMATH, error_model="numpy", boundscheck=False))
+def _list_reference_impl(WALL, pos, vel, rad, n, nb, N, skin, ua, sc):
+    if _is_le(WALL):
+        def impl(WALL, pos, vel, rad, n, nb, N, skin, ua, sc):
+            le_reference(pos, rad, n, skin, ua, sc)
+    else:
+        def impl(WALL, pos, vel, rad, n, nb, N, skin, ua, sc):
+            sc[S_GROW], sc[S_UB] = affine_profile(pos, vel, rad, n, nb, N, skin, ua)
+    return impl
+
+
 @hot
 def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, LAW, THREADED, nsteps,
               pos, vel, acc, jerk, theta, omega, alpha, alpha_dot, vp, wp,
@@ -796,10 +835,7 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, LAW, THREADED, nsteps,
 
         # ---- 3. neighbour list upkeep
         if _expired(WALL, a2max, tsb, skin, sc):
-            if WALL_LE <= WALL <= WALL_LE_P:
-                k = build_half_list_le(pos, rad, n, L, sc[S_YW], sc[S_XW], skin, tmp_start, tmp_nbr, cell_of, order)
-            else:
-                k = build_half_list(pos, rad, n, N, L, skin, tmp_start, tmp_nbr, cell_of, order)
+            k = _build_list(WALL, pos, rad, n, N, L, skin, sc, tmp_start, tmp_nbr, cell_of, order)
             if k < 0:
                 # cannot happen while the caller keeps 25 % headroom (see below)
                 ic[I_NPAIR] = -k
@@ -818,10 +854,7 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, LAW, THREADED, nsteps,
             for i in range(N):
                 ref[i, 0] = pos[i, 0]
                 ref[i, 1] = pos[i, 1]
-            if WALL_LE <= WALL <= WALL_LE_P:
-                le_reference(pos, rad, n, skin, ua, sc)
-            else:
-                sc[S_GROW], sc[S_UB] = affine_profile(pos, vel, rad, n, nb, N, skin, ua)
+            _list_reference(WALL, pos, vel, rad, n, nb, N, skin, ua, sc)
             ic[I_SB] = ic[I_STEP] + 1
             ic[I_NPAIR] = k
             ic[I_NREB] += 1
