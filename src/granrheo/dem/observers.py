@@ -280,7 +280,7 @@ def sample_forces(pos, rad, n, L, pi, pj, force, slide_in, kn, mu, law, y0, bw, 
         dx, dy = _branch(pos, i, j, L, inv_L)
         dist = math.sqrt(dx * dx + dy * dy)
         h = rad[i] + rad[j] - dist
-        if h <= 0.0:
+        if h <= 0.0 or dist == 0.0:  # coincident centres (a corrupt frame): no normal, no contact
             continue
         nx = dx / dist
         ny = dy / dist
