@@ -7,18 +7,19 @@ src/granrheo/presets.py), run through ``granrheo.sweep.run_sweep``: each sweep h
 their checkpoints and retries failed ones. The six sweeps of benchmarks/parametric_study.py (mu in
 {0, 0.4, 0.8}, e in {0.1, 0.9}, kappa in {1e3, 1e4, 1e5}) are run by that script's own function into
 ``OUT/parametric/`` (the same folders as ``parametric_study.py --out OUT/parametric``). Families, in
-the order they run (the name is the ``--only`` argument)::
+the order of ``ORDER`` (the intermittency family's I = 0.002 point, the costliest, last; the family name is
+the ``--only`` argument)::
 
     parametric     the six sweeps of the parametric study (reference, mu = 0 / 0.8, e = 0.9, kappa = 1e3 / 1e5)
     frictionless   mu = 0: e = 0.9 over the parametric I values, and both e at target I = 0.5, 0.7
+    friction       mu = 0.1, 0.2, 0.6, 1.0 at the three lowest I (quasi-static mu_s, nu_max against mu)
     soft           kappa = 40 and 100 (soft grains: localisation, Z_max against kappa)
     thin           a thin layer, n = 100 (H about 5 d; 0.5 d excluded, slabs of 0.5 d)
-    walls          wall grains of half and twice the flowing size (geometry.wall_d = 0.5, 2)
-    mono           a monodisperse packing (grains.polydispersity = 0; particles.vtu kept for the order)
-    friction       mu = 0.1, 0.2, 0.6, 1.0 at the three lowest I (quasi-static mu_s, nu_max against mu)
-    height         n = 200 and 800 at two I (dE/E against the layer height; n = 100, 400 from above)
+    walls          wall grains of half and twice the flowing size (geometry.wall_d = 0.5, 2), two I
+    mono           a monodisperse packing (grains.polydispersity = 0; particles.vtu kept), two I
     restitution    mu = 0.4 with e = 0.1 and 0.9 at target I = 0.5 (the top of the I range)
-    intermittency  the reference material at target I = 0.005, 0.002, 0.001 (one sweep each, cheapest first)
+    height         n = 200 at two I, n = 800 at one (dE/E against the layer height; n = 100, 400 from above)
+    intermittency  the reference material at target I = 0.005, 0.002 (one sweep each, cheapest first)
 
 ``--no-run`` analyses what is on disk: ``OUT/paper.json`` (every number docs/paper.md quotes),
 ``OUT/timing.json`` (CPU and wall time per sweep call, accumulated over calls) and the figures
@@ -77,19 +78,25 @@ SWEEPS = {
         _sweep("frictionless", "mu=0_e=0.1_high", [0.5, 0.7], [], mu=0.0, e=0.1),
         _sweep("frictionless", "mu=0_e=0.9_high", [0.5, 0.7], [], mu=0.0, e=0.9),
     ],
+    "friction": [_sweep("friction", f"mu={m:g}", I_LOW, [], mu=float(m)) for m in (0.1, 0.2, 0.6, 1.0)],
     "soft": [_sweep("soft", f"kappa={k:g}", [0.01, 0.05, 0.1, 0.2], [], kappa=float(k)) for k in (40, 100)],
     "thin": [_sweep("thin", "n=100", [0.01, 0.05, 0.1, 0.2],
                     ["geometry.n=100", "measure.exclude=0.5", "measure.bin_width=0.5"])],
-    "walls": [_sweep("walls", f"wall_d={w:g}", [0.01, 0.05, 0.2], [f"geometry.wall_d={w!r}"]) for w in (0.5, 2.0)],
-    "mono": [_sweep("mono", "polydispersity=0", [0.01, 0.05, 0.2],
+    "walls": [_sweep("walls", f"wall_d={w:g}", [0.01, 0.1], [f"geometry.wall_d={w!r}"]) for w in (0.5, 2.0)],
+    "mono": [_sweep("mono", "polydispersity=0", [0.01, 0.1],
                     ["grains.polydispersity=0.0", "measure.vtu=true"])],
-    "friction": [_sweep("friction", f"mu={m:g}", I_LOW, [], mu=float(m)) for m in (0.1, 0.2, 0.6, 1.0)],
-    "height": [_sweep("height", "n=200", [0.01, 0.1], ["geometry.n=200", "measure.exclude=2"]),
-               _sweep("height", "n=800", [0.01, 0.1], ["geometry.n=800"])],
     "restitution": [_sweep("restitution", f"e={e:g}_high", [0.5], [], e=float(e)) for e in (0.1, 0.9)],
-    "intermittency": [_sweep("intermittency", f"I={i:g}", [i], []) for i in (0.005, 0.002, 0.001)],
+    "height": [_sweep("height", "n=200", [0.01, 0.1], ["geometry.n=200", "measure.exclude=2"]),
+               _sweep("height", "n=800", [0.1], ["geometry.n=800"])],
+    "intermittency": [_sweep("intermittency", f"I={i:g}", [i], []) for i in (0.005, 0.002)],
 }
 FAMILIES = ["parametric"] + list(SWEEPS)
+#: the order of a full run: the cheap sweeps first, the costly ones (kappa = 1e5, low I) last
+ORDER = (["parametric/" + v["name"] for v in PS.variants(None) if v["name"] != "kappa=100000"]
+         + [f"{f}/{sw['name']}" for f in ("frictionless", "friction", "soft", "thin") for sw in SWEEPS[f]]
+         + ["parametric/kappa=100000", "intermittency/I=0.005"]
+         + [f"{f}/{sw['name']}" for f in ("walls", "mono", "restitution", "height") for sw in SWEEPS[f]]
+         + ["intermittency/I=0.002"])
 
 
 def _children_cpu() -> float:
@@ -108,17 +115,19 @@ def run_one(sw: dict, out: Path, workers: int) -> dict:
             "skipped": list(res.skipped), "resumed": list(res.resumed), "failures": list(res.failures)}
 
 
-def run_family(family: str, out: Path, workers: int) -> dict:
-    """Run one family's sweeps in order; {sweep name: timing entry}."""
+def run_sweeps(labels: list[str], out: Path, workers: int) -> dict:
+    """Run the sweeps ``labels`` (``family/name``) in order; {label: timing entry}."""
+    par = {"parametric/" + v["name"]: v for v in PS.variants(None)}
+    mine = {f"{sw['family']}/{sw['name']}": sw for sws in SWEEPS.values() for sw in sws}
     timing = {}
-    jobs = ([("parametric/" + v["name"], lambda v=v: PS.run_variant(v, out / "parametric", workers))
-             for v in PS.variants(None)] if family == "parametric" else
-            [(f"{family}/{sw['name']}", lambda sw=sw: run_one(sw, out, workers)) for sw in SWEEPS[family]])
-    for name, job in jobs:
+    for name in labels:
         print(f"paper: sweep {name}", flush=True)
         c0 = _children_cpu()
         try:
-            timing[name] = job()
+            if name in par:
+                timing[name] = PS.run_variant(par[name], out / "parametric", workers)
+            else:
+                timing[name] = run_one(mine[name], out, workers)
         except Exception as exc:  # one bad sweep does not stop the others (the analysis says what is missing)
             timing[name] = {"error": f"{type(exc).__name__}: {exc}", "cpu_s_this_call": _children_cpu() - c0}
             print(f"paper: sweep {name} stopped: {exc}", flush=True)
@@ -139,6 +148,685 @@ def _append_timing(out: Path, entry: dict):
     tpath.write_text(json.dumps(history, indent=1) + "\n")
 
 
+
+# ------------------------------------------------------------------------------------------ analysis
+def points(folder: Path) -> list[dict]:
+    """The finished points of a sweep folder (each point's summary.json, with its folder), in order of I."""
+    out = []
+    for f in sorted(Path(folder).glob("*/summary.json")):
+        s = json.loads(f.read_text())
+        s["run_dir"] = str(f.parent)
+        out.append(s)
+    return sorted(out, key=lambda s: s.get("I_target", s.get("I", 0.0)))
+
+
+def col(pts: list[dict], key: str):
+    """(values, errors) of ``key`` over points, NaN where missing."""
+    import numpy as np
+
+    v = np.array([p.get(key, math.nan) if p.get(key) is not None else math.nan for p in pts], dtype=float)
+    e = np.array([p.get(key + "_err", 0.0) or 0.0 for p in pts], dtype=float)
+    return v, e
+
+
+def line_fit(x, y, sy, sx=None) -> dict:
+    """Weighted straight line ``y = p0 + p1 x`` (effective variance with ``sx``, two passes); errors scaled
+    by ``sqrt(max(1, chi2/dof))`` (docs/fitting.md's conservative rule)."""
+    import numpy as np
+
+    x, y, sy = (np.asarray(a, dtype=float) for a in (x, y, sy))
+    sx = np.zeros_like(x) if sx is None else np.asarray(sx, dtype=float)
+    p1 = 0.0
+    for _ in range(2):
+        w = 1.0 / np.maximum(sy ** 2 + (p1 * sx) ** 2, 1e-30)
+        A = np.stack([np.ones_like(x), x], axis=1)
+        cov = np.linalg.inv(A.T @ (A * w[:, None]))
+        p = cov @ (A.T @ (w * y))
+        p1 = p[1]
+    r = y - A @ p
+    dof = len(x) - 2
+    chi2 = float(np.sum(w * r ** 2))
+    scale = math.sqrt(max(1.0, chi2 / dof)) if dof > 0 else 1.0
+    err = np.sqrt(np.diag(cov)) * scale
+    return {"p0": float(p[0]), "p0_err": float(err[0]), "p1": float(p[1]), "p1_err": float(err[1]),
+            "chi2_dof": chi2 / dof if dof > 0 else math.nan, "n": int(len(x)),
+            "x_range": [float(x.min()), float(x.max())]}
+
+
+def sweeps(out: Path) -> dict:
+    """{label: points} of every sweep folder on disk (parametric/<name>, <family>/<name>)."""
+    res = {}
+    for v in PS.variants(None):
+        res["parametric/" + v["name"]] = points(out / "parametric" / v["name"])
+    for fam, sws in SWEEPS.items():
+        for sw in sws:
+            res[f"{fam}/{sw['name']}"] = points(out / fam / sw["name"])
+    return res
+
+
+def merged(S: dict, *labels) -> list[dict]:
+    pts = [p for lab in labels for p in S.get(lab, [])]
+    return sorted(pts, key=lambda p: p.get("I", 0.0))
+
+
+def point_row(p: dict, keys=("I", "nu", "mu_eff", "Z", "dE_over_E", "f_T")) -> dict:
+    r = {"run_dir": p["run_dir"], "I_target": p.get("I_target")}
+    for k in keys:
+        r[k] = p.get(k)
+        r[k + "_err"] = p.get(k + "_err")
+    for k in ("steady", "intermittent", "localised", "H_mean", "H_relative_fluctuation", "wall_time_s", "V",
+              "gamma_dot"):
+        r[k] = p.get(k)
+    return r
+
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _errbar(ax, pts, xkey, ykey, label, fmt="o", color=None, yscale=1.0):
+    x, xe = col(pts, xkey)
+    y, ye = col(pts, ykey)
+    ax.errorbar(x, y * yscale, yerr=ye * abs(yscale), xerr=xe, fmt=fmt, color=color, ms=5, capsize=2,
+                label=label)
+
+
+def _save(fig, fig_dir: Path, name: str, written: list):
+    fig.tight_layout()
+    path = fig_dir / f"paper_{name}.png"
+    fig.savefig(path, dpi=120)
+    _plt().close(fig)
+    written.append(str(path))
+
+
+def _interp_log(I, y, ye, at):
+    """Linear interpolation in log I of (y, ye) at ``at`` (NaN outside the measured range)."""
+    import numpy as np
+
+    o = np.argsort(I)
+    lx, y, ye = np.log(I[o]), y[o], ye[o]
+    la = np.log(at)
+    inside = (la >= lx[0]) & (la <= lx[-1])
+    return (np.where(inside, np.interp(la, lx, y), np.nan), np.where(inside, np.interp(la, lx, ye), np.nan))
+
+
+def _compare(a_pts, b_pts, key):
+    """``b`` minus ``a`` interpolated (log I) at b's measured I, with the combined error and sigmas."""
+    Ia, _ = col(a_pts, "I")
+    ya, yae = col(a_pts, key)
+    Ib, _ = col(b_pts, "I")
+    yb, ybe = col(b_pts, key)
+    if len(Ia) < 2 or not len(Ib):
+        return []
+    yi, yie = _interp_log(Ia, ya, yae, Ib)
+    out = []
+    for k in range(len(Ib)):
+        if not math.isfinite(yi[k]):
+            continue
+        d, e = yb[k] - yi[k], math.hypot(ybe[k], yie[k])
+        out.append({"I": float(Ib[k]), "a": float(yi[k]), "b": float(yb[k]), "diff": float(d), "err": float(e),
+                    "sigmas": float(d / e) if e > 0 else math.nan})
+    return out
+
+
+def profile(p: dict) -> dict | None:
+    f = Path(p["run_dir"]) / "profiles.npz"
+    if not f.exists():
+        return None
+    with __import__("numpy").load(f) as z:
+        return {k: z[k] for k in z.files}
+
+
+def localisation(p: dict) -> float:
+    """Central shear rate over the nominal V / H: 1 for uniform shear, small when the shear localises."""
+    return p.get("gamma_dot", math.nan) / (p.get("V", math.nan) / p.get("H_mean", math.nan))
+
+
+# ---- a) frictionless grains against kinetic theory
+def m_frictionless(S, fig_dir, written):
+    import numpy as np
+
+    from granrheo import units
+    from granrheo.fit import kinetic
+
+    plt = _plt()
+    rho_p = units.grain_density(0.2)
+    groups = {0.1: merged(S, "parametric/mu=0", "frictionless/mu=0_e=0.1_high"),
+              0.9: merged(S, "frictionless/mu=0_e=0.9", "frictionless/mu=0_e=0.9_high")}
+    res = {"theory": "dense Enskog theory of smooth inelastic disks (granrheo.fit.kinetic), rho_p = "
+                     f"{rho_p:.4f}, d = 1, chi of Torquato with nu_f = {kinetic.NU_FREEZE}, nu_c = {kinetic.NU_JAM}",
+           "e": {}}
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.3))
+    colors = {0.1: "tab:blue", 0.9: "tab:red"}
+    for e, pts in groups.items():
+        kt = kinetic.curve(e, rho_p, nu_min=0.5)
+        lab = f"e = {e:g}"
+        axes[0].plot(kt["I"], kt["nu"], "-", color=colors[e], lw=1, label=f"kinetic theory, {lab}")
+        axes[1].plot(kt["I"], kt["mu"], "-", color=colors[e], lw=1, label=f"kinetic theory, {lab}")
+        axes[2].axhline(kt["dv_over_gamma_dot_d"][0], color=colors[e], lw=1, label=f"kinetic theory, {lab}")
+        if not pts:
+            continue
+        for ax, key in zip(axes, ("nu", "mu_eff", "dv_over_gamma_dot_d")):
+            _errbar(ax, pts, "I", key, f"DEM, mu = 0, {lab}", color=colors[e])
+        rows = []
+        for p in pts:
+            nu = p["nu"]
+            if not nu < kinetic.NU_JAM:
+                continue
+            k = kinetic.steady_shear(nu, e, rho_p)
+            rows.append({"I": p["I"], "I_err": p["I_err"], "nu": nu, "nu_err": p["nu_err"], "mu_eff": p["mu_eff"],
+                         "mu_eff_err": p["mu_eff_err"], "dv": p["dv_over_gamma_dot_d"],
+                         "I_kt_at_nu": float(k["I"]), "mu_kt_at_nu": float(k["mu"]),
+                         "dv_kt": float(k["dv_over_gamma_dot_d"]),
+                         # P_kt / P_dem at the same nu and gamma_dot: (I_dem / I_kt)^2
+                         "pressure_ratio_kt_over_dem": float((p["I"] / k["I"]) ** 2),
+                         "steady": p.get("steady"), "intermittent": p.get("intermittent"),
+                         "run_dir": p["run_dir"]})
+        res["e"][str(e)] = {"points": rows, "mu_dense_kt": kinetic.mu_dense(e)}
+    for ax, yl in zip(axes, (r"solid fraction $\nu$", r"$\mu_{eff} = S/P$", r"$\delta v/(\dot\gamma d)$")):
+        ax.set_xscale("log")
+        ax.set_xlabel(r"$I$ (measured, central region)")
+        ax.set_ylabel(yl)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    axes[0].set_xlim(5e-3, 1.5)
+    axes[1].set_xlim(5e-3, 1.5)
+    axes[2].set_yscale("log")
+    fig.suptitle("Frictionless disks (mu = 0): DEM (n = 400, L = 20 d, 5 strain) and dense kinetic theory "
+                 "(Enskog, disks)", fontsize=10)
+    _save(fig, fig_dir, "frictionless", written)
+    lines = []
+    for e, r in res["e"].items():
+        top = [q for q in r["points"] if q["I"] >= 0.1]
+        if top:
+            q = top[-1]
+            lines.append(f"paper frictionless e={e} I={q['I']:.3g} nu={q['nu']:.4f} mu={q['mu_eff']:.3f} "
+                         f"mu_kt={q['mu_kt_at_nu']:.3f} I_kt={q['I_kt_at_nu']:.3g} "
+                         f"P_kt_over_P={q['pressure_ratio_kt_over_dem']:.2f} dv={q['dv']:.3g} dv_kt={q['dv_kt']:.3g}")
+    return res, lines
+
+
+# ---- b, c, d) grain friction: curves, quasi-static mu_s and nu_max, mu_eff against nu
+MU_SWEEPS = {0.0: ["parametric/mu=0"], 0.1: ["friction/mu=0.1"], 0.2: ["friction/mu=0.2"],
+             0.4: ["parametric/reference"], 0.6: ["friction/mu=0.6"], 0.8: ["parametric/mu=0.8"],
+             1.0: ["friction/mu=1"]}
+
+
+def m_friction(S, fig_dir, written, rows_par):
+    import numpy as np
+
+    plt = _plt()
+    cmap = plt.get_cmap("viridis")
+    res = {"quasi_static": {}, "laws": {}, "collapse": {}}
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.3))
+    fig2, (b1, b2) = plt.subplots(1, 2, figsize=(11, 4.3))
+    fig3, (c1, c2) = plt.subplots(1, 2, figsize=(11, 4.3))
+    lines = []
+    xs, qs = [], []
+    for mu, labs in MU_SWEEPS.items():
+        pts = merged(S, *labs)
+        if not pts:
+            continue
+        c = cmap(mu / 1.0 * 0.9)
+        for ax, key in ((a1, "nu"), (a2, "mu_eff")):
+            _errbar(ax, pts, "I", key, f"mu = {mu:g}", color=c)
+        low = [p for p in pts if p.get("I_target", 1.0) <= 0.05 + 1e-12]
+        if len(low) >= 3:
+            I, Ie = col(low, "I")
+            nu, nue = col(low, "nu")
+            m, me = col(low, "mu_eff")
+            fn = line_fit(I, nu, nue, Ie)
+            fm = line_fit(I, m, me, Ie)
+            q = {"nu_max": fn["p0"], "nu_max_err": fn["p0_err"], "a": -fn["p1"], "a_err": fn["p1_err"],
+                 "chi2_dof_nu": fn["chi2_dof"], "mu_s": fm["p0"], "mu_s_err": fm["p0_err"], "b": fm["p1"],
+                 "b_err": fm["p1_err"], "chi2_dof_mu": fm["chi2_dof"], "I_range": fm["x_range"], "n": fm["n"]}
+            res["quasi_static"][str(mu)] = q
+            xs.append(mu)
+            qs.append(q)
+            lines.append(f"paper friction mu={mu:g} mu_s={q['mu_s']:.4f}+-{q['mu_s_err']:.4f} "
+                         f"nu_max={q['nu_max']:.4f}+-{q['nu_max_err']:.4f} I={fm['x_range'][0]:.3g}..{fm['x_range'][1]:.3g}")
+        # mu_eff against nu (d): all points, and the distance to this mu's nu_max
+        _errbar(c1, pts, "nu", "mu_eff", f"mu = {mu:g}", color=c)
+        if str(mu) in res["quasi_static"]:
+            q = res["quasi_static"][str(mu)]
+            nu, nue = col(pts, "nu")
+            m, me = col(pts, "mu_eff")
+            c2.errorbar(q["nu_max"] - nu, m - q["mu_s"], xerr=nue, yerr=me, fmt="o", color=c, ms=5, capsize=2,
+                        label=f"mu = {mu:g}")
+            dense = [p for p in pts if p.get("I_target", 1.0) <= 0.1 + 1e-12]
+            nu_d, nue_d = col(dense, "nu")
+            m_d, me_d = col(dense, "mu_eff")
+            fl = line_fit(nu_d, m_d, me_d, nue_d)   # mu_eff = A + B nu on I <= 0.1
+            res["collapse"][str(mu)] = {"slope_dmu_dnu": fl["p1"], "slope_err": fl["p1_err"],
+                                        "chi2_dof": fl["chi2_dof"], "n": fl["n"], "nu_range": fl["x_range"],
+                                        "mu_at_nu_0.80": fl["p0"] + fl["p1"] * 0.80}
+    for ax, yl in ((a1, r"$\nu$"), (a2, r"$\mu_{eff}$")):
+        ax.set_xscale("log")
+        ax.set_xlabel(r"$I$")
+        ax.set_ylabel(yl)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    fig.suptitle("Grain friction mu from 0 to 1 (e = 0.1, kappa = 1e4; n = 400, L = 20 d)", fontsize=10)
+    _save(fig, fig_dir, "friction_curves", written)
+    if qs:
+        x = np.array(xs)
+        for ax, k, yl in ((b1, "mu_s", r"quasi-static friction $\mu_s$"), (b2, "nu_max", r"$\nu_{max}$")):
+            ax.errorbar(x, [q[k] for q in qs], yerr=[q[k + "_err"] for q in qs], fmt="o-", capsize=3)
+            ax.set_xlabel(r"grain friction $\mu$")
+            ax.set_ylabel(yl)
+            ax.grid(alpha=0.3)
+        b1.set_title("intercept of mu_eff = mu_s + b I on target I <= 0.05", fontsize=9)
+        b2.set_title("intercept of nu = nu_max - a I on target I <= 0.05", fontsize=9)
+        _save(fig2, fig_dir, "mu_s_nu_max", written)
+    else:
+        plt.close(fig2)
+    c1.set_xlabel(r"$\nu$")
+    c1.set_ylabel(r"$\mu_{eff}$")
+    c2.set_xlabel(r"$\nu_{max}(\mu) - \nu$")
+    c2.set_ylabel(r"$\mu_{eff} - \mu_s(\mu)$")
+    for ax in (c1, c2):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig3.suptitle(r"$\mu_{eff}$ against $\nu$ across grain frictions (left: raw; right: shifted by each "
+                  r"$\mu$'s quasi-static $\nu_{max}$, $\mu_s$)", fontsize=10)
+    _save(fig3, fig_dir, "collapse", written)
+    for name in ("mu=0", "reference", "mu=0.8"):
+        r = rows_par.get(name)
+        if r and "params" in r:
+            res["laws"][name] = {k: r["params"][k] for k in ("nu_max", "a", "mu_s", "mu_2", "I_0", "mu_min", "b")
+                                 if k in r["params"]}
+            res["laws"][name]["fits"] = r.get("fits")
+    return res, lines
+
+
+
+# ---- e) restitution at mu = 0.4
+def m_restitution(S, fig_dir, written):
+    plt = _plt()
+    a = merged(S, "parametric/reference", "restitution/e=0.1_high")
+    b = merged(S, "parametric/e=0.9", "restitution/e=0.9_high")
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.3))
+    for pts, lab, c in ((a, "e = 0.1 (reference)", "tab:blue"), (b, "e = 0.9", "tab:red")):
+        for ax, key in zip(axes, ("nu", "mu_eff")):
+            if pts:
+                _errbar(ax, pts, "I", key, lab, color=c)
+    for ax, yl in zip(axes, (r"$\nu$", r"$\mu_{eff}$")):
+        ax.set_xscale("log")
+        ax.set_xlabel(r"$I$")
+        ax.set_ylabel(yl)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+    fig.suptitle("Restitution at mu = 0.4, kappa = 1e4 (n = 400, L = 20 d, 5 strain)", fontsize=10)
+    _save(fig, fig_dir, "restitution", written)
+    res = {k: _compare(a, b, k) for k in ("nu", "mu_eff", "Z", "dv_over_gamma_dot_d")}
+    lines = [f"paper restitution I={r['I']:.3g} dnu={r['diff']:+.4f}({r['sigmas']:+.1f}s) "
+             f"dmu={m['diff']:+.4f}({m['sigmas']:+.1f}s)" for r, m in zip(res["nu"], res["mu_eff"])]
+    return res, lines
+
+
+# ---- f, k) stiffness: laws, soft grains' velocity profiles, Z at the lowest I
+KAPPA_SWEEPS = {40.0: "soft/kappa=40", 100.0: "soft/kappa=100", 1e3: "parametric/kappa=1000",
+                1e4: "parametric/reference", 1e5: "parametric/kappa=100000"}
+
+
+def _u_profile(ax, p, label, color, style="-"):
+    pr = profile(p)
+    if pr is None:
+        return
+    H, V = p.get("H_mean", 1.0), p.get("V", 1.0)
+    ax.plot(pr["y"] / H, pr["u"] / V, style, color=color, lw=1.2, label=label)
+
+
+def m_stiffness(S, fig_dir, written):
+    import numpy as np
+
+    plt = _plt()
+    cmap = plt.get_cmap("plasma")
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.3))
+    res = {"points": {}, "Z_lowest_I": {}}
+    for k, (kappa, lab) in enumerate(KAPPA_SWEEPS.items()):
+        pts = S.get(lab, [])
+        if not pts:
+            continue
+        c = cmap(k / len(KAPPA_SWEEPS))
+        for ax, key in zip(axes[:2], ("nu", "mu_eff")):
+            _errbar(ax, pts, "I", key, f"kappa = {kappa:g}", color=c)
+        res["points"][f"{kappa:g}"] = [dict(point_row(p), localisation=localisation(p)) for p in pts]
+        low = min(pts, key=lambda p: p["I"])
+        res["Z_lowest_I"][f"{kappa:g}"] = {"I": low["I"], "Z": low["Z"], "Z_err": low["Z_err"]}
+        p01 = [p for p in pts if abs(p.get("I_target", 0) - 0.01) < 1e-9]
+        if p01:
+            _u_profile(axes[2], p01[0], f"kappa = {kappa:g}, I = {p01[0]['I']:.3g}", c)
+    for ax, yl in zip(axes[:2], (r"$\nu$", r"$\mu_{eff}$")):
+        ax.set_xscale("log")
+        ax.set_xlabel(r"$I$")
+        ax.set_ylabel(yl)
+    axes[2].set_xlabel("y / H")
+    axes[2].set_ylabel("u / V")
+    axes[2].set_title("velocity profiles at target I = 0.01", fontsize=9)
+    for ax in axes:
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    fig.suptitle("Contact stiffness kappa = k_n / P from 40 to 1e5 (mu = 0.4, e = 0.1)", fontsize=10)
+    _save(fig, fig_dir, "stiffness", written)
+    z = res["Z_lowest_I"]
+    if z:
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        ks = sorted(z, key=float)
+        ax.errorbar([float(k) for k in ks], [z[k]["Z"] for k in ks], yerr=[z[k]["Z_err"] for k in ks], fmt="o-",
+                    capsize=3)
+        for k in ks:
+            ax.annotate(f"I = {z[k]['I']:.3g}", (float(k), z[k]["Z"]), fontsize=7, xytext=(4, 4),
+                        textcoords="offset points")
+        ax.set_xscale("log")
+        ax.set_xlabel(r"$\kappa = k_n/P$")
+        ax.set_ylabel("Z at the lowest I measured")
+        ax.grid(alpha=0.3, which="both")
+        _save(fig, fig_dir, "Z_max_kappa", written)
+    lines = [f"paper stiffness kappa={k} I={z[k]['I']:.3g} Z={z[k]['Z']:.3f}+-{z[k]['Z_err']:.3f}" for k in z]
+    for k, rows in res["points"].items():
+        lines.append(f"paper localisation kappa={k} " + " ".join(
+            f"I={r['I']:.3g}:{r['localisation']:.2f}" for r in rows))
+    return res, lines
+
+
+# ---- g, h) wall roughness and a thin layer, against the reference on the same I
+def m_geometry(S, fig_dir, written, which: str):
+    plt = _plt()
+    ref = S.get("parametric/reference", [])
+    if which == "walls":
+        variants = {"wall_d = 0.5": S.get("walls/wall_d=0.5", []), "wall_d = 2": S.get("walls/wall_d=2", [])}
+        title = "Wall roughness: wall grains of 0.5 and 2 times the flowing grains' size (n = 400, L = 20 d)"
+    else:
+        variants = {"n = 100 (H ~ 5 d)": S.get("thin/n=100", [])}
+        title = "A thin layer: n = 100, L = 20 d (H ~ 5 d; 0.5 d excluded at each wall, 0.5 d slabs)"
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.3))
+    colors = ["tab:green", "tab:red", "tab:purple"]
+    res = {}
+    allv = {"reference (wall_d = 1, n = 400)": ref, **variants}
+    for c, (lab, pts) in zip(["tab:blue"] + colors, allv.items()):
+        if not pts:
+            continue
+        for ax, key in zip(axes[:2], ("nu", "mu_eff")):
+            _errbar(ax, pts, "I", key, lab, color=c)
+        p01 = [p for p in pts if abs(p.get("I_target", 0) - 0.01) < 1e-9]
+        if p01:
+            _u_profile(axes[2], p01[0], f"{lab}, I = {p01[0]['I']:.3g}", c)
+        if pts is not ref:
+            res[lab] = {"points": [dict(point_row(p), slip=p["I"] / p["I_target"], localisation=localisation(p))
+                                   for p in pts],
+                        "vs_reference": {k: _compare(ref, pts, k) for k in ("nu", "mu_eff", "Z")}}
+    res["reference_slip"] = [{"I_target": p["I_target"], "slip": p["I"] / p["I_target"]} for p in ref]
+    for ax, yl in zip(axes[:2], (r"$\nu$", r"$\mu_{eff}$")):
+        ax.set_xscale("log")
+        ax.set_xlabel(r"$I$ (measured)")
+        ax.set_ylabel(yl)
+    axes[2].set_xlabel("y / H")
+    axes[2].set_ylabel("u / V")
+    axes[2].set_title("velocity profiles at target I = 0.01", fontsize=9)
+    for ax in axes:
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    _save(fig, fig_dir, which, written)
+    lines = []
+    for lab, r in res.items():
+        if lab == "reference_slip":
+            continue
+        for p in r["points"]:
+            lines.append(f"paper {which} {lab.split(' (')[0].replace(' ', '')} I_target={p['I_target']:g} "
+                         f"I={p['I']:.3g} slip={p['slip']:.2f} nu={p['nu']:.4f} mu={p['mu_eff']:.3f}")
+    return res, lines
+
+
+
+# ---- i) a monodisperse packing: hexatic order, solid-fraction and velocity profiles
+def psi6(p: dict) -> dict | None:
+    """Mean bond-orientational order |psi_6| of the flowing grains of the last configuration (checkpoint.npz),
+    over the whole gap and over the central region; neighbours: centres closer than 1.2 (r_i + r_j), x periodic.
+    1 for a perfect triangular crystal, about 0.3-0.5 in a dense disordered packing."""
+    import numpy as np
+
+    f = Path(p["run_dir"]) / "checkpoint.npz"
+    if not f.exists():
+        return None
+    with np.load(f) as z:
+        pos, rad = z["sys_pos"][: p["n"]], z["sys_rad"][: p["n"]]
+    L = p["L"]
+    dx = pos[None, :, 0] - pos[:, None, 0]
+    dx -= L * np.round(dx / L)
+    dy = pos[None, :, 1] - pos[:, None, 1]
+    near = (np.hypot(dx, dy) < 1.2 * (rad[:, None] + rad[None, :])) & ~np.eye(len(pos), dtype=bool)
+    ph = np.exp(6j * np.arctan2(dy, dx))
+    cnt = near.sum(axis=1)
+    q = np.abs(np.where(near, ph, 0).sum(axis=1)) / np.maximum(cnt, 1)
+    ya, yb = p.get("central_region", [-np.inf, np.inf])
+    cen = (pos[:, 1] >= ya) & (pos[:, 1] < yb) & (cnt > 0)
+    return {"psi6_all": float(q[cnt > 0].mean()), "psi6_central": float(q[cen].mean()),
+            "psi6_central_fraction_above_0.8": float(np.mean(q[cen] > 0.8))}
+
+
+def m_mono(S, fig_dir, written):
+    plt = _plt()
+    ref, mono = S.get("parametric/reference", []), S.get("mono/polydispersity=0", [])
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.3))
+    res = {"points": []}
+    for pts, lab, c in ((ref, "polydisperse (±20 %)", "tab:blue"), (mono, "monodisperse", "tab:red")):
+        for p in pts:
+            if abs(p.get("I_target", 0) - 0.01) > 1e-9 and abs(p.get("I_target", 0) - 0.1) > 1e-9:
+                continue
+            style = "-" if abs(p["I_target"] - 0.01) < 1e-9 else "--"
+            pr = profile(p)
+            if pr is not None:
+                H = p["H_mean"]
+                axes[0].plot(pr["y"] / H, pr["nu"], style, color=c, lw=1.1, label=f"{lab}, I = {p['I']:.3g}")
+                axes[1].plot(pr["y"] / H, pr["u"] / p["V"], style, color=c, lw=1.1, label=f"{lab}, I = {p['I']:.3g}")
+            res["points"].append(dict(point_row(p), polydisperse=pts is ref, localisation=localisation(p),
+                                      slip=p["I"] / p["I_target"], order=psi6(p)))
+    axes[0].set_ylabel(r"solid fraction $\nu(y)$ (slabs of 1 d)")
+    axes[1].set_ylabel("u / V")
+    for ax in axes:
+        ax.set_xlabel("y / H")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("Monodisperse against polydisperse grains (mu = 0.4, e = 0.1, kappa = 1e4; n = 400, L = 20 d)",
+                 fontsize=10)
+    _save(fig, fig_dir, "monodisperse", written)
+    lines = []
+    for r in res["points"]:
+        o = r["order"] or {}
+        lines.append(f"paper mono {'poly' if r['polydisperse'] else 'mono'} I_target={r['I_target']:g} "
+                     f"I={r['I']:.3g} nu={r['nu']:.4f} mu={r['mu_eff']:.3f} localisation={r['localisation']:.2f} "
+                     f"psi6_central={o.get('psi6_central', math.nan):.3f}")
+    return res, lines
+
+
+# ---- j) kinetic-energy fluctuations against the layer height
+HEIGHT_SWEEPS = {100: "thin/n=100", 200: "height/n=200", 400: "parametric/reference", 800: "height/n=800"}
+
+
+def m_height(S, fig_dir, written):
+    plt = _plt()
+    res = {}
+    fig, ax = plt.subplots(figsize=(6, 4.3))
+    for It, c in ((0.01, "tab:blue"), (0.1, "tab:red")):
+        rows = []
+        for n, lab in HEIGHT_SWEEPS.items():
+            for p in S.get(lab, []):
+                if abs(p.get("I_target", 0) - It) < 1e-9:
+                    rows.append({"n": n, "H": p["H_mean"], "I": p["I"], "dE_over_E": p["dE_over_E"],
+                                 "dE_over_E_err": p["dE_over_E_err"], "run_dir": p["run_dir"]})
+        if rows:
+            ax.errorbar([r["H"] for r in rows], [r["dE_over_E"] for r in rows],
+                        yerr=[r["dE_over_E_err"] for r in rows], fmt="o-", color=c, capsize=3,
+                        label=f"target I = {It:g} (measured " + ", ".join(f"{r['I']:.3g}" for r in rows) + ")")
+        res[str(It)] = rows
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("layer height H / d")
+    ax.set_ylabel(r"$\delta E / \langle E \rangle$ (whole layer, time series)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    ax.set_title("Kinetic-energy fluctuations against layer height (L = 20 d)", fontsize=9)
+    _save(fig, fig_dir, "energy_height", written)
+    lines = [f"paper height I_target={It} " + " ".join(f"H={r['H']:.1f}:{r['dE_over_E']:.3f}" for r in rows)
+             for It, rows in res.items()]
+    return res, lines
+
+
+# ---- l) tangential-force anisotropy against the rotation-fluctuation estimate
+def ft_estimate(mu: float, I):
+    """f_T ~ (sqrt 2 / pi) mu I^(1/3) (the seed paper's estimate from the rotation fluctuations)."""
+    return math.sqrt(2.0) / math.pi * mu * I ** (1.0 / 3.0)
+
+
+def m_ft(S, fig_dir, written):
+    import numpy as np
+
+    plt = _plt()
+    res = {"sign": "f_T_paper = -f_T of summary.json (observers.py: tf = F.t with t = n rotated +90 deg, F the "
+                   "force on j by i, so tf > 0 turns both grains clockwise; the paper counts T positive "
+                   "counterclockwise)", "groups": {}}
+    fig, ax = plt.subplots(figsize=(6, 5))
+    cmap = plt.get_cmap("viridis")
+    groups = {f"mu = {mu:g}": (mu, merged(S, *labs)) for mu, labs in MU_SWEEPS.items() if mu > 0}
+    groups["mu = 0.4, e = 0.9"] = (0.4, merged(S, "parametric/e=0.9", "restitution/e=0.9_high"))
+    for lab in ("parametric/kappa=1000", "parametric/kappa=100000", "soft/kappa=40"):
+        groups[f"mu = 0.4, {lab.split('/')[1]}"] = (0.4, S.get(lab, []))
+    for k, (name, (mu, pts)) in enumerate(groups.items()):
+        pts = [p for p in pts if p.get("f_T") is not None and math.isfinite(p["f_T"])]
+        if not pts:
+            continue
+        I = np.array([p["I"] for p in pts])
+        ft = -np.array([p["f_T"] for p in pts])
+        fte = np.array([p.get("f_T_err", 0.0) for p in pts])
+        est = ft_estimate(mu, I)
+        ax.errorbar(est, ft, yerr=fte, fmt="o", color=cmap(k / len(groups)), ms=5, capsize=2, label=name)
+        res["groups"][name] = {"I": I.tolist(), "f_T_paper": ft.tolist(), "f_T_err": fte.tolist(),
+                               "estimate": est.tolist(), "ratio": (ft / est).tolist(),
+                               "ratio_mean": float(np.mean(ft / est))}
+    lim = [1e-3, 0.2]
+    ax.plot(lim, lim, "k--", lw=0.8, label="equality")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(r"estimate $(\sqrt{2}/\pi)\,\mu\,I^{1/3}$")
+    ax.set_ylabel(r"measured $f_T$ (paper's sign: counterclockwise positive)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    _save(fig, fig_dir, "f_T", written)
+    lines = [f"paper f_T {name.replace(' ', '')} ratio_mean={g['ratio_mean']:.2f} "
+             f"ratio_range={min(g['ratio']):.2f}..{max(g['ratio']):.2f}" for name, g in res["groups"].items()]
+    return res, lines
+
+
+# ---- m) where the flow becomes intermittent (MODEL.md: raw gap fluctuations above 1 %)
+def m_intermittency(S, fig_dir, written):
+    import numpy as np
+
+    plt = _plt()
+    pts = merged(S, "parametric/reference", "intermittency/I=0.005", "intermittency/I=0.002")
+    rows = [{"I_target": p["I_target"], "I": p["I"], "H_relative_fluctuation": p["H_relative_fluctuation"],
+             "H_relative_fluctuation_interval": p.get("H_relative_fluctuation_interval"),
+             "intermittent": p["intermittent"], "steady": p["steady"], "run_dir": p["run_dir"]} for p in pts]
+    res = {"threshold": 0.01, "points": rows}
+    if len(rows) >= 3:
+        low = sorted(rows, key=lambda r: r["I"])[:3]
+        x, y = np.log([r["I"] for r in low]), np.log([r["H_relative_fluctuation"] for r in low])
+        slope, icpt = np.polyfit(x, y, 1)
+        res["power_law_lowest_3"] = {"exponent": float(slope), "I_range": [low[0]["I"], low[-1]["I"]],
+                                     "I_at_threshold": float(math.exp((math.log(0.01) - icpt) / slope))
+                                     if slope < 0 else math.nan}
+    flagged = [r["I"] for r in rows if r["intermittent"]]
+    res["highest_intermittent_I"] = max(flagged) if flagged else None
+    res["lowest_uniform_I"] = min((r["I"] for r in rows if not r["intermittent"]), default=None)
+    fig, ax = plt.subplots(figsize=(6, 4.3))
+    ax.plot([r["I"] for r in rows], [r["H_relative_fluctuation"] for r in rows], "o-", label="raw gap H(t)")
+    ax.plot([r["I"] for r in rows], [r["H_relative_fluctuation_interval"] for r in rows], "s--",
+            label="gap averaged over each sampling interval")
+    ax.axhline(0.01, color="k", lw=0.8, label="threshold 1 % (MODEL.md)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(r"$I$ (measured)")
+    ax.set_ylabel(r"$\delta H / \langle H \rangle$")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    ax.set_title("Reference material, n = 400, L = 20 d: gap fluctuations against I", fontsize=9)
+    _save(fig, fig_dir, "intermittency", written)
+    lines = ["paper intermittency " + " ".join(f"I={r['I']:.3g}:{r['H_relative_fluctuation']:.4f}"
+                                               f"{'(int)' if r['intermittent'] else ''}" for r in rows)]
+    return res, lines
+
+
+
+def costs(out: Path) -> dict:
+    """CPU and wall seconds per sweep, summed over the calls in timing.json, and per family."""
+    tpath = out / "timing.json"
+    history = json.loads(tpath.read_text()) if tpath.exists() else []
+    per = {}
+    for h in history:
+        for lab, t in h.get("sweeps", {}).items():
+            e = per.setdefault(lab, {"cpu_s": 0.0, "wall_s": 0.0})
+            e["cpu_s"] += t.get("cpu_s_this_call", 0.0)
+            e["wall_s"] += t.get("wall_s_this_call", 0.0)
+    fam = {}
+    for lab, e in per.items():
+        f = fam.setdefault(lab.split("/")[0], {"cpu_s": 0.0, "wall_s": 0.0})
+        f["cpu_s"] += e["cpu_s"]
+        f["wall_s"] += e["wall_s"]
+    return {"sweeps": per, "families": fam, "total_cpu_s": sum(e["cpu_s"] for e in per.values())}
+
+
+def analyse(out: Path, fig_dir: Path) -> dict:
+    """Every measurement from the sweeps on disk: paper.json's content (and the figures)."""
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    S = sweeps(out)
+    rows_par = {}
+    for v in PS.variants(None):
+        if (out / "parametric" / v["name"] / "sweep.json").exists():
+            rows_par[v["name"]] = PS.analyse(v, out / "parametric")
+    written, lines = [], []
+    result = {"granrheo_version": __import__("granrheo").__version__, "date": time.strftime("%Y-%m-%d"),
+              "command": "python benchmarks/paper.py " + " ".join(sys.argv[1:]), "cell": CELL,
+              "reference": REFERENCE, "points_on_disk": {k: len(v) for k, v in S.items()}}
+    measurements = [
+        ("frictionless", lambda: m_frictionless(S, fig_dir, written)),
+        ("friction", lambda: m_friction(S, fig_dir, written, rows_par)),
+        ("restitution", lambda: m_restitution(S, fig_dir, written)),
+        ("stiffness", lambda: m_stiffness(S, fig_dir, written)),
+        ("walls", lambda: m_geometry(S, fig_dir, written, "walls")),
+        ("thin", lambda: m_geometry(S, fig_dir, written, "thin")),
+        ("mono", lambda: m_mono(S, fig_dir, written)),
+        ("height", lambda: m_height(S, fig_dir, written)),
+        ("f_T", lambda: m_ft(S, fig_dir, written)),
+        ("intermittency", lambda: m_intermittency(S, fig_dir, written)),
+    ]
+    for name, fn in measurements:
+        try:
+            res, ls = fn()
+        except Exception as exc:  # a measurement whose sweeps are not on disk yet
+            res, ls = {"error": f"{type(exc).__name__}: {exc}"}, [f"paper {name} not available: {exc}"]
+        result[name] = res
+        lines += ls
+    result["figures"] = written
+    result["cost"] = costs(out)
+    result["notes"] = {lab: [p.get("notes") for p in pts if p.get("notes")] for lab, pts in S.items()}
+    result["unsteady_or_intermittent"] = [p["run_dir"] for pts in S.values() for p in pts
+                                          if not p.get("steady", True) or p.get("intermittent")]
+    (out / "paper.json").write_text(json.dumps(result, indent=1, default=float) + "\n")
+    for fam, c in sorted(result["cost"]["families"].items()):
+        lines.append(f"paper cost family={fam} cpu_s={c['cpu_s']:.0f} wall_s={c['wall_s']:.0f}")
+    lines.append(f"paper cost total_cpu_s={result['cost']['total_cpu_s']:.0f}")
+    for line in lines:
+        print(line)
+    return result
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -153,13 +841,14 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if not args.no_run:
-        for fam in [f for f in FAMILIES if not args.only or f in args.only]:
-            try:
-                run_family(fam, out, args.workers)
-            except Exception as exc:
-                if type(exc).__name__ == "SweepInterrupted":
-                    return 130
-                raise
+        labels = [lab for lab in ORDER if not args.only or lab.split("/")[0] in args.only]
+        try:
+            run_sweeps(labels, out, args.workers)
+        except Exception as exc:
+            if type(exc).__name__ == "SweepInterrupted":
+                return 130
+            raise
+    analyse(out, Path(args.figures))
     return 0
 
 
