@@ -12,7 +12,7 @@ the ``--only`` argument)::
 
     parametric     the six sweeps of the parametric study (reference, mu = 0 / 0.8, e = 0.9, kappa = 1e3 / 1e5)
     frictionless   mu = 0: e = 0.9 over the parametric I values, and both e at target I = 0.5, 0.7
-    friction       mu = 0.1, 0.2, 0.6, 1.0 at the three lowest I (quasi-static mu_s, nu_max against mu)
+    friction       mu = 0.1, 0.2, 0.6, 1.0 at target I = 0.02, 0.05, 0.1 (quasi-static mu_s, nu_max against mu)
     soft           kappa = 40 and 100 (soft grains: localisation, Z_max against kappa)
     thin           a thin layer, n = 100 (H about 5 d; 0.5 d excluded, slabs of 0.5 d)
     walls          wall grains of half and twice the flowing size (geometry.wall_d = 0.5, 2), two I
@@ -59,7 +59,9 @@ def _parametric():
 PS = _parametric()
 CELL = list(PS.CELL)
 REFERENCE = dict(PS.REFERENCE)
-I_LOW = [0.01, 0.02, 0.05]
+#: the targets of the quasi-static extrapolation in the friction scan (the I = 0.01 points cost 3-4 times the
+#: three of them together)
+I_LOW = [0.02, 0.05, 0.1]
 
 
 def material(**kw) -> list[str]:
@@ -132,6 +134,7 @@ def run_sweeps(labels: list[str], out: Path, workers: int) -> dict:
             timing[name] = {"error": f"{type(exc).__name__}: {exc}", "cpu_s_this_call": _children_cpu() - c0}
             print(f"paper: sweep {name} stopped: {exc}", flush=True)
             if type(exc).__name__ == "SweepInterrupted":
+                _append_timing(out, {name: timing[name]})
                 raise
         t = timing[name]
         if "error" not in t:
@@ -376,7 +379,7 @@ def m_friction(S, fig_dir, written, rows_par):
         c = cmap(mu / 1.0 * 0.9)
         for ax, key in ((a1, "nu"), (a2, "mu_eff")):
             _errbar(ax, pts, "I", key, f"mu = {mu:g}", color=c)
-        low = [p for p in pts if p.get("I_target", 1.0) <= 0.05 + 1e-12]
+        low = [p for p in pts if any(abs(p.get("I_target", 1.0) - t) < 1e-12 for t in I_LOW)]
         if len(low) >= 3:
             I, Ie = col(low, "I")
             nu, nue = col(low, "nu")
@@ -421,8 +424,8 @@ def m_friction(S, fig_dir, written, rows_par):
             ax.set_xlabel(r"grain friction $\mu$")
             ax.set_ylabel(yl)
             ax.grid(alpha=0.3)
-        b1.set_title("intercept of mu_eff = mu_s + b I on target I <= 0.05", fontsize=9)
-        b2.set_title("intercept of nu = nu_max - a I on target I <= 0.05", fontsize=9)
+        b1.set_title(f"intercept of mu_eff = mu_s + b I on target I = {I_LOW}", fontsize=9)
+        b2.set_title(f"intercept of nu = nu_max - a I on target I = {I_LOW}", fontsize=9)
         _save(fig2, fig_dir, "mu_s_nu_max", written)
     else:
         plt.close(fig2)
