@@ -16,7 +16,7 @@ the ``--only`` argument)::
     soft           kappa = 40 and 100 (soft grains: localisation, Z_max against kappa)
     thin           a thin layer, n = 100 (H about 5 d; 0.5 d excluded, slabs of 0.5 d)
     walls          wall grains of half and twice the flowing size (geometry.wall_d = 0.5, 2), two I
-    mono           a monodisperse packing (grains.polydispersity = 0; particles.vtu kept), two I
+    mono           a monodisperse packing (grains.polydispersity = 0; particles.vtu kept), two I; only with --only
     restitution    mu = 0.4 with e = 0.1 and 0.9 at target I = 0.5 (the top of the I range)
     height         n = 200 at two I, n = 800 at one (dE/E against the layer height; n = 100, 400 from above)
     intermittency  the reference material at target I = 0.005, 0.002 (one sweep each, cheapest first)
@@ -81,7 +81,10 @@ SWEEPS = {
         _sweep("frictionless", "mu=0_e=0.9_high", [0.5, 0.7], [], mu=0.0, e=0.9),
     ],
     "friction": [_sweep("friction", f"mu={m:g}", I_LOW, [], mu=float(m)) for m in (0.1, 0.2, 0.6, 1.0)],
-    "soft": [_sweep("soft", f"kappa={k:g}", [0.01, 0.05, 0.1, 0.2], [], kappa=float(k)) for k in (40, 100)],
+    # soft grains overlap by several times 3/kappa during the loose preparation's impacts (0.12 d at kappa = 100):
+    # run.max_overlap 0.3 lets the run go on (the overlap is then part of the physics being measured)
+    "soft": [_sweep("soft", f"kappa={k:g}", [0.01, 0.05, 0.1, 0.2], ["run.max_overlap=0.3"], kappa=float(k))
+             for k in (40, 100)],
     "thin": [_sweep("thin", "n=100", [0.01, 0.05, 0.1, 0.2],
                     ["geometry.n=100", "measure.exclude=0.5", "measure.bin_width=0.5"])],
     "walls": [_sweep("walls", f"wall_d={w:g}", [0.01, 0.1], [f"geometry.wall_d={w!r}"]) for w in (0.5, 2.0)],
@@ -93,12 +96,15 @@ SWEEPS = {
     "intermittency": [_sweep("intermittency", f"I={i:g}", [i], []) for i in (0.005, 0.002)],
 }
 FAMILIES = ["parametric"] + list(SWEEPS)
-#: the order of a full run: the cheap sweeps first, the costly ones (kappa = 1e5, low I) last
+#: the order of a full run: the cheap sweeps first, the costly ones (kappa = 1e5, the lowest I) last. The mono
+#: family is not in it: its centre crystallises and barely shears, so 5 units of central strain take more than
+#: ten times the nominal time (docs/paper.md section i); run it with --only mono
 ORDER = (["parametric/" + v["name"] for v in PS.variants(None) if v["name"] != "kappa=100000"]
-         + [f"{f}/{sw['name']}" for f in ("frictionless", "friction", "soft", "thin") for sw in SWEEPS[f]]
-         + ["parametric/kappa=100000", "intermittency/I=0.005"]
-         + [f"{f}/{sw['name']}" for f in ("walls", "mono", "restitution", "height") for sw in SWEEPS[f]]
-         + ["intermittency/I=0.002"])
+         + [f"{f}/{sw['name']}" for f in ("frictionless", "friction", "soft", "thin", "restitution")
+            for sw in SWEEPS[f]]
+         + ["intermittency/I=0.005"]
+         + [f"{f}/{sw['name']}" for f in ("walls", "height") for sw in SWEEPS[f]]
+         + ["parametric/kappa=100000", "intermittency/I=0.002"])
 
 
 def _children_cpu() -> float:
@@ -409,6 +415,25 @@ def m_friction(S, fig_dir, written, rows_par):
             res["collapse"][str(mu)] = {"slope_dmu_dnu": fl["p1"], "slope_err": fl["p1_err"],
                                         "chi2_dof": fl["chi2_dof"], "n": fl["n"], "nu_range": fl["x_range"],
                                         "mu_at_nu_0.80": fl["p0"] + fl["p1"] * 0.80}
+    # one line mu_eff = A + B nu through the dense points (target I <= 0.1) of every mu: how well the raw
+    # curves collapse, and each mu's mean offset from the common line
+    dense_all = [(mu, p) for mu, labs in MU_SWEEPS.items() for p in merged(S, *labs)
+                 if p.get("I_target", 1.0) <= 0.1 + 1e-12]
+    if len(dense_all) >= 3:
+        pts_all = [p for _, p in dense_all]
+        nu, nue = col(pts_all, "nu")
+        m, me = col(pts_all, "mu_eff")
+        fl = line_fit(nu, m, me, nue)
+        r = m - (fl["p0"] + fl["p1"] * nu)
+        offs = {}
+        for mu in MU_SWEEPS:
+            sel = np.array([q == mu for q, _ in dense_all])
+            if sel.any():
+                offs[str(mu)] = float(np.mean(r[sel]))
+        res["collapse_common_line"] = dict(fl, rms_residual=float(np.sqrt(np.mean(r ** 2))),
+                                           mean_offset_per_mu=offs, n_points=int(len(r)))
+        lines.append(f"paper collapse common_slope={fl['p1']:.2f}+-{fl['p1_err']:.2f} chi2_dof={fl['chi2_dof']:.2f} "
+                     f"rms={res['collapse_common_line']['rms_residual']:.4f} n={len(r)}")
     for ax, yl in ((a1, r"$\nu$"), (a2, r"$\mu_{eff}$")):
         ax.set_xscale("log")
         ax.set_xlabel(r"$I$")
@@ -589,11 +614,47 @@ def m_geometry(S, fig_dir, written, which: str):
 
 
 
-# ---- i) a monodisperse packing: hexatic order, solid-fraction and velocity profiles
+# ---- i) a monodisperse packing: hexatic order and the velocity profile of the last configuration
+def snapshot(run_dir: Path, n: int, L: float) -> dict | None:
+    """The configuration in a run's checkpoint.npz (finished or not): the bond-orientational order
+    ``|psi_6|`` of the flowing grains (neighbours closer than 1.2 (r_i + r_j), x periodic; 1 for a
+    triangular crystal, 0 for a square lattice), and 1 d slab profiles of |psi_6| and of the grains' mean
+    x velocity over the wall velocity; plus the time, the wall velocity and the raw gap's relative
+    fluctuation over the samples of the averaging phase so far."""
+    import numpy as np
+
+    f = Path(run_dir) / "checkpoint.npz"
+    if not f.exists():
+        return None
+    with np.load(f) as z:
+        pos, rad, vel = z["sys_pos"][:n], z["sys_rad"][:n], z["sys_vel"][:n]
+        t, V, ph = z["smp_ts_t"], z["smp_ts_V"], z["smp_ts_phase"]
+        Hraw = z["smp_ts_H_raw"] if "smp_ts_H_raw" in z.files else z["smp_ts_H"]
+        H = z["smp_ts_H"]
+    dx = pos[None, :, 0] - pos[:, None, 0]
+    dx -= L * np.round(dx / L)
+    dy = pos[None, :, 1] - pos[:, None, 1]
+    near = (np.hypot(dx, dy) < 1.2 * (rad[:, None] + rad[None, :])) & ~np.eye(n, dtype=bool)
+    cnt = near.sum(axis=1)
+    q = np.abs(np.where(near, np.exp(6j * np.arctan2(dy, dx)), 0).sum(axis=1)) / np.maximum(cnt, 1)
+    edges = np.arange(0.0, float(H[-1]) + 1.0, 1.0)
+    k = np.digitize(pos[:, 1], edges) - 1
+    yc, u, psi = [], [], []
+    for b in range(len(edges) - 1):
+        m = k == b
+        if m.sum() >= 3:
+            yc.append(0.5 * (edges[b] + edges[b + 1]))
+            u.append(float(vel[m, 0].mean() / V[-1]))
+            psi.append(float(q[m].mean()))
+    avg = ph == 2
+    return {"t": float(t[-1]), "V": float(V[-1]), "H": float(H[-1]), "psi6_mean": float(q[cnt > 0].mean()),
+            "psi6_fraction_above_0.8": float(np.mean(q[cnt > 0] > 0.8)),
+            "y": yc, "u_over_V": u, "psi6_slab": psi,
+            "H_relative_fluctuation_raw": float(np.std(Hraw[avg]) / np.mean(Hraw[avg])) if avg.sum() > 1 else None}
+
+
 def psi6(p: dict) -> dict | None:
-    """Mean bond-orientational order |psi_6| of the flowing grains of the last configuration (checkpoint.npz),
-    over the whole gap and over the central region; neighbours: centres closer than 1.2 (r_i + r_j), x periodic.
-    1 for a perfect triangular crystal, about 0.3-0.5 in a dense disordered packing."""
+    """|psi_6| of a finished point's last configuration, over all flowing grains and over the central region."""
     import numpy as np
 
     f = Path(p["run_dir"]) / "checkpoint.npz"
@@ -606,47 +667,41 @@ def psi6(p: dict) -> dict | None:
     dx -= L * np.round(dx / L)
     dy = pos[None, :, 1] - pos[:, None, 1]
     near = (np.hypot(dx, dy) < 1.2 * (rad[:, None] + rad[None, :])) & ~np.eye(len(pos), dtype=bool)
-    ph = np.exp(6j * np.arctan2(dy, dx))
     cnt = near.sum(axis=1)
-    q = np.abs(np.where(near, ph, 0).sum(axis=1)) / np.maximum(cnt, 1)
+    q = np.abs(np.where(near, np.exp(6j * np.arctan2(dy, dx)), 0).sum(axis=1)) / np.maximum(cnt, 1)
     ya, yb = p.get("central_region", [-np.inf, np.inf])
     cen = (pos[:, 1] >= ya) & (pos[:, 1] < yb) & (cnt > 0)
     return {"psi6_all": float(q[cnt > 0].mean()), "psi6_central": float(q[cen].mean()),
             "psi6_central_fraction_above_0.8": float(np.mean(q[cen] > 0.8))}
 
 
-def m_mono(S, fig_dir, written):
+def m_mono(S, fig_dir, out: Path, written):
+    """Monodisperse (mono/polydispersity=0) against the polydisperse reference at target I = 0.01, from
+    the last configuration of each run (the monodisperse run need not have finished: see ORDER)."""
     plt = _plt()
-    ref, mono = S.get("parametric/reference", []), S.get("mono/polydispersity=0", [])
+    n, L = 400, 20.0
+    runs = {"polydisperse (±20 %)": (out / "parametric" / "reference" / "I=0.01", "tab:blue"),
+            "monodisperse": (out / "mono" / "polydispersity=0" / "I=0.01", "tab:red")}
+    res = {}
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.3))
-    res = {"points": []}
-    for pts, lab, c in ((ref, "polydisperse (±20 %)", "tab:blue"), (mono, "monodisperse", "tab:red")):
-        for p in pts:
-            if abs(p.get("I_target", 0) - 0.01) > 1e-9 and abs(p.get("I_target", 0) - 0.1) > 1e-9:
-                continue
-            style = "-" if abs(p["I_target"] - 0.01) < 1e-9 else "--"
-            pr = profile(p)
-            if pr is not None:
-                H = p["H_mean"]
-                axes[0].plot(pr["y"] / H, pr["nu"], style, color=c, lw=1.1, label=f"{lab}, I = {p['I']:.3g}")
-                axes[1].plot(pr["y"] / H, pr["u"] / p["V"], style, color=c, lw=1.1, label=f"{lab}, I = {p['I']:.3g}")
-            res["points"].append(dict(point_row(p), polydisperse=pts is ref, localisation=localisation(p),
-                                      slip=p["I"] / p["I_target"], order=psi6(p)))
-    axes[0].set_ylabel(r"solid fraction $\nu(y)$ (slabs of 1 d)")
-    axes[1].set_ylabel("u / V")
+    for lab, (d, c) in runs.items():
+        snap = snapshot(d, n, L)
+        if snap is None:
+            continue
+        res[lab] = dict(snap, run_dir=str(d), finished=(d / "summary.json").exists())
+        axes[0].plot(snap["y"], snap["u_over_V"], "o-", color=c, ms=3, label=f"{lab}, t = {snap['t']:.0f}")
+        axes[1].plot(snap["y"], snap["psi6_slab"], "o-", color=c, ms=3, label=lab)
+    axes[0].set_ylabel("u / V (grains' mean x velocity, last configuration)")
+    axes[1].set_ylabel(r"$|\psi_6|$ (slab mean, last configuration)")
     for ax in axes:
-        ax.set_xlabel("y / H")
+        ax.set_xlabel("y / d")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle("Monodisperse against polydisperse grains (mu = 0.4, e = 0.1, kappa = 1e4; n = 400, L = 20 d)",
-                 fontsize=10)
+    fig.suptitle("Monodisperse against polydisperse grains at target I = 0.01 (mu = 0.4, e = 0.1, kappa = 1e4; "
+                 "n = 400, L = 20 d)", fontsize=10)
     _save(fig, fig_dir, "monodisperse", written)
-    lines = []
-    for r in res["points"]:
-        o = r["order"] or {}
-        lines.append(f"paper mono {'poly' if r['polydisperse'] else 'mono'} I_target={r['I_target']:g} "
-                     f"I={r['I']:.3g} nu={r['nu']:.4f} mu={r['mu_eff']:.3f} localisation={r['localisation']:.2f} "
-                     f"psi6_central={o.get('psi6_central', math.nan):.3f}")
+    lines = [f"paper mono {lab.split(' ')[0]} t={r['t']:.0f} psi6={r['psi6_mean']:.3f} "
+             f"frac_above_0.8={r['psi6_fraction_above_0.8']:.2f} finished={r['finished']}" for lab, r in res.items()]
     return res, lines
 
 
@@ -804,7 +859,7 @@ def analyse(out: Path, fig_dir: Path) -> dict:
         ("stiffness", lambda: m_stiffness(S, fig_dir, written)),
         ("walls", lambda: m_geometry(S, fig_dir, written, "walls")),
         ("thin", lambda: m_geometry(S, fig_dir, written, "thin")),
-        ("mono", lambda: m_mono(S, fig_dir, written)),
+        ("mono", lambda: m_mono(S, fig_dir, out, written)),
         ("height", lambda: m_height(S, fig_dir, written)),
         ("f_T", lambda: m_ft(S, fig_dir, written)),
         ("intermittency", lambda: m_intermittency(S, fig_dir, written)),
