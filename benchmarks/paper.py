@@ -6,9 +6,9 @@ src/granrheo/presets.py), run through ``granrheo.sweep.run_sweep``: each sweep h
 ``OUT/<family>/<variant>/``, so a rerun skips the finished points, continues interrupted ones from
 their checkpoints and retries failed ones. The six sweeps of benchmarks/parametric_study.py (mu in
 {0, 0.4, 0.8}, e in {0.1, 0.9}, kappa in {1e3, 1e4, 1e5}) are run by that script's own function into
-``OUT/parametric/`` (the same folders as ``parametric_study.py --out OUT/parametric``). Families, in
-the order of ``ORDER`` (the intermittency family's I = 0.002 point, the costliest, last; the family name is
-the ``--only`` argument)::
+``OUT/parametric/`` (the same folders as ``parametric_study.py --out OUT/parametric``). A full run goes
+through ``ORDER`` (the cheap sweeps first; kappa = 1e5 and the target I = 0.002 point, the costliest,
+last; mono only with ``--only mono``). The families (the name is the ``--only`` argument)::
 
     parametric     the six sweeps of the parametric study (reference, mu = 0 / 0.8, e = 0.9, kappa = 1e3 / 1e5)
     frictionless   mu = 0: e = 0.9 over the parametric I values, and both e at target I = 0.5, 0.7
@@ -16,12 +16,13 @@ the ``--only`` argument)::
     soft           kappa = 40 and 100 (soft grains: localisation, Z_max against kappa)
     thin           a thin layer, n = 100 (H about 5 d; 0.5 d excluded, slabs of 0.5 d)
     walls          wall grains of half and twice the flowing size (geometry.wall_d = 0.5, 2), two I
-    mono           a monodisperse packing (grains.polydispersity = 0; particles.vtu kept), two I; only with --only
+    mono           a monodisperse packing (grains.polydispersity = 0; particles.vtu kept), two I
     restitution    mu = 0.4 with e = 0.1 and 0.9 at target I = 0.5 (the top of the I range)
     height         n = 200 at two I, n = 800 at one (dE/E against the layer height; n = 100, 400 from above)
     intermittency  the reference material at target I = 0.005, 0.002 (one sweep each, cheapest first)
 
-``--no-run`` analyses what is on disk: ``OUT/paper.json`` (every number docs/paper.md quotes),
+Full-run cost on the quick cell: about 35 CPU-minutes without the I = 0.002 point (docs/paper.md). ``--no-run``
+analyses what is on disk (about 1 CPU-minute): ``OUT/paper.json`` (every number docs/paper.md quotes),
 ``OUT/timing.json`` (CPU and wall time per sweep call, accumulated over calls) and the figures
 ``FIGURES/paper_*.png``. The last lines printed are one ``paper <measurement> key=value ...`` line
 per measurement.
@@ -299,8 +300,6 @@ def localisation(p: dict) -> float:
 
 # ---- a) frictionless grains against kinetic theory
 def m_frictionless(S, fig_dir, written):
-    import numpy as np
-
     from granrheo import units
     from granrheo.fit import kinetic
 
@@ -512,8 +511,6 @@ def _u_profile(ax, p, label, color, style="-"):
 
 
 def m_stiffness(S, fig_dir, written):
-    import numpy as np
-
     plt = _plt()
     cmap = plt.get_cmap("plasma")
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.3))
@@ -615,6 +612,18 @@ def m_geometry(S, fig_dir, written, which: str):
 
 
 # ---- i) a monodisperse packing: hexatic order and the velocity profile of the last configuration
+def psi6_per_grain(pos, rad, L: float):
+    """(|psi_6| per grain, neighbour count): neighbours are centres closer than 1.2 (r_i + r_j), x periodic."""
+    import numpy as np
+
+    dx = pos[None, :, 0] - pos[:, None, 0]
+    dx -= L * np.round(dx / L)
+    dy = pos[None, :, 1] - pos[:, None, 1]
+    near = (np.hypot(dx, dy) < 1.2 * (rad[:, None] + rad[None, :])) & ~np.eye(len(pos), dtype=bool)
+    cnt = near.sum(axis=1)
+    return np.abs(np.where(near, np.exp(6j * np.arctan2(dy, dx)), 0).sum(axis=1)) / np.maximum(cnt, 1), cnt
+
+
 def snapshot(run_dir: Path, n: int, L: float) -> dict | None:
     """The configuration in a run's checkpoint.npz (finished or not): the bond-orientational order
     ``|psi_6|`` of the flowing grains (neighbours closer than 1.2 (r_i + r_j), x periodic; 1 for a
@@ -631,12 +640,7 @@ def snapshot(run_dir: Path, n: int, L: float) -> dict | None:
         t, V, ph = z["smp_ts_t"], z["smp_ts_V"], z["smp_ts_phase"]
         Hraw = z["smp_ts_H_raw"] if "smp_ts_H_raw" in z.files else z["smp_ts_H"]
         H = z["smp_ts_H"]
-    dx = pos[None, :, 0] - pos[:, None, 0]
-    dx -= L * np.round(dx / L)
-    dy = pos[None, :, 1] - pos[:, None, 1]
-    near = (np.hypot(dx, dy) < 1.2 * (rad[:, None] + rad[None, :])) & ~np.eye(n, dtype=bool)
-    cnt = near.sum(axis=1)
-    q = np.abs(np.where(near, np.exp(6j * np.arctan2(dy, dx)), 0).sum(axis=1)) / np.maximum(cnt, 1)
+    q, cnt = psi6_per_grain(pos, rad, L)
     edges = np.arange(0.0, float(H[-1]) + 1.0, 1.0)
     k = np.digitize(pos[:, 1], edges) - 1
     yc, u, psi = [], [], []
@@ -662,13 +666,7 @@ def psi6(p: dict) -> dict | None:
         return None
     with np.load(f) as z:
         pos, rad = z["sys_pos"][: p["n"]], z["sys_rad"][: p["n"]]
-    L = p["L"]
-    dx = pos[None, :, 0] - pos[:, None, 0]
-    dx -= L * np.round(dx / L)
-    dy = pos[None, :, 1] - pos[:, None, 1]
-    near = (np.hypot(dx, dy) < 1.2 * (rad[:, None] + rad[None, :])) & ~np.eye(len(pos), dtype=bool)
-    cnt = near.sum(axis=1)
-    q = np.abs(np.where(near, np.exp(6j * np.arctan2(dy, dx)), 0).sum(axis=1)) / np.maximum(cnt, 1)
+    q, cnt = psi6_per_grain(pos, rad, p["L"])
     ya, yb = p.get("central_region", [-np.inf, np.inf])
     cen = (pos[:, 1] >= ya) & (pos[:, 1] < yb) & (cnt > 0)
     return {"psi6_all": float(q[cnt > 0].mean()), "psi6_central": float(q[cen].mean()),
