@@ -746,9 +746,8 @@ def m_ft(S, fig_dir, written):
     import numpy as np
 
     plt = _plt()
-    res = {"sign": "f_T_paper = -f_T of summary.json (observers.py: tf = F.t with t = n rotated +90 deg, F the "
-                   "force on j by i, so tf > 0 turns both grains clockwise; the paper counts T positive "
-                   "counterclockwise)", "groups": {}}
+    res = {"sign": "f_T of summary.json, the paper's convention (T = -F.t_ij, positive when it turns the grain "
+                   "counterclockwise; granrheo.dem.summary.fabric_distributions)", "groups": {}}
     fig, ax = plt.subplots(figsize=(6, 5))
     cmap = plt.get_cmap("viridis")
     groups = {f"mu = {mu:g}": (mu, merged(S, *labs)) for mu, labs in MU_SWEEPS.items() if mu > 0}
@@ -760,7 +759,7 @@ def m_ft(S, fig_dir, written):
         if not pts:
             continue
         I = np.array([p["I"] for p in pts])
-        ft = -np.array([p["f_T"] for p in pts])
+        ft = np.array([p["f_T"] for p in pts])
         fte = np.array([p.get("f_T_err", 0.0) for p in pts])
         est = ft_estimate(mu, I)
         ax.errorbar(est, ft, yerr=fte, fmt="o", color=cmap(k / len(groups)), ms=5, capsize=2, label=name)
