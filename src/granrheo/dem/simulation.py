@@ -56,6 +56,9 @@ from .variant import features_of, parameters
 MIN_TARGET_SAMPLES = 100
 
 
+#: central shear rate floor, as a fraction of the nominal V / H, with which a plane-shear run counts its
+#: strain: a flow localised at the walls still ends its transient and its averaging
+LOCALISED_RATE_FLOOR = 0.05
 #: a gravity flow without a moving wall is "stopped" when the rms grain speed of REST_WINDOWS transient
 #: windows in a row is below REST_SPEED sqrt(g h) (``Simulation._has_stopped`` says why these values)
 REST_SPEED = 1e-3
@@ -738,7 +741,7 @@ class Simulation:
             # floored: a shear localised at the walls leaves the centre still, and the transient
             # (counted in central strain) must still end at run.max_transient_strain
             nominal = self._nominal_rate()
-            st.gd_est = max(gd, 0.05 * nominal) if math.isfinite(gd) and gd > 0 else nominal
+            st.gd_est = max(gd, LOCALISED_RATE_FLOOR * nominal) if math.isfinite(gd) and gd > 0 else nominal
         elif not self.shear_only:
             gb = self._bulk_rate(mvx, m)
             st.gd_est = gb if math.isfinite(gb) and gb > 0 else self._nominal_rate()
@@ -845,7 +848,10 @@ class Simulation:
             # count the strain with the shear rate measured so far (once per unit of strain, so that
             # run.strain is not overshot when the transient's estimate was off), not the estimate
             mvx, m = self._profile_sums()
-            gd = self._central_rate(mvx, m)
+            # floored as in the transient: a centre that barely shears (a crystallised block sliding at
+            # the walls) ends its averaging after at most run.strain / LOCALISED_RATE_FLOOR nominal
+            # strain, and the summary flags it localised
+            gd = max(self._central_rate(mvx, m), LOCALISED_RATE_FLOOR * self._nominal_rate())
             if math.isfinite(gd) and gd > 0:
                 st.strain_avg *= gd / st.gd_est
                 st.gd_est = gd
