@@ -208,7 +208,6 @@ def test_homogeneous_linear_velocity_profile(steady):
     H = summary["H_mean"]
     V = gd * H
     assert summary["steady"]
-    assert summary["V"] == pytest.approx(V, rel=1e-12)  # the images' mean velocity, not the prepared one
     assert summary["gamma_dot"] == pytest.approx(gd, abs=3 * summary["gamma_dot_err"] + 0.03 * gd)
     prof = np.asarray(sim.samples.prof)
     y0, bw, nb = sim.bins

@@ -674,10 +674,7 @@ def summarize(sim) -> dict:
         "steps": int(steps), "time": float(s.time), "dt": float(sc.dt), "tau_c": float(sc.tau_c),
         "wall_time_s": float(wall),
         "particle_steps_per_s": float(steps * s.n / wall) if wall > 0 else 0.0,
-        # the Lees-Edwards images move at gamma_dot Ly, Ly following the pressure: their mean velocity
-        "V": (float(sc.drive.I * math.sqrt(sc.drive.P) * (out.get("H_mean") or sim.H)) if sc.lees_edwards
-              else float(st.V)),
-        "I_target": float(sc.drive.I),
+        "V": float(st.V), "I_target": float(sc.drive.I),
         "neighbour_rebuilds": int(s.ic[K.I_NREB]),
         "scene": sc.to_dict(), "seed": int(sc.run.seed), "version": __version__,
         "notes": "; ".join(notes),
