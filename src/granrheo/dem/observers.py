@@ -267,17 +267,24 @@ SLIDING_MARGIN = 1e-3
 
 
 @cold
-def sample_forces(pos, rad, n, L, pi, pj, force, slide_in, kn, mu, law, y0, bw, nb, ya, yb, nphi, prof, cen, fab):
+def sample_forces(pos, rad, n, L, pi, pj, force, slide_in, kn, mu, law, y0, bw, nb, ya, yb, nphi, prof, cen, fab,
+                  ly=0.0, off=0.0):
     """Add contacts with given forces to the sums of ``sample`` (which filled the grain sums: call it first
     with an empty pair list): pairs ``pi[k], pj[k]`` (indices of ``pos``; walls included), ``force[k]`` the
     force exerted by ``pi[k]`` on ``pj[k]``. A pair counts while the disks overlap. ``slide_in[k]`` is 1 / 0
     if the source recorded whether the contact slides, -1 if not: then it slides when ``|T| >= mu N_c (1 -
-    SLIDING_MARGIN)``, ``N_c = |N|`` with ``law & contact.COULOMB_TOTAL``, else ``k_n h``."""
+    SLIDING_MARGIN)``, ``N_c = |N|`` with ``law & contact.COULOMB_TOTAL``, else ``k_n h``. ``ly > 0``: the
+    Lees-Edwards cell of height ``ly`` and image offset ``off`` (the branch vector by ``cells.le_image``,
+    areas and branch fractions counted with the periodic images in y)."""
     inv_L = 1.0 / L
+    inv_ly = 1.0 / ly if ly > 0.0 else 0.0
     for k in range(pi.shape[0]):
         i = pi[k]
         j = pj[k]
-        dx, dy = _branch(pos, i, j, L, inv_L)
+        if ly > 0.0:
+            dx, dy, _ = le_image(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], L, inv_L, ly, inv_ly, off)
+        else:
+            dx, dy = _branch(pos, i, j, L, inv_L)
         dist = math.sqrt(dx * dx + dy * dy)
         h = rad[i] + rad[j] - dist
         if h <= 0.0 or dist == 0.0:  # coincident centres (a corrupt frame): no normal, no contact
@@ -293,7 +300,7 @@ def sample_forces(pos, rad, n, L, pi, pj, force, slide_in, kn, mu, law, y0, bw, 
         else:
             nc = abs(nf) if law & COULOMB_TOTAL else kn * h
             slide = 1.0 if (mu > 0.0 and abs(tf) >= mu * nc * (1.0 - SLIDING_MARGIN)) else 0.0
-        add_contact(i, j, n, pos, dx, dy, dist, nx, ny, fx, fy, nf, tf, slide, y0, bw, nb, ya, yb, nphi, 0.0, 0.0,
+        add_contact(i, j, n, pos, dx, dy, dist, nx, ny, fx, fy, nf, tf, slide, y0, bw, nb, ya, yb, nphi, ly, inv_ly,
                     prof, cen, fab)
 
 

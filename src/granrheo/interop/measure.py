@@ -27,10 +27,6 @@ import numpy as np
 
 from .. import units
 from ..config import ConfigError
-from ..dem._jit import cold
-from ..dem.cells import le_image
-from ..dem.contact import COULOMB_TOTAL
-from ..dem.observers import SLIDING_MARGIN, add_contact
 from .frames import Frame, FrameSource, read_walls
 
 #: summary keys that need the contact forces
@@ -119,36 +115,6 @@ class _Grains:
         p = owner[p]
         p = p[((self.kind[p[:, 0]] == 0) | (self.kind[p[:, 1]] == 0)) & (p[:, 0] != p[:, 1])]
         return np.unique(np.sort(p, axis=1), axis=0).astype(np.int64)
-
-
-@cold
-def _sample_forces_le(pos, rad, n, L, ly, off, pi, pj, force, slide_in, kn, mu, law, y0, bw, nb, ya, yb, nphi, prof,
-                      cen, fab):
-    """``observers.sample_forces`` in the Lees-Edwards cell of height ``ly`` and image offset ``off``: the branch
-    vector of each pair by ``cells.le_image``, areas and branch fractions counted with the periodic images in y
-    (``observers.add_contact`` with ``ly``)."""
-    inv_L, inv_ly = 1.0 / L, 1.0 / ly
-    for k in range(pi.shape[0]):
-        i = pi[k]
-        j = pj[k]
-        dx, dy, _ = le_image(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], L, inv_L, ly, inv_ly, off)
-        dist = math.sqrt(dx * dx + dy * dy)
-        h = rad[i] + rad[j] - dist
-        if h <= 0.0 or dist == 0.0:  # apart, or two centres at one place (no normal: a broken frame)
-            continue
-        nx = dx / dist
-        ny = dy / dist
-        fx = force[k, 0]
-        fy = force[k, 1]
-        nf = fx * nx + fy * ny
-        tf = -fx * ny + fy * nx
-        if slide_in[k] >= 0:
-            slide = float(slide_in[k])
-        else:
-            nc = abs(nf) if law & COULOMB_TOTAL else kn * h
-            slide = 1.0 if (mu > 0.0 and abs(tf) >= mu * nc * (1.0 - SLIDING_MARGIN)) else 0.0
-        add_contact(i, j, n, pos, dx, dy, dist, nx, ny, fx, fy, nf, tf, slide, y0, bw, nb, ya, yb, nphi, ly, inv_ly,
-                    prof, cen, fab)
 
 
 class MeasuredRun:
@@ -242,12 +208,8 @@ class MeasuredRun:
                 force = np.zeros((len(pairs), 2))
                 slide = np.zeros(len(pairs), dtype=np.int64)
             pi, pj = np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
-            if g.ly > 0:
-                _sample_forces_le(g.pos, g.rad, g.n, L, g.ly, g.off, pi, pj, force, slide, sc.kn, m.mu, law, y0, bw,
-                                  nb, ya, yb, nphi, prof, cen, fab)
-            else:
-                O.sample_forces(g.pos, g.rad, g.n, L, pi, pj, force, slide, sc.kn, m.mu, law, y0, bw, nb, ya, yb,
-                                nphi, prof, cen, fab)
+            O.sample_forces(g.pos, g.rad, g.n, L, pi, pj, force, slide, sc.kn, m.mu, law, y0, bw, nb, ya, yb,
+                            nphi, prof, cen, fab, float(g.ly), float(g.off))
         return prof, cen, fab
 
     def _references(self):
