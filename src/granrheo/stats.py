@@ -262,7 +262,8 @@ def block_fit(x, n_grid: int = 60, min_blocks: int = 5) -> BlockFit:
         A = np.where(neg_a, A_only, A)
         m = a[:, None] * Xa[None, :] + A[:, None] * XA
     dev = deviance(m)
-    vN = a * n + A * hN
+    with np.errstate(invalid="ignore"):   # grid points without a solution (NaN) are excluded below
+        vN = a * n + A * hN
     dev = np.where(np.isfinite(dev) & np.all(m > 0, axis=1) & (A > 0), dev, np.inf)
     g = int(np.argmin(dev))
     if d0 - dev[g] > MODE_DCHI2:
