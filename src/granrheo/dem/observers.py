@@ -305,10 +305,14 @@ def sample_forces(pos, rad, n, L, pi, pj, force, slide_in, kn, mu, law, y0, bw, 
 
 
 @cold
-def _contact_forces(pos, vel, omega, rad, inv_m, start, nbr, delta, n, L, kn, kt, zf, mu, friction, law):
-    """The pairs in contact of a walled cell with the force of ``pair_law`` on the stored state (as ``sample``
-    evaluates it): ``(pi, pj, force by pi on pj (K, 2), sliding (K,) 0 / 1)``."""
+def _contact_forces(pos, vel, omega, rad, inv_m, start, nbr, delta, n, L, kn, kt, zf, mu, friction, law,
+                    ly=0.0, off=0.0, vle=0.0):
+    """The pairs in contact with the force of ``pair_law`` on the stored state (as ``sample`` evaluates it):
+    ``(pi, pj, force by pi on pj (K, 2), sliding (K,) 0 / 1)``. ``ly > 0``: the Lees-Edwards cell of height
+    ``ly``, image offset ``off`` and image velocity ``vle`` (pairs by ``cells.le_image``, the owner's x
+    velocity shifted by ``ky vle`` into the image's frame, as ``sample``)."""
     inv_L = 1.0 / L
+    inv_ly = 1.0 / ly if ly > 0.0 else 0.0
     K = start[n]
     pi = np.zeros(K, np.int64)
     pj = np.zeros(K, np.int64)
@@ -318,14 +322,19 @@ def _contact_forces(pos, vel, omega, rad, inv_m, start, nbr, delta, n, L, kn, kt
     for i in range(n):
         for k in range(start[i], start[i + 1]):
             j = nbr[k]
-            dx, dy = _branch(pos, i, j, L, inv_L)
+            if ly > 0.0:
+                dx, dy, ky = le_image(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], L, inv_L, ly, inv_ly, off)
+            else:
+                dx, dy = _branch(pos, i, j, L, inv_L)
+                ky = 0.0
             dist = math.sqrt(dx * dx + dy * dy)
             h = rad[i] + rad[j] - dist
             if h <= 0.0:
                 continue
             zeta = damping_coefficient(zf, inv_m[i], inv_m[j])
             fx, fy, nf, nc, tf = pair_law(friction, law, False, k, j, dx / dist, dy / dist, h, contact_mask(h),
-                                          vel[i, 0], vel[i, 1], 0.0, vel, omega, rad, zeta, delta, kn, kt, mu, 0.0)
+                                          vel[i, 0] + ky * vle, vel[i, 1], 0.0, vel, omega, rad, zeta, delta, kn,
+                                          kt, mu, 0.0)
             pi[q] = i
             pj[q] = j
             force[q, 0] = fx
@@ -336,12 +345,12 @@ def _contact_forces(pos, vel, omega, rad, inv_m, start, nbr, delta, n, L, kn, kt
 
 
 def contact_forces(s):
-    """``_contact_forces`` of the ``System`` ``s`` (walled cells): the forces ``observe`` measures, per pair."""
-    if s.features.wall in (K.WALL_LE, K.WALL_LE_P):
-        raise ValueError("contact_forces: walled cells only (the Lees-Edwards images are not listed)")
+    """``_contact_forces`` of the ``System`` ``s`` (walled or Lees-Edwards, ``le_geometry``): the forces
+    ``observe`` measures, per pair."""
     p = s.prm
     return _contact_forces(s.pos, s.vel, s.omega, s.rad, s.inv_m, s.start, s.nbr, s.delta, s.n, p[K.P_L],
-                           p[K.P_KN], p[K.P_KT], p[K.P_ZF], p[K.P_MU], s.features.friction, s.features.law)
+                           p[K.P_KN], p[K.P_KT], p[K.P_ZF], p[K.P_MU], s.features.friction, s.features.law,
+                           *le_geometry(s))
 
 
 @cold

@@ -25,16 +25,12 @@ all.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..config import ConfigError
-from ..dem._jit import cold
-from ..dem.cells import le_image
-from ..dem.contact import contact_mask, damping_coefficient, pair_law, sliding
 
 
 @dataclass
@@ -391,54 +387,10 @@ def read_frames(paths, dt: float | None = None) -> tuple[list[Frame], np.ndarray
     return list(src), src.walls
 
 
-@cold
-def _le_contact_forces(pos, vel, omega, rad, inv_m, start, nbr, delta, n, L, kn, kt, zf, mu, friction, law, ly, off,
-                       vle):
-    """``observers._contact_forces`` in the Lees-Edwards cell: pairs by ``cells.le_image``, the owner's x velocity
-    shifted by ``ky V`` into the image's frame (as ``observers.sample``)."""
-    inv_L, inv_ly = 1.0 / L, 1.0 / ly
-    K = start[n]
-    pi = np.zeros(K, np.int64)
-    pj = np.zeros(K, np.int64)
-    force = np.zeros((K, 2))
-    slide = np.zeros(K, np.int64)
-    q = 0
-    for i in range(n):
-        for k in range(start[i], start[i + 1]):
-            j = nbr[k]
-            dx, dy, ky = le_image(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], L, inv_L, ly, inv_ly, off)
-            dist = math.sqrt(dx * dx + dy * dy)
-            h = rad[i] + rad[j] - dist
-            if h <= 0.0:
-                continue
-            zeta = damping_coefficient(zf, inv_m[i], inv_m[j])
-            fx, fy, nf, nc, tf = pair_law(friction, law, False, k, j, dx / dist, dy / dist, h, contact_mask(h),
-                                          vel[i, 0] + ky * vle, vel[i, 1], 0.0, vel, omega, rad, zeta, delta, kn,
-                                          kt, mu, 0.0)
-            pi[q] = i
-            pj[q] = j
-            force[q, 0] = fx
-            force[q, 1] = fy
-            slide[q] = 1 if (friction and sliding(tf, mu, nc) > 0.0) else 0
-            q += 1
-    return pi[:q], pj[:q], force[:q], slide[:q]
-
-
-def le_contact_forces(s):
-    """The pairs in contact of a Lees-Edwards ``System`` with the forces ``observers.observe`` measures."""
-    from ..dem import step as K
-    from ..dem.observers import le_geometry
-
-    p = s.prm
-    return _le_contact_forces(s.pos, s.vel, s.omega, s.rad, s.inv_m, s.start, s.nbr, s.delta, s.n, p[K.P_L],
-                              p[K.P_KN], p[K.P_KT], p[K.P_ZF], p[K.P_MU], s.features.friction, s.features.law,
-                              *le_geometry(s))
-
-
 def frame_of_system(s, **extra) -> Frame:
     """The current state of our ``System`` ``s`` as a Frame with the observer's contact forces and sliding flags
-    (``observers.contact_forces``; ``le_contact_forces`` in the Lees-Edwards cell, whose height, image offset and
-    image velocity go to ``extra`` as ``ly``, ``off``, ``vle``); ``extra``: ``u_ref``, ``w_ref``, ``bins``."""
+    (``observers.contact_forces``; in the Lees-Edwards cell its height, image offset and image velocity go to
+    ``extra`` as ``ly``, ``off``, ``vle``); ``extra``: ``u_ref``, ``w_ref``, ``bins``."""
     from ..dem.observers import contact_forces, le_geometry
 
     kind = np.zeros(s.N, dtype=np.int64)
@@ -446,10 +398,8 @@ def frame_of_system(s, **extra) -> Frame:
     kind[s.n + s.nb:] = 2
     ly, off, vle = le_geometry(s)
     if ly > 0:
-        pi, pj, force, slide = le_contact_forces(s)
         extra = dict(extra, ly=ly, off=off, vle=vle)
-    else:
-        pi, pj, force, slide = contact_forces(s)
+    pi, pj, force, slide = contact_forces(s)
     return Frame(time=s.time, step=s.steps, kind=kind, rad=s.rad.copy(), pos=s.pos.copy(), vel=s.vel.copy(),
                  omega=s.omega.copy(), pairs=np.column_stack([pi, pj]), force=force, sliding=slide,
                  extra={k: (np.array(v, dtype=float) if np.ndim(v) else float(v)) for k, v in extra.items()})
