@@ -17,7 +17,7 @@ from granrheo.dem.scene import load_scene
 from granrheo.interop.frames import Frame, write_lammps_dumps, write_npz_frame
 from granrheo.interop.measure import measure_frames
 
-from .test_roundtrip import Recording, _walls_file
+from .test_roundtrip import _walls_file, record
 
 #: summary keys of a Lees-Edwards run compared (no wall friction in this cell)
 KEYS = ("I", "nu", "mu_eff", "P", "S", "gamma_dot", "sigma_xx", "sigma_yy", "Z", "Z_sliding",
@@ -30,13 +30,7 @@ def recorded(tmp_path_factory, repo_root):
     sc = load_scene(repo_root / "dem" / "lees_edwards.toml",
                     ["geometry.n=200", "geometry.L=14", "drive.I=0.1", "run.strain=1", "run.transient_strain=0.5",
                      "run.samples_per_strain=12", "material.coulomb_normal=total", "measure.vtu=false"])
-    d = tmp_path_factory.mktemp("le_run")
-    sim = Recording(sc, d)
-    sim.frames, sim.walls = [], []
-    summary = sim.run()
-    with np.load(d / "profiles.npz") as z:
-        prof = {k: z[k] for k in z.files}
-    return sc, summary, prof, sim.frames, np.array(sim.walls)
+    return (sc, *record(sc, tmp_path_factory.mktemp("le_run")))
 
 
 def _compare(summary, measured, prof, out, keys=KEYS):

@@ -41,18 +41,23 @@ class Recording(Simulation):
         return out
 
 
+def record(sc, d):
+    """Run ``sc`` in ``d`` as a Recording: ``(summary, profiles, frames, wall rows)``."""
+    sim = Recording(sc, d)
+    sim.frames, sim.walls = [], []
+    summary = sim.run()
+    with np.load(d / "profiles.npz") as z:
+        prof = {k: z[k] for k in z.files}
+    return summary, prof, sim.frames, np.array(sim.walls)
+
+
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory, repo_root):
     sc = load_scene(repo_root / "dem" / "plane_shear.toml",
                     ["geometry.n=300", "geometry.L=20", "measure.exclude=2", "drive.I=0.1", "run.strain=1.5",
                      "run.transient_strain=1", "run.samples_per_strain=10", "measure.vtu=false"])
     d = tmp_path_factory.mktemp("run")
-    sim = Recording(sc, d)
-    sim.frames, sim.walls = [], []
-    summary = sim.run()
-    with np.load(d / "profiles.npz") as z:
-        prof = {k: z[k] for k in z.files}
-    return sc, summary, prof, sim.frames, np.array(sim.walls), d
+    return (sc, *record(sc, d), d)
 
 
 def _walls_file(path, walls):
