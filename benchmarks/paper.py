@@ -255,6 +255,22 @@ def _save(fig, fig_dir: Path, name: str, written: list):
     written.append(str(path))
 
 
+
+def _finish_laws_and_profiles(fig, axes, xlabel, title, fig_dir, name, written):
+    """Labels of a three-panel figure (nu(I), mu_eff(I), velocity profiles at target I = 0.01), then save."""
+    for ax, yl in zip(axes[:2], (r"$\nu$", r"$\mu_{eff}$")):
+        ax.set_xscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(yl)
+    axes[2].set_xlabel("y / H")
+    axes[2].set_ylabel("u / V")
+    axes[2].set_title("velocity profiles at target I = 0.01", fontsize=9)
+    for ax in axes:
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    _save(fig, fig_dir, name, written)
+
 def _interp_log(I, y, ye, at):
     """Linear interpolation in log I of (y, ye) at ``at`` (NaN outside the measured range)."""
     import numpy as np
@@ -528,18 +544,8 @@ def m_stiffness(S, fig_dir, written):
         p01 = [p for p in pts if abs(p.get("I_target", 0) - 0.01) < 1e-9]
         if p01:
             _u_profile(axes[2], p01[0], f"kappa = {kappa:g}, I = {p01[0]['I']:.3g}", c)
-    for ax, yl in zip(axes[:2], (r"$\nu$", r"$\mu_{eff}$")):
-        ax.set_xscale("log")
-        ax.set_xlabel(r"$I$")
-        ax.set_ylabel(yl)
-    axes[2].set_xlabel("y / H")
-    axes[2].set_ylabel("u / V")
-    axes[2].set_title("velocity profiles at target I = 0.01", fontsize=9)
-    for ax in axes:
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7)
-    fig.suptitle("Contact stiffness kappa = k_n / P from 40 to 1e5 (mu = 0.4, e = 0.1)", fontsize=10)
-    _save(fig, fig_dir, "stiffness", written)
+    _finish_laws_and_profiles(fig, axes, r"$I$", "Contact stiffness kappa = k_n / P from 40 to 1e5 (mu = 0.4, "
+                              "e = 0.1)", fig_dir, "stiffness", written)
     z = res["Z_lowest_I"]
     if z:
         fig, ax = plt.subplots(figsize=(5.5, 4))
@@ -588,18 +594,7 @@ def m_geometry(S, fig_dir, written, which: str):
                                    for p in pts],
                         "vs_reference": {k: _compare(ref, pts, k) for k in ("nu", "mu_eff", "Z")}}
     res["reference_slip"] = [{"I_target": p["I_target"], "slip": p["I"] / p["I_target"]} for p in ref]
-    for ax, yl in zip(axes[:2], (r"$\nu$", r"$\mu_{eff}$")):
-        ax.set_xscale("log")
-        ax.set_xlabel(r"$I$ (measured)")
-        ax.set_ylabel(yl)
-    axes[2].set_xlabel("y / H")
-    axes[2].set_ylabel("u / V")
-    axes[2].set_title("velocity profiles at target I = 0.01", fontsize=9)
-    for ax in axes:
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7)
-    fig.suptitle(title, fontsize=10)
-    _save(fig, fig_dir, which, written)
+    _finish_laws_and_profiles(fig, axes, r"$I$ (measured)", title, fig_dir, which, written)
     lines = []
     for lab, r in res.items():
         if lab == "reference_slip":
