@@ -247,3 +247,33 @@ def test_block_fit_finds_the_mode_of_ar1_and_none_in_white_noise():
     assert all(f.kind == "correlated" for f in fits)
     assert 7.5 < np.median([f.tau_exp for f in fits]) < 11.5
     assert 0.95 < np.mean([f.var_mean for f in fits]) / var_mean_exact(0.9, 400) < 1.35
+
+
+def _dE_over_E_delta(x):
+    """The delta method on (<x>, <x^2>): what relative_sd replaces for a slow series."""
+    return derived(lambda E, E2: math.sqrt(max(E2 - E * E, 0.0)) / E, {"E": x, "E2": x * x})
+
+
+def test_relative_fluctuation_of_ar1():
+    """``relative_sd`` (sqrt(var x) / <x>, Bartlett's variance of a sample variance) on 300 AR(1) series
+    of 400 samples plus an offset of 10 standard deviations: the between-series sd of the value over the
+    mean error is 0.96-1.06 for phi = 0, 0.5, 0.9 (seeds 3, 11, 12), for 1000 samples of phi = 0.98
+    (tau_exp 50) 0.97-0.98; the sd of 300 values is uncertain by 1/sqrt(2 x 299) = 4 %, bounds 4 of that
+    (0.84-1.16). For 400 samples of phi = 0.98 (8 tau_exp) it is 0.84-0.86 (conservative: the fitted mode
+    scatters), where the delta method on (<x>, <x^2>) gives 1.21-1.29 (too small errors); the bound asks
+    the delta method to be at least 1.25x further than relative_sd (measured 1.40-1.50)."""
+    from granrheo.stats import relative_sd
+
+    rng = np.random.default_rng(11)
+    for phi, n in ((0.0, 400), (0.5, 400), (0.9, 400), (0.98, 1000)):
+        x = ar1(phi, n, 300, rng) + 10.0 / math.sqrt(1 - phi**2)
+        es = [relative_sd(r) for r in x]
+        v = np.array([e.mean for e in es])
+        np.testing.assert_allclose(v, x.std(axis=1) / x.mean(axis=1), rtol=1e-12)
+        assert 0.84 < v.std(ddof=1) / np.mean([e.err for e in es]) < 1.16, phi
+    x = ar1(0.98, 400, 300, rng) + 50.0
+    v = x.std(axis=1) / x.mean(axis=1)
+    new = v.std(ddof=1) / np.mean([relative_sd(r).err for r in x])
+    delta = v.std(ddof=1) / np.mean([_dE_over_E_delta(r).err for r in x])
+    assert 0.7 < new < 1.16
+    assert delta > 1.25 * new

@@ -193,6 +193,18 @@ class BlockFit:
     tau_exp: float
     kind: str
     dchi2: float
+    #: the model's autocovariance ``white delta_t0 + mode exp(-|t| / tau_exp)`` (units of the series squared)
+    white: float = 0.0
+    mode: float = 0.0
+
+    def rho(self, t) -> np.ndarray:
+        """The fitted autocorrelation at lags ``t`` (1 at ``t = 0``)."""
+        t = np.abs(np.asarray(t, dtype=float))
+        c0 = self.white + self.mode
+        if not c0 > 0:
+            return np.where(t == 0, 1.0, 0.0)
+        decay = np.exp(-t / self.tau_exp) if self.tau_exp > 0 else np.where(t == 0, 1.0, 0.0)
+        return np.where(t == 0, 1.0, self.mode * decay / c0)
 
 
 def _lag_sum(phi: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -225,7 +237,7 @@ def block_fit(x, n_grid: int = 60, min_blocks: int = 5) -> BlockFit:
     n = x.size
     c0 = float(x.var())
     if n < 2 * min_blocks or not c0 > 0:
-        return BlockFit(c0 / max(n, 1), 0.0, "white", 0.0)
+        return BlockFit(c0 / max(n, 1), 0.0, "white", 0.0, c0, 0.0)
     bs = np.unique(np.round(np.geomspace(1, n // min_blocks, 30)).astype(int))
     nb = n // bs
     y = np.array([x[n - k * b:].reshape(k, b).mean(axis=1).var(ddof=1) for b, k in zip(bs, nb)]) / c0
@@ -271,8 +283,53 @@ def block_fit(x, n_grid: int = 60, min_blocks: int = 5) -> BlockFit:
     else:
         kind, g, dchi = "white", None, 0.0
     if g is None:
-        return BlockFit(a0 * c0 / n, 0.0, kind, 0.0)
-    return BlockFit(float(vN[g] / n ** 2 * c0), float(taus[g]), kind, float(dchi))
+        return BlockFit(a0 * c0 / n, 0.0, kind, 0.0, a0 * c0, 0.0)
+    return BlockFit(float(vN[g] / n ** 2 * c0), float(taus[g]), kind, float(dchi), float(a[g] * c0),
+                    float(A[g] * c0))
+
+
+def relative_sd(x, c: float = SOKAL_C, min_taus: float = MIN_TAUS) -> Estimate:
+    """The relative fluctuation ``sqrt(var x) / <x>`` of a series with its error from the variance of a
+    sample variance (Bartlett; Priestley, Spectral Analysis and Time Series (1981), eq. 5.3.23).
+
+    For a stationary Gaussian series the sample variance ``s^2`` of ``N`` samples has
+    ``var(s^2) / sigma^4 = (2 / N) sum_{|t| < N} (1 - |t| / N) rho(t)^2`` (Isserlis), and it is uncorrelated
+    with the sample mean (no third moment), so ``(err / value)^2 = var(s^2) / (4 sigma^4) + (err<x> /
+    <x>)^2``. ``rho`` is the autocorrelation of the block-curve fit (:func:`block_fit`: white noise plus one
+    exponential mode, with the exact bias of the subtracted mean) when it keeps a mode, else the sample
+    autocorrelation within Sokal's window of ``x``. The delta method on ``(<x>, <x^2>)`` instead needs the
+    autocorrelation of the squared fluctuations, a slower and noisier series whose window the subtracted
+    mean of a short series cuts short (on the reference cell its errors are 1.6-1.8x too small,
+    docs/accuracy.md). The value is ``sqrt(s^2) / <x>`` with ``s^2`` the biased (ddof 0) sample variance;
+    ``tau`` is the statistical inefficiency of ``s^2`` (``tau2 = (1/2) sum rho^2``, so that ``var(s^2) /
+    sigma^4 = 4 tau2 / N``), and ``ok`` that of the mean's estimate and ``N >= min_taus tau_exp``.
+    """
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    n = x.size
+    m = estimate(x, c, min_taus)
+    if n < 2 or not (m.mean != 0 and math.isfinite(m.mean)):
+        return Estimate(math.nan, math.nan, math.nan, math.nan, 0, n, False)
+    var = float(x.var())
+    value = math.sqrt(var) / abs(m.mean)
+    if not var > 0:
+        return Estimate(value, 0.0, 0.5, 0.0, 0, n, m.ok)
+    t = np.arange(1, n)
+    fit = block_fit(x) if n >= MIN_FIT_SAMPLES else None
+    if fit is not None and fit.kind == "correlated":
+        rho = fit.rho(t)
+        window, slow = int(math.ceil(c * fit.tau_exp)), fit.tau_exp
+    else:
+        g = autocovariance(x)
+        window, _ = _sokal_window(g, c)
+        rho = np.where(t <= window, g[1:] / g[0], 0.0)
+        slow = m.tau
+    tau2 = 0.5 + float(np.sum((1.0 - t / n) * rho ** 2))
+    rel2 = tau2 / n + (m.err / m.mean) ** 2
+    err = value * math.sqrt(rel2)
+    ok = bool(m.ok and n >= min_taus * slow)
+    return Estimate(value, float(err), tau2, float(tau2 * math.sqrt(2.0 * (2 * window + 1) / n)), window, n, ok,
+                    (x - m.mean) ** 2)
 
 
 def _gradient(fn, means: dict, scales: dict, rel: float = 1e-6):

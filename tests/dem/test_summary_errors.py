@@ -64,6 +64,20 @@ def test_the_height_spread_of_the_grain_size_draw(scene):
     assert preparation_sd_of_height(scene, 26.5) == pytest.approx(26.5 * 0.00722, rel=0.01)
 
 
+def test_an_error_for_the_material_adds_the_preparation_spread():
+    """``with_preparation``: ``X_err`` becomes the time-average error and the predicted spread of the
+    preparation in quadrature; the time-only error stays under ``X_time_err`` and the spread under
+    ``X_preparation_sd`` (summary.json and ``uncertainty.X.preparation_sd``)."""
+    from granrheo.dem.summary import with_preparation
+
+    out, info = {"H_mean": 26.5, "H_mean_err": 0.024}, {"H_mean": {"reliable": True}}
+    with_preparation(out, info, "H_mean", 0.19)
+    assert out["H_mean_time_err"] == 0.024
+    assert out["H_mean_preparation_sd"] == 0.19
+    assert out["H_mean_err"] == pytest.approx(math.hypot(0.024, 0.19), rel=1e-12)
+    assert info["H_mean"]["preparation_sd"] == 0.19
+
+
 def test_quantities_that_move_with_a_short_shear_rate_are_flagged():
     """A slow shear-rate series (AR(1), phi = 0.99, 400 samples: 2 correlation times of 100 samples), a
     quantity that follows it (-0.5 g plus noise of the same size: block correlation about -0.9) and one

@@ -58,8 +58,20 @@ def test_npz_frames_round_trip(recorded, tmp_path):
     m = measure_frames(paths + [tmp_path / "walls.txt"], sc, out=out)
     assert m["n_samples"] == summary["n_samples"] == len(frames)
     _compare(summary, m, prof, out)
-    # V: the mean image velocity of the frames (gamma_dot Ly, following the height)
+    # V: the mean image velocity of the frames (gamma_dot Ly, following the height), in the run's summary too
     assert m["V"] == pytest.approx(np.mean([fr.extra["vle"] for fr in frames]), rel=1e-12)
+    assert summary["V"] == pytest.approx(m["V"], rel=1e-9)
+
+
+def test_the_summary_V_is_the_image_velocity_that_the_run_imposed(recorded):
+    """The pressure-controlled cell keeps gamma_dot = V / Ly: its image moves at gamma_dot Ly(t), so the
+    summary's ``V`` is the imposed rate times the mean height, not the prepared cell's velocity."""
+    sc, summary, prof, frames, walls = recorded
+    rate = sc.drive.I * math.sqrt(sc.drive.P)           # the imposed gamma_dot of an I-driven cell
+    Ly = np.array([fr.extra["ly"] for fr in frames])
+    assert np.ptp(Ly) > 0                                # the height moved during the averaging
+    assert summary["V"] == pytest.approx(rate * Ly.mean(), rel=1e-9)
+    assert summary["V"] == pytest.approx(rate * summary["H_mean"], rel=0.05)
 
 
 def test_triclinic_dumps_round_trip(recorded, tmp_path):

@@ -37,7 +37,7 @@ import numpy as np
 
 from .. import __version__
 from ..io import _UMASK, save_npz, write_json
-from ..stats import MIN_TAUS, Estimate, blocks, blocks_for_tau, derived, estimate
+from ..stats import MIN_TAUS, Estimate, blocks, blocks_for_tau, derived, estimate, relative_sd
 from . import observers as O
 from . import step as K
 
@@ -162,7 +162,7 @@ def central_averages(sim) -> dict:
             fx = np.where(Pw > 0, ts["mu_wall"][avg] * Pw, 0.0)
             put("mu_wall", derived(lambda fx, fy: fx / fy, {"fx": fx, "fy": Pw}))
         put("H_mean", estimate(ts["H"][avg]))
-        out["H_mean_preparation_sd"] = preparation_sd_of_height(sc, out["H_mean"])
+        with_preparation(out, info, "H_mean", preparation_sd_of_height(sc, out["H_mean"]))
         # intermittency (MODEL.md: relative fluctuations of H above about 1 %) is judged on the raw gap,
         # the instantaneous H at each sample: the mean over a sampling interval hides fluctuations faster
         # than the interval (``H_relative_fluctuation_interval`` is that of the interval means)
@@ -172,8 +172,12 @@ def central_averages(sim) -> dict:
         if sc.geometry.walls == "shear" and sc.geometry.gravity == 0.0:
             out["balance"] = momentum_balance(sim, S, syy, ts, avg)
     E = ts["E_kin"][avg]
-    put("dE_over_E", derived(lambda E, E2: math.sqrt(max(E2 - E * E, 0.0)) / E, {"E": E, "E2": E * E}))
+    put("dE_over_E", relative_sd(E))
     put("E_kin_per_grain", estimate(E / max(sim.n, 1)))
+    if "H_mean_preparation_sd" in out and sc.drive.I > 0:
+        # V = I sqrt(P) H of the prepared gap: the kinetic energy, about V^2, varies as H^2 between packings
+        with_preparation(out, info, "E_kin_per_grain",
+                         2.0 * abs(out["E_kin_per_grain"]) * out["H_mean_preparation_sd"] / out["H_mean"])
     out["central_region"] = [ya, yb]
     out["n_samples"] = int(cen.shape[0])
     # fabric
@@ -190,6 +194,23 @@ def central_averages(sim) -> dict:
     out["uncertainty"] = info
     out["errors_unreliable"] = sorted(k for k, v in info.items() if not v["reliable"])
     return out
+
+
+def with_preparation(out: dict, info: dict, name: str, sd: float) -> None:
+    """Make ``name_err`` the error of ``name`` as an estimate for the material: the error of the run's time
+    average (kept as ``name_time_err``) and the predicted spread ``sd`` of the preparation
+    (``name_preparation_sd``, what the draw of one packing's grain sizes adds) in quadrature. A run of one
+    packing cannot see that draw in its time series; ``sd`` is predicted from the scene (no fit to other
+    runs), and ``uncertainty.<name>.preparation_sd`` records it."""
+    out[name + "_preparation_sd"] = float(sd)
+    out[name + "_time_err"] = out[name + "_err"]
+    out[name + "_err"] = float(math.hypot(out[name + "_err"], sd))
+    info[name]["preparation_sd"] = _finite_or_none(sd)
+
+
+def _finite_or_none(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
 
 
 def preparation_sd_of_height(scene, H: float) -> float:
@@ -674,12 +695,31 @@ def summarize(sim) -> dict:
         "steps": int(steps), "time": float(s.time), "dt": float(sc.dt), "tau_c": float(sc.tau_c),
         "wall_time_s": float(wall),
         "particle_steps_per_s": float(steps * s.n / wall) if wall > 0 else 0.0,
-        "V": float(st.V), "I_target": float(sc.drive.I),
+        "V": imposed_velocity(sim, ts, avg), "I_target": float(sc.drive.I),
         "neighbour_rebuilds": int(s.ic[K.I_NREB]),
         "scene": sc.to_dict(), "seed": int(sc.run.seed), "version": __version__,
         "notes": "; ".join(notes),
     })
     return out
+
+
+def imposed_velocity(sim, ts: dict, avg) -> float:
+    """The summary's ``V``: the velocity that the run imposed on its top boundary.
+
+    Walled cells: the top wall's velocity (``state.V``). The pressure-controlled Lees-Edwards cell keeps its
+    shear rate ``gamma_dot = V / Ly`` exact, so the image one period up moves at ``gamma_dot Ly(t)`` as the
+    height changes (``step``: ``S_V`` follows ``S_YW``): ``V`` is the time mean of that image velocity over
+    the averaging samples, ``(S_V / S_YW) <H_raw>``, not the velocity of the prepared height. A run measured
+    from frames (``granrheo.interop.measure``) has no ``sys.sc`` and sets ``state.V`` to the mean image
+    velocity of its frames itself.
+    """
+    sc, st = sim.scene, sim.state
+    s = getattr(sim, "sys", None)
+    if not sc.lees_edwards or getattr(s, "sc", None) is None or not avg.any():
+        return float(st.V)
+    Ly = float(s.sc[K.S_YW])
+    H = ts["H_raw"][avg] if "H_raw" in ts else ts["H"][avg]
+    return float(s.sc[K.S_V] / Ly * np.mean(H)) if Ly > 0 else float(st.V)
 
 
 def write_outputs(sim, summary: dict):
