@@ -70,7 +70,8 @@ def summarize(folders: list[str], out: str) -> None:
     for f in folders:
         s = central_averages(_load(Path(f)))
         runs.append({"folder": str(f), "seed": None,
-                     **{k: [s.get(k), s.get(k + "_err"), k not in s.get("errors_unreliable", [])] for k in KEYS}})
+                     **{k: [s.get(k), s.get(k + "_err"), k not in s.get("errors_unreliable", [])] for k in KEYS},
+                     "time_err": {k: s[k + "_time_err"] for k in KEYS if k + "_time_err" in s}})
         try:
             runs[-1]["seed"] = json.loads((Path(f) / "summary.json").read_text())["seed"]
         except (OSError, KeyError, ValueError):
@@ -86,14 +87,32 @@ def _run_summarize(src: str | None, folders: list[str], out: Path) -> dict:
     return json.loads(out.read_text())
 
 
-def table(after: dict, before: dict | None) -> str:
+def p_honest(ratio: float, K: int) -> float:
+    """The two-sided probability that K runs with honest errors give a ratio sd / error at least this far
+    from 1: ``(K - 1) ratio^2`` follows chi2 with K - 1 degrees of freedom (the mean error taken exact)."""
+    from scipy.stats import chi2
+
+    q = (K - 1) * ratio * ratio
+    return float(min(1.0, 2.0 * min(chi2.cdf(q, K - 1), chi2.sf(q, K - 1))))
+
+
+def inside_fraction(K: int, lo: float = 0.7, hi: float = 1.4) -> float:
+    """The fraction of honest error bars whose ratio over K runs lands inside ``[lo, hi]``."""
+    from scipy.stats import chi2
+
+    return float(chi2.cdf((K - 1) * hi * hi, K - 1) - chi2.cdf((K - 1) * lo * lo, K - 1))
+
+
+def table(after: dict, before: dict | None, before_label: str = "before") -> str:
     runs = after["runs"]
     K = len(runs)
     head = ["quantity", "mean", "between-run sd"]
     if before:
-        head += ["mean error, Sokal window only", "sd / error, Sokal window only"]
-    head += ["mean error", "sd / error", "flagged unreliable"]
+        head += [f"mean error, {before_label}", f"sd / error, {before_label}"]
+    head += ["mean error", "sd / error", "p (honest)", "flagged unreliable"]
     lines = ["| " + " | ".join(head) + " |", "| " + " | ".join("---" for _ in head) + " |"]
+    inside = total = 0
+    time_only = []
     for k in KEYS:
         vals = [r[k][0] for r in runs]
         if any(v is None or not math.isfinite(v) for v in vals):
@@ -104,14 +123,24 @@ def table(after: dict, before: dict | None) -> str:
             eb = float(np.mean([r[k][1] for r in before["runs"]]))
             row += [f"{eb:.3g}", f"{sd / eb:.2f}"]
         ea = float(np.mean([r[k][1] for r in runs]))
-        row += [f"{ea:.3g}", f"**{sd / ea:.2f}**" if not 0.7 <= sd / ea <= 1.4 else f"{sd / ea:.2f}",
+        ok = 0.7 <= sd / ea <= 1.4
+        inside, total = inside + ok, total + 1
+        row += [f"{ea:.3g}", f"{sd / ea:.2f}" if ok else f"**{sd / ea:.2f}**", f"{p_honest(sd / ea, K):.2g}",
                 f"{sum(not r[k][2] for r in runs)}/{K}"]
         lines.append("| " + " | ".join(row) + " |")
+        te = [r.get("time_err", {}).get(k) for r in runs]
+        if all(e is not None for e in te):
+            time_only.append(f"{k} {sd / float(np.mean(te)):.2f}")
     seeds = sorted(r["seed"] for r in runs if r["seed"] is not None)
     lines.append("")
     lines.append(f"{K} runs (seeds {', '.join(map(str, seeds))}); the sd of {K} runs is uncertain by "
-                 f"1/sqrt(2 x {K - 1}) = {1 / math.sqrt(2 * (K - 1)):.0%}; bold: outside 0.7-1.4. "
-                 f"granrheo {after['version']}.")
+                 f"1/sqrt(2 x {K - 1}) = {1 / math.sqrt(2 * (K - 1)):.0%}; bold: outside 0.7-1.4; "
+                 f"inside: {inside} of {total} (honest errors land inside with probability "
+                 f"{inside_fraction(K):.0%} for {K} runs: {inside_fraction(K) * total:.0f} of {total} expected). "
+                 "p (honest): the two-sided probability of a ratio this far from 1 for honest errors. "
+                 + (f"sd / time-average error alone (the error without the preparation spread, `X_time_err`): "
+                    f"{', '.join(time_only)}. " if time_only else "")
+                 + f"granrheo {after['version']}.")
     return "\n".join(lines)
 
 
@@ -162,6 +191,7 @@ def main(argv=None) -> None:
     t = sub.add_parser("table")
     t.add_argument("--name", required=True, help="marker name in docs/accuracy.md, e.g. I0.1")
     t.add_argument("--before", help="source tree (PYTHONPATH) of the estimator to compare with")
+    t.add_argument("--before-label", default="before", help="column label of the --before estimator")
     t.add_argument("--cache", default="runs/replica_table", help="folder of the per-run JSON")
     t.add_argument("--no-doc", action="store_true", help="print only")
     t.add_argument("folders", nargs="+")
@@ -178,7 +208,7 @@ def main(argv=None) -> None:
     cache.mkdir(parents=True, exist_ok=True)
     after = _run_summarize(os.environ.get("PYTHONPATH"), a.folders, cache / f"{a.name}_after.json")
     before = _run_summarize(a.before, a.folders, cache / f"{a.name}_before.json") if a.before else None
-    text = table(after, before)
+    text = table(after, before, a.before_label)
     print(text)
     if not a.no_doc:
         write_doc(a.name, text)

@@ -11,10 +11,13 @@ quantity, the correlation time behind its error bar under ``uncertainty``
 ``reliable``), and under ``errors_unreliable`` the quantities whose series is
 shorter than ``granrheo.stats.MIN_TAUS`` correlation times, or that move with a
 shear rate whose series is (:func:`slow_mode_followers`; their error bars are
-likely low: average longer or run replicas). Two errors follow from the cell's physics instead: ``P_wall_err``
-from the viscous pressure law of the top wall (:func:`wall_pressure_estimate`), and
-``H_mean_preparation_sd``, the seed-to-seed spread of the gap that the draw of the grain sizes makes
-(:func:`preparation_sd_of_height`; ``H_mean_err`` is the error of one packing's time average).
+likely low: average longer or run replicas). Some errors follow from the cell's physics instead:
+``P_wall_err`` from the viscous pressure law of the top wall (:func:`wall_pressure_estimate`), the central
+normal stresses from the momentum balance next to it (:func:`pinned_estimate`), and for ``H_mean`` and
+``E_kin_per_grain`` the seed-to-seed spread that the draw of the grain sizes makes
+(:func:`preparation_sd_of_height`, :func:`with_preparation`: ``X_err`` holds it, ``X_time_err`` is the
+error of one packing's time average). ``dE_over_E`` gets Bartlett's error of a sample variance
+(``granrheo.stats.relative_sd``). ``V`` is the velocity the run imposed (:func:`imposed_velocity`).
 ``zeta_T`` and ``f_T`` follow the seed paper's sign (:func:`fabric_distributions`).
 
 The functions here read a run through these attributes only (a :class:`~granrheo.dem.simulation.Simulation`
@@ -217,9 +220,9 @@ def preparation_sd_of_height(scene, H: float) -> float:
     """The standard deviation of the mean gap between preparations (seeds) that the draw of the grain
     sizes alone makes: ``H`` scales with the grains' total area ``sum d^2``, whose relative standard
     deviation for ``n`` diameters uniform in ``[1 - p, 1 + p]`` is ``sqrt(var(d^2) / n) / <d^2>``, with
-    ``<d^2> = 1 + p^2/3`` and ``var(d^2) = 4 p^2/3 + 4 p^4/45``. ``H_mean_err`` is the error of the time
-    average of one packing; this is the part of the seed-to-seed spread that no time average sees
-    (reference cell: 0.19 d against 0.20 d measured between 8 seeds and H_mean_err = 0.02)."""
+    ``<d^2> = 1 + p^2/3`` and ``var(d^2) = 4 p^2/3 + 4 p^4/45``. ``H_mean_time_err`` is the error of the
+    time average of one packing; this is the part of the seed-to-seed spread that no time average sees
+    (reference cell: 0.19 d against 0.20 d measured between 8 seeds and H_mean_time_err = 0.02)."""
     p, n = scene.grains.polydispersity, max(scene.geometry.n, 1)
     d2 = 1.0 + p * p / 3.0
     var = 4.0 * p * p / 3.0 + 4.0 * p ** 4 / 45.0
