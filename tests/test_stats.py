@@ -254,19 +254,24 @@ def _dE_over_E_delta(x):
     return derived(lambda E, E2: math.sqrt(max(E2 - E * E, 0.0)) / E, {"E": x, "E2": x * x})
 
 
-def test_relative_fluctuation_of_ar1():
-    """``relative_sd`` (sqrt(var x) / <x>, Bartlett's variance of a sample variance) on 300 AR(1) series
-    of 400 samples plus an offset of 10 standard deviations: the between-series sd of the value over the
-    mean error is 0.96-1.06 for phi = 0, 0.5, 0.9 (seeds 3, 11, 12), for 1000 samples of phi = 0.98
-    (tau_exp 50) 0.97-0.98; the sd of 300 values is uncertain by 1/sqrt(2 x 299) = 4 %, bounds 4 of that
-    (0.84-1.16). For 400 samples of phi = 0.98 (8 tau_exp) it is 0.84-0.86 (conservative: the fitted mode
-    scatters), where the delta method on (<x>, <x^2>) gives 1.21-1.29 (too small errors); the bound asks
-    the delta method to be at least 1.25x further than relative_sd (measured 1.40-1.50)."""
+def test_relative_fluctuation_of_known_processes():
+    """``relative_sd`` (sqrt(var x) / <x>, Bartlett's variance of a sample variance) on 300 series of 400
+    samples plus an offset of 10 standard deviations: the between-series sd of the value over the mean
+    error is 0.96-1.06 for AR(1) with phi = 0, 0.5, 0.9 (seeds 3, 11, 12), 0.97-0.98 for 1000 samples of
+    phi = 0.98 (tau_exp 50), 0.93-1.05 for the anticorrelated MA(1) ``e_t - 0.8 e_{t-1}`` and 0.91-0.99 for
+    two modes (AR(1) phi = 0.5 plus half an AR(1) phi = 0.95; seeds 21-23). The sd of 300 values is
+    uncertain by 1/sqrt(2 x 299) = 4 %, bounds 4 of that (0.84-1.16). For 400 samples of phi = 0.98
+    (8 tau_exp) it is 0.84-0.86 (conservative: the fitted mode scatters), where the delta method on
+    (<x>, <x^2>) gives 1.21-1.29 (too small errors); the bound asks the delta method to be at least 1.25x
+    further than relative_sd (measured 1.40-1.50)."""
     from granrheo.stats import relative_sd
 
     rng = np.random.default_rng(11)
-    for phi, n in ((0.0, 400), (0.5, 400), (0.9, 400), (0.98, 1000)):
-        x = ar1(phi, n, 300, rng) + 10.0 / math.sqrt(1 - phi**2)
+    e = rng.standard_normal((300, 401))
+    cases = [ar1(phi, n, 300, rng) + 10.0 / math.sqrt(1 - phi**2)
+             for phi, n in ((0.0, 400), (0.5, 400), (0.9, 400), (0.98, 1000))]
+    cases += [e[:, 1:] - 0.8 * e[:, :-1] + 10.0, ar1(0.5, 400, 300, rng) + 0.5 * ar1(0.95, 400, 300, rng) + 10.0]
+    for phi, x in zip(("0", "0.5", "0.9", "0.98", "MA(1)", "two modes"), cases):
         es = [relative_sd(r) for r in x]
         v = np.array([e.mean for e in es])
         np.testing.assert_allclose(v, x.std(axis=1) / x.mean(axis=1), rtol=1e-12)
