@@ -260,21 +260,21 @@ def block_fit(x, n_grid: int = 60, min_blocks: int = 5) -> BlockFit:
     d0 = float(deviance(a0 * Xa))
     G = phis.size
     m = np.broadcast_to(np.maximum(y, floor), (G, y.size))
-    for _ in range(4):                        # iteratively reweighted least squares, per grid point
-        w = k / np.maximum(m, floor) ** 2
-        saa, say = w @ Xa ** 2, w @ (Xa * y)
-        sAA, sAy, saA = np.sum(w * XA ** 2, axis=1), np.sum(w * XA * y, axis=1), np.sum(w * XA * Xa, axis=1)
-        det = saa * sAA - saA ** 2
-        with np.errstate(invalid="ignore", divide="ignore"):
+    # grid points without a solution (a singular system: NaN or inf) are excluded below
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        for _ in range(4):                    # iteratively reweighted least squares, per grid point
+            w = k / np.maximum(m, floor) ** 2
+            saa, say = w @ Xa ** 2, w @ (Xa * y)
+            sAA, sAy, saA = np.sum(w * XA ** 2, axis=1), np.sum(w * XA * y, axis=1), np.sum(w * XA * Xa, axis=1)
+            det = saa * sAA - saA ** 2
             a = (sAA * say - saA * sAy) / det
             A = (saa * sAy - saA * say) / det
             A_only = sAy / sAA
-        neg_a = ~(a >= 0)
-        a = np.where(neg_a, 0.0, a)
-        A = np.where(neg_a, A_only, A)
-        m = a[:, None] * Xa[None, :] + A[:, None] * XA
-    dev = deviance(m)
-    with np.errstate(invalid="ignore"):   # grid points without a solution (NaN) are excluded below
+            neg_a = ~(a >= 0)
+            a = np.where(neg_a, 0.0, a)
+            A = np.where(neg_a, A_only, A)
+            m = a[:, None] * Xa[None, :] + A[:, None] * XA
+        dev = deviance(m)
         vN = a * n + A * hN
     dev = np.where(np.isfinite(dev) & np.all(m > 0, axis=1) & (A > 0), dev, np.inf)
     g = int(np.argmin(dev))
