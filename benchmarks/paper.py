@@ -18,10 +18,13 @@ last; mono only with ``--only mono``). The families (the name is the ``--only`` 
     walls          wall grains of half and twice the flowing size (geometry.wall_d = 0.5, 2), two I
     mono           a monodisperse packing (grains.polydispersity = 0; particles.vtu kept), two I
     restitution    mu = 0.4 with e = 0.1 and 0.9 at target I = 0.5 (the top of the I range)
-    height         n = 200 at two I, n = 800 at one (dE/E against the layer height; n = 100, 400 from above)
-    intermittency  the reference material at target I = 0.005, 0.002 (one sweep each, cheapest first)
+    replicas       seeds 2 and 3 of e = 0.1 and 0.9 at target I = 0.05, 0.1, 0.2 (seed 1 is the parametric
+                   sweeps'): the seed-to-seed spread of the restitution comparison
+    height         n = 200 and n = 800 at two I (dE/E against the layer height; n = 100, 400 from above)
+    intermittency  the reference material at target I = 0.005, 0.002, 0.001 (one sweep each, cheapest first)
 
-Full-run cost on the quick cell: about 35 CPU-minutes without the I = 0.002 point (docs/paper.md). ``--no-run``
+Full-run cost on the quick cell: about 35 CPU-minutes without the target I = 0.002 and 0.001 points, the
+replicas and n = 800 at I = 0.01 (docs/paper.md gives each family's cost). ``--no-run``
 analyses what is on disk (about 1 CPU-minute): ``OUT/paper.json`` (every number docs/paper.md quotes),
 ``OUT/timing.json`` (CPU and wall time per sweep call, accumulated over calls) and the figures
 ``FIGURES/paper_*.png``. The last lines printed are one ``paper <measurement> key=value ...`` line
@@ -74,6 +77,11 @@ def _sweep(family, name, I, sets, **mat):
     return {"family": family, "name": name, "I": list(I), "sets": CELL + material(**mat) + list(sets)}
 
 
+#: the targets of the replicated restitution comparison, and the seeds added to the parametric sweeps' seed 1
+REPLICA_I = [0.05, 0.1, 0.2]
+REPLICA_SEEDS = (2, 3)
+#: the targets below the parametric range (measured I about 0.73, 0.65 and 0.6 of them)
+INTERMITTENCY_I = (0.005, 0.002, 0.001)
 #: family -> list of sweeps (folder OUT/<family>/<name>); the parametric family is handled by PS
 SWEEPS = {
     "frictionless": [
@@ -92,20 +100,23 @@ SWEEPS = {
     "mono": [_sweep("mono", "polydispersity=0", [0.01, 0.1],
                     ["grains.polydispersity=0.0", "measure.vtu=true"])],
     "restitution": [_sweep("restitution", f"e={e:g}_high", [0.5], [], e=float(e)) for e in (0.1, 0.9)],
+    "replicas": [_sweep("replicas", f"e={e:g}_seed={k}", REPLICA_I, [f"run.seed={k}"], e=float(e))
+                 for e in (0.1, 0.9) for k in REPLICA_SEEDS],
     "height": [_sweep("height", "n=200", [0.01, 0.1], ["geometry.n=200", "measure.exclude=2"]),
-               _sweep("height", "n=800", [0.1], ["geometry.n=800"])],
-    "intermittency": [_sweep("intermittency", f"I={i:g}", [i], []) for i in (0.005, 0.002)],
+               _sweep("height", "n=800", [0.1, 0.01], ["geometry.n=800"])],
+    "intermittency": [_sweep("intermittency", f"I={i:g}", [i], []) for i in INTERMITTENCY_I],
 }
 FAMILIES = ["parametric"] + list(SWEEPS)
 #: the order of a full run: the cheap sweeps first, the costly ones (kappa = 1e5, the lowest I) last. The mono
-#: family is not in it: its centre crystallises and barely shears, so 5 units of central strain take more than
-#: ten times the nominal time (docs/paper.md section i); run it with --only mono
+#: family is not in it: its centre crystallises and barely shears, so its averaging ends only at the floor of
+#: the strain count (run.strain / LOCALISED_RATE_FLOOR = 100 nominal strain, 20 times a uniform point's
+#: duration; docs/paper.md section i); run it with --only mono
 ORDER = (["parametric/" + v["name"] for v in PS.variants(None) if v["name"] != "kappa=100000"]
-         + [f"{f}/{sw['name']}" for f in ("frictionless", "friction", "soft", "thin", "restitution")
+         + [f"{f}/{sw['name']}" for f in ("frictionless", "friction", "soft", "thin", "restitution", "replicas")
             for sw in SWEEPS[f]]
          + ["intermittency/I=0.005"]
          + [f"{f}/{sw['name']}" for f in ("walls", "height") for sw in SWEEPS[f]]
-         + ["parametric/kappa=100000", "intermittency/I=0.002"])
+         + ["parametric/kappa=100000", "intermittency/I=0.002", "intermittency/I=0.001"])
 
 
 def _children_cpu() -> float:
@@ -513,6 +524,72 @@ def m_restitution(S, fig_dir, written):
     return res, lines
 
 
+def _log_slope(pts, key, at: float) -> float:
+    """d key / d ln I of the curve ``pts`` at ``at`` (the segment of the measured points around it)."""
+    import numpy as np
+
+    I, _ = col(pts, "I")
+    y, _ = col(pts, key)
+    o = np.argsort(I)
+    lx, y = np.log(I[o]), y[o]
+    k = int(np.clip(np.searchsorted(lx, math.log(at)), 1, len(lx) - 1))
+    return float((y[k] - y[k - 1]) / (lx[k] - lx[k - 1]))
+
+
+def m_replicas(S):
+    """The seed-to-seed spread of the restitution comparison (section e): at each target I of REPLICA_I,
+    seed 1 (the parametric sweeps) and REPLICA_SEEDS for e = 0.1 and 0.9. Each seed's difference
+    e = 0.9 minus e = 0.1 is taken at the e = 0.9 run's measured I (the e = 0.1 value moved along the seed-1
+    curve's local slope in log I, as the interpolation of section e does); its mean over the seeds has
+    the error ``sd / sqrt(K)``; ``spread_over_err`` compares the between-seed standard deviation of each
+    quantity at one target (moved to the seeds' mean I in the same way) with the mean within-run error."""
+    import numpy as np
+
+    curves = {0.1: merged(S, "parametric/reference"), 0.9: merged(S, "parametric/e=0.9")}
+    res = {"targets": {}}
+    for It in REPLICA_I:
+        runs = {}
+        for e, curve in curves.items():
+            seeds = [p for p in curve if abs(p.get("I_target", 0) - It) < 1e-12]
+            for k in REPLICA_SEEDS:
+                seeds += [p for p in S.get(f"replicas/e={e:g}_seed={k}", [])
+                          if abs(p.get("I_target", 0) - It) < 1e-12]
+            runs[e] = seeds
+        if len(runs[0.1]) < 2 or len(runs[0.1]) != len(runs[0.9]):
+            continue
+        t = {"n_seeds": len(runs[0.1]), "I": {str(e): [p["I"] for p in r] for e, r in runs.items()}}
+        for key in ("nu", "mu_eff"):
+            diffs, errs = [], []
+            for a, b in zip(runs[0.1], runs[0.9]):
+                ya = a[key] + _log_slope(curves[0.1], key, b["I"]) * (math.log(b["I"]) - math.log(a["I"]))
+                diffs.append(b[key] - ya)
+                errs.append(math.hypot(a[key + "_err"], b[key + "_err"]))
+            d = np.array(diffs)
+            sd = float(np.std(d, ddof=1))
+            q = {"diffs": d.tolist(), "within_run_errs": errs, "mean": float(d.mean()),
+                 "err_of_mean_from_spread": sd / math.sqrt(len(d)), "between_seed_sd": sd,
+                 "mean_within_run_err": float(np.mean(errs)), "spread_over_err": sd / float(np.mean(errs)),
+                 "sigmas_from_spread": float(d.mean() / (sd / math.sqrt(len(d)))) if sd > 0 else math.nan}
+            for e, r in runs.items():
+                Im = math.exp(np.mean([math.log(p["I"]) for p in r]))
+                v = np.array([p[key] + _log_slope(curves[e], key, Im) * (math.log(Im) - math.log(p["I"])) for p in r])
+                q[f"e={e:g}"] = {"values_at_mean_I": v.tolist(), "mean_I": Im,
+                                 "between_seed_sd": float(np.std(v, ddof=1)),
+                                 "mean_within_run_err": float(np.mean([p[key + "_err"] for p in r])),
+                                 "spread_over_err": float(np.std(v, ddof=1) / np.mean([p[key + "_err"] for p in r]))}
+            t[key] = q
+        res["targets"][str(It)] = t
+    lines = []
+    for It, t in res["targets"].items():
+        for key in ("nu", "mu_eff"):
+            q = t[key]
+            lines.append(f"paper replicas I_target={It} {key} diff={q['mean']:+.4f}+-{q['err_of_mean_from_spread']:.4f} "
+                         f"(seeds {t['n_seeds']}, sd {q['between_seed_sd']:.4f} against within-run "
+                         f"{q['mean_within_run_err']:.4f}; e=0.1 sd/err {q['e=0.1']['spread_over_err']:.2f}, "
+                         f"e=0.9 sd/err {q['e=0.9']['spread_over_err']:.2f})")
+    return res, lines
+
+
 # ---- f, k) stiffness: laws, soft grains' velocity profiles, Z at the lowest I
 KAPPA_SWEEPS = {40.0: "soft/kappa=40", 100.0: "soft/kappa=100", 1e3: "parametric/kappa=1000",
                 1e4: "parametric/reference", 1e5: "parametric/kappa=100000"}
@@ -668,33 +745,55 @@ def psi6(p: dict) -> dict | None:
             "psi6_central_fraction_above_0.8": float(np.mean(q[cen] > 0.8))}
 
 
+MONO_KEYS = ("I", "nu", "mu_eff", "Z", "gamma_dot", "mu_wall")
+
+
 def m_mono(S, fig_dir, out: Path, written):
-    """Monodisperse (mono/polydispersity=0) against the polydisperse reference at target I = 0.01, from
-    the last configuration of each run (the monodisperse run need not have finished: see ORDER)."""
+    """Monodisperse (mono/polydispersity=0) against the polydisperse reference at target I = 0.01 and 0.1: the
+    last configuration of each run (finished or not: see ORDER), and a finished run's time averages with
+    its flags, its central rate over V / H and the |psi_6| of its central grains."""
     plt = _plt()
     n, L = 400, 20.0
-    runs = {"polydisperse (±20 %)": (out / "parametric" / "reference" / "I=0.01", "tab:blue"),
-            "monodisperse": (out / "mono" / "polydispersity=0" / "I=0.01", "tab:red")}
     res = {}
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.3))
-    for lab, (d, c) in runs.items():
-        snap = snapshot(d, n, L)
-        if snap is None:
-            continue
-        res[lab] = dict(snap, run_dir=str(d), finished=(d / "summary.json").exists())
-        axes[0].plot(snap["y"], snap["u_over_V"], "o-", color=c, ms=3, label=f"{lab}, t = {snap['t']:.0f}")
-        axes[1].plot(snap["y"], snap["psi6_slab"], "o-", color=c, ms=3, label=lab)
+    for It, style in (("0.01", "o-"), ("0.1", "s--")):
+        runs = {"polydisperse (±20 %)": (out / "parametric" / "reference" / f"I={It}", "tab:blue"),
+                "monodisperse": (out / "mono" / "polydispersity=0" / f"I={It}", "tab:red")}
+        for lab, (d, c) in runs.items():
+            snap = snapshot(d, n, L)
+            if snap is None:
+                continue
+            r = dict(snap, run_dir=str(d), finished=(d / "summary.json").exists())
+            if r["finished"]:
+                p = dict(json.loads((d / "summary.json").read_text()), run_dir=str(d))
+                r["summary"] = {k: p.get(k) for k in MONO_KEYS + tuple(k + "_err" for k in MONO_KEYS)
+                                + ("steady", "intermittent", "localised", "strain_averaged", "time",
+                                   "errors_unreliable", "notes")}
+                r["summary"]["rate_over_nominal"] = localisation(p)
+                r["summary"].update(psi6(p) or {})
+            res[f"{lab}, target I = {It}"] = r
+            axes[0].plot(snap["y"], snap["u_over_V"], style, color=c, ms=3,
+                         label=f"{lab}, target I = {It}, t = {snap['t']:.0f}")
+            axes[1].plot(snap["y"], snap["psi6_slab"], style, color=c, ms=3, label=f"{lab}, target I = {It}")
     axes[0].set_ylabel("u / V (grains' mean x velocity, last configuration)")
     axes[1].set_ylabel(r"$|\psi_6|$ (slab mean, last configuration)")
     for ax in axes:
         ax.set_xlabel("y / d")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle("Monodisperse against polydisperse grains at target I = 0.01 (mu = 0.4, e = 0.1, kappa = 1e4; "
-                 "n = 400, L = 20 d)", fontsize=10)
+    fig.suptitle("Monodisperse against polydisperse grains (mu = 0.4, e = 0.1, kappa = 1e4; n = 400, L = 20 d)",
+                 fontsize=10)
     _save(fig, fig_dir, "monodisperse", written)
-    lines = [f"paper mono {lab.split(' ')[0]} t={r['t']:.0f} psi6={r['psi6_mean']:.3f} "
-             f"frac_above_0.8={r['psi6_fraction_above_0.8']:.2f} finished={r['finished']}" for lab, r in res.items()]
+    lines = []
+    for lab, r in res.items():
+        line = (f"paper mono {lab.replace(' ', '')} t={r['t']:.0f} psi6={r['psi6_mean']:.3f} "
+                f"frac_above_0.8={r['psi6_fraction_above_0.8']:.2f} finished={r['finished']}")
+        sm = r.get("summary")
+        if sm:
+            line += (f" I={sm['I']:.3g} nu={sm['nu']:.4f}+-{sm['nu_err']:.4f} mu={sm['mu_eff']:.3f}+-"
+                     f"{sm['mu_eff_err']:.3f} localised={sm['localised']} rate/(V/H)={sm['rate_over_nominal']:.2f} "
+                     f"psi6_central={sm.get('psi6_central', math.nan):.3f}")
+        lines.append(line)
     return res, lines
 
 
@@ -703,6 +802,8 @@ HEIGHT_SWEEPS = {100: "thin/n=100", 200: "height/n=200", 400: "parametric/refere
 
 
 def m_height(S, fig_dir, written):
+    import numpy as np
+
     plt = _plt()
     res = {}
     fig, ax = plt.subplots(figsize=(6, 4.3))
@@ -718,6 +819,13 @@ def m_height(S, fig_dir, written):
                         yerr=[r["dE_over_E_err"] for r in rows], fmt="o-", color=c, capsize=3,
                         label=f"target I = {It:g} (measured " + ", ".join(f"{r['I']:.3g}" for r in rows) + ")")
         res[str(It)] = rows
+        if len(rows) >= 3:   # dE/E ~ H^k: the slope in log-log, weighted by the relative errors
+            H = np.log([r["H"] for r in rows])
+            y = np.log([r["dE_over_E"] for r in rows])
+            sy = np.array([r["dE_over_E_err"] / r["dE_over_E"] for r in rows])
+            fit = line_fit(H, y, sy)
+            res[f"exponent_{It:g}"] = {"k": fit["p1"], "k_err": fit["p1_err"], "chi2_dof": fit["chi2_dof"],
+                                       "H_range": [float(math.exp(v)) for v in fit["x_range"]]}
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("layer height H / d")
@@ -727,11 +835,32 @@ def m_height(S, fig_dir, written):
     ax.set_title("Kinetic-energy fluctuations against layer height (L = 20 d)", fontsize=9)
     _save(fig, fig_dir, "energy_height", written)
     lines = [f"paper height I_target={It} " + " ".join(f"H={r['H']:.1f}:{r['dE_over_E']:.3f}" for r in rows)
-             for It, rows in res.items()]
+             for It, rows in res.items() if not It.startswith("exponent")]
+    lines += [f"paper height {k} k={v['k']:.2f}+-{v['k_err']:.2f} chi2_dof={v['chi2_dof']:.2f}"
+              for k, v in res.items() if k.startswith("exponent")]
     return res, lines
 
 
 # ---- l) tangential-force anisotropy against the rotation-fluctuation estimate
+def f_T_paper(p: dict) -> float:
+    """``f_T`` of a summary in the paper's convention (a positive ``zeta_T`` turns the grain counterclockwise),
+    whichever sign convention the granrheo that wrote the summary used.
+
+    Both ``f_T`` and ``mu_eff_tangential_part`` come from the same fabric sums
+    (``granrheo.dem.summary.fabric_parts``): ``mu_T = A / sinc(dphi)`` and ``f_T = A / D`` with
+    ``A = int zeta_T cos 2phi dphi`` and ``D = int zeta_N cos^2 2phi dphi > 0``, so in the paper's convention
+    ``f_T`` has the sign of ``mu_T``. ``mu_T`` is the tangential forces' part of the shear stress, whose sign
+    does not depend on the convention of ``zeta_T``; a summary written with ``T = +F.t`` (``f_T`` opposite
+    to ``mu_T``) is turned round. Without ``mu_eff_tangential_part`` the value is returned as it is."""
+    ft = p.get("f_T")
+    if ft is None or not math.isfinite(ft):
+        return math.nan
+    muT = p.get("mu_eff_tangential_part")
+    if muT is None or not math.isfinite(muT) or muT == 0.0 or ft == 0.0:
+        return float(ft)
+    return float(math.copysign(abs(ft), muT))
+
+
 def ft_estimate(mu: float, I):
     """f_T ~ (sqrt 2 / pi) mu I^(1/3) (the seed paper's estimate from the rotation fluctuations)."""
     return math.sqrt(2.0) / math.pi * mu * I ** (1.0 / 3.0)
@@ -741,8 +870,9 @@ def m_ft(S, fig_dir, written):
     import numpy as np
 
     plt = _plt()
-    res = {"sign": "f_T of summary.json, the paper's convention (T = -F.t_ij, positive when it turns the grain "
-                   "counterclockwise; granrheo.dem.summary.fabric_distributions)", "groups": {}}
+    res = {"sign": "f_T in the paper's convention (T = -F.t_ij, positive when it turns the grain counterclockwise; "
+                   "granrheo.dem.summary.fabric_distributions), read by f_T_paper whatever the summary's "
+                   "version", "groups": {}}
     fig, ax = plt.subplots(figsize=(6, 5))
     cmap = plt.get_cmap("viridis")
     groups = {f"mu = {mu:g}": (mu, merged(S, *labs)) for mu, labs in MU_SWEEPS.items() if mu > 0}
@@ -750,11 +880,11 @@ def m_ft(S, fig_dir, written):
     for lab in ("parametric/kappa=1000", "parametric/kappa=100000", "soft/kappa=40"):
         groups[f"mu = 0.4, {lab.split('/')[1]}"] = (0.4, S.get(lab, []))
     for k, (name, (mu, pts)) in enumerate(groups.items()):
-        pts = [p for p in pts if p.get("f_T") is not None and math.isfinite(p["f_T"])]
+        pts = [p for p in pts if math.isfinite(f_T_paper(p))]
         if not pts:
             continue
         I = np.array([p["I"] for p in pts])
-        ft = np.array([p["f_T"] for p in pts])
+        ft = np.array([f_T_paper(p) for p in pts])
         fte = np.array([p.get("f_T_err", 0.0) for p in pts])
         est = ft_estimate(mu, I)
         ax.errorbar(est, ft, yerr=fte, fmt="o", color=cmap(k / len(groups)), ms=5, capsize=2, label=name)
@@ -776,42 +906,155 @@ def m_ft(S, fig_dir, written):
 
 
 # ---- m) where the flow becomes intermittent (MODEL.md: raw gap fluctuations above 1 %)
+#: Sarle's bimodality coefficient (skewness^2 + 1) / kurtosis is 1/3 for a normal distribution and 5/9 for a
+#: uniform one; above 5/9 a distribution is read as bimodal (two states, as a stick-slip flow's rate)
+BIMODAL_COEFFICIENT = 5.0 / 9.0
+#: a sample whose central shear rate is below this fraction of the nominal V / H counts as arrested
+ARREST_RATE = 0.1
+
+
+def bimodality(x) -> float:
+    """Sarle's bimodality coefficient ``(g^2 + 1) / (k + 3 (n - 1)^2 / ((n - 2)(n - 3)))`` with ``g`` and ``k`` the
+    bias-corrected sample skewness and excess kurtosis (NaN below 4 samples or for a constant series)."""
+    import numpy as np
+
+    x = np.asarray(x, dtype=float)
+    n = x.size
+    if n < 4 or not np.std(x) > 0:
+        return math.nan
+    z = (x - x.mean()) / np.std(x)
+    g1, k1 = float(np.mean(z ** 3)), float(np.mean(z ** 4) - 3.0)
+    g = g1 * math.sqrt(n * (n - 1)) / (n - 2)
+    k = (n - 1) / ((n - 2) * (n - 3)) * ((n + 1) * k1 + 6.0)
+    return (g * g + 1.0) / (k + 3.0 * (n - 1) ** 2 / ((n - 2) * (n - 3)))
+
+
+def series_stats(H, E, rate, nominal: float) -> dict:
+    """What the raw series of one run say about intermittency.
+
+    ``H`` the instantaneous gap of each averaging sample, ``E`` the layer's kinetic energy, ``rate`` the
+    central shear rate of each sample's own velocity profile and ``nominal`` = V / H. The relative gap
+    fluctuation (MODEL.md's 1 % criterion) gets its standard error by the delta method on the series of
+    ``H - <H>`` and its square (``granrheo.stats.derived``: their correlation time, which is tens of
+    samples for the gap). A stick-slip flow alternates between an arrested and a sliding state: its rate
+    distribution is bimodal (``bimodality`` above ``BIMODAL_COEFFICIENT``) and arrested samples (rate below
+    ``ARREST_RATE`` V / H) are far more frequent than the tail of one normal state of the same mean and
+    spread would give (``arrested_fraction_normal``); ``two_state`` is both. Bursts of the kinetic energy
+    show as its skewness, excess kurtosis and largest sample over its mean."""
+    import numpy as np
+    from granrheo import stats
+
+    H, E, rate = (np.asarray(a, dtype=float) for a in (H, E, rate))
+    ok = np.isfinite(rate)
+    x = H - H.mean()
+    est = stats.derived(lambda x, x2: math.sqrt(max(x2 - x * x, 0.0)), {"x": x, "x2": x * x})
+    r = rate[ok] / nominal
+    zE = (E - E.mean()) / E.std() if E.std() > 0 else np.zeros_like(E)
+    m, sd = float(r.mean()), float(r.std())
+    arrested_normal = 0.5 * math.erfc((m - ARREST_RATE) / (sd * math.sqrt(2.0))) if sd > 0 else 0.0
+    arrested = float(np.mean(r < ARREST_RATE))
+    bc = bimodality(r)
+    return {"n_samples": int(H.size), "H_mean": float(H.mean()), "H_sd": est.mean,
+            "H_relative_fluctuation": est.mean / float(H.mean()), "H_relative_fluctuation_err": est.err / float(H.mean()),
+            "H_tau_int_samples": stats.estimate(H).tau, "H_bimodality": bimodality(H),
+            "E_relative_fluctuation": float(E.std() / E.mean()), "E_skewness": float(np.mean(zE ** 3)),
+            "E_excess_kurtosis": float(np.mean(zE ** 4) - 3.0), "E_max_over_mean": float(E.max() / E.mean()),
+            "rate_mean_over_nominal": m, "rate_sd_over_nominal": sd, "rate_bimodality": bc,
+            "arrested_fraction": arrested, "arrested_fraction_normal": float(arrested_normal),
+            "corr_H_E": float(np.corrcoef(H, E)[0, 1]),
+            "two_state": bool(bc > BIMODAL_COEFFICIENT and arrested > 2.0 * arrested_normal + 0.02)}
+
+
+def raw_series(run_dir) -> dict | None:
+    """``series_stats`` of a finished run from its checkpoint (the per-sample velocity profiles give the
+    central rate of each sample; the time series the raw gap and the kinetic energy); ``rate`` keeps the
+    per-sample rates over V / H for the histograms."""
+    import numpy as np
+    from granrheo.dem import observers as O
+    from granrheo.dem.simulation import load_run
+    from granrheo.dem.summary import rate_from_profile
+
+    f = Path(run_dir) / "checkpoint.npz"
+    if not f.exists():
+        return None
+    _, _, smp, st = load_run(f)
+    ts = {k: np.asarray(v, dtype=float) for k, v in smp.ts.items()}
+    avg = ts["phase"] == 2
+    H = ts.get("H_raw", ts["H"])[avg]
+    if len(smp.prof) != avg.sum() or avg.sum() < 4:
+        return None
+    y0, bw, nb = st.bins
+    yc = y0 + (np.arange(nb) + 0.5) * bw
+    rate = np.array([rate_from_profile(pr[:, O.F_MVX], pr[:, O.F_M], yc, sl[0], sl[1])
+                     for pr, sl in zip(smp.prof, smp.slab)])
+    nominal = float(np.mean(ts["V"][avg])) / float(H.mean())
+    out = series_stats(H, ts["E_kin"][avg], rate, nominal)
+    out["rate"] = (rate / nominal).tolist()
+    return out
+
+
 def m_intermittency(S, fig_dir, written):
     import numpy as np
 
     plt = _plt()
-    pts = merged(S, "parametric/reference", "intermittency/I=0.005", "intermittency/I=0.002")
-    rows = [{"I_target": p["I_target"], "I": p["I"], "H_relative_fluctuation": p["H_relative_fluctuation"],
-             "H_relative_fluctuation_interval": p.get("H_relative_fluctuation_interval"),
-             "intermittent": p["intermittent"], "steady": p["steady"], "run_dir": p["run_dir"]} for p in pts]
-    res = {"threshold": 0.01, "points": rows}
-    if len(rows) >= 3:
-        low = sorted(rows, key=lambda r: r["I"])[:3]
-        x, y = np.log([r["I"] for r in low]), np.log([r["H_relative_fluctuation"] for r in low])
-        slope, icpt = np.polyfit(x, y, 1)
-        res["power_law_lowest_3"] = {"exponent": float(slope), "I_range": [low[0]["I"], low[-1]["I"]],
-                                     "I_at_threshold": float(math.exp((math.log(0.01) - icpt) / slope))
-                                     if slope < 0 else math.nan}
-    flagged = [r["I"] for r in rows if r["intermittent"]]
-    res["highest_intermittent_I"] = max(flagged) if flagged else None
-    res["lowest_uniform_I"] = min((r["I"] for r in rows if not r["intermittent"]), default=None)
-    fig, ax = plt.subplots(figsize=(6, 4.3))
-    ax.plot([r["I"] for r in rows], [r["H_relative_fluctuation"] for r in rows], "o-", label="raw gap H(t)")
-    ax.plot([r["I"] for r in rows], [r["H_relative_fluctuation_interval"] for r in rows], "s--",
-            label="gap averaged over each sampling interval")
+    labels = ["parametric/reference"] + [f"intermittency/I={i:g}" for i in INTERMITTENCY_I]
+    groups = {"n = 400 (H ~ 21 d)": merged(S, *labels), "n = 100 (H ~ 6 d)": merged(S, "thin/n=100")}
+    res = {"threshold": 0.01, "groups": {}}
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
+    for (name, pts), c in zip(groups.items(), ("tab:blue", "tab:red")):
+        rows, n_hist = [], 0
+        for p in pts:
+            raw = raw_series(p["run_dir"]) or {}
+            rows.append({"I_target": p["I_target"], "I": p["I"], "I_err": p.get("I_err"),
+                         "H_relative_fluctuation": p["H_relative_fluctuation"],
+                         "H_relative_fluctuation_interval": p.get("H_relative_fluctuation_interval"),
+                         "intermittent": p["intermittent"], "steady": p["steady"], "run_dir": p["run_dir"],
+                         "raw": {k: v for k, v in raw.items() if k != "rate"}})
+            thin = name.startswith("n = 100")
+            if raw and (p["I_target"] <= 0.01 + 1e-12 or thin):
+                shade = plt.get_cmap("Reds" if thin else "Blues")(0.35 + 0.65 * n_hist / 3.0)
+                n_hist += 1
+                ax2.hist(raw["rate"], bins=np.linspace(-1.0, 2.5, 36), histtype="step", density=True,
+                         color=shade, lw=1.3, ls="-" if thin else "--",
+                         label=f"{name.split(' (')[0]}, I = {p['I']:.2g}")
+        g = {"points": rows}
+        if len(rows) >= 3:
+            low = sorted(rows, key=lambda r: r["I"])[:3]
+            x, y = np.log([r["I"] for r in low]), np.log([r["H_relative_fluctuation"] for r in low])
+            slope, icpt = np.polyfit(x, y, 1)
+            g["power_law_lowest_3"] = {"exponent": float(slope), "I_range": [low[0]["I"], low[-1]["I"]],
+                                       "I_at_threshold": float(math.exp((math.log(0.01) - icpt) / slope))
+                                       if slope < 0 else math.nan}
+        flagged = [r["I"] for r in rows if r["intermittent"]]
+        g["highest_flagged_I"] = max(flagged) if flagged else None
+        g["two_state_I"] = [r["I"] for r in rows if r["raw"].get("two_state")]
+        res["groups"][name] = g
+        if rows:
+            e = [r["raw"].get("H_relative_fluctuation_err", math.nan) for r in rows]
+            ax.errorbar([r["I"] for r in rows], [r["H_relative_fluctuation"] for r in rows], yerr=e, fmt="o-",
+                        color=c, capsize=2, label=f"{name}: raw gap H(t)")
+            ax.plot([r["I"] for r in rows], [r["H_relative_fluctuation_interval"] for r in rows], "s:", color=c,
+                    mfc="none", label=f"{name}: gap averaged over each sampling interval")
     ax.axhline(0.01, color="k", lw=0.8, label="threshold 1 % (MODEL.md)")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(r"$I$ (measured)")
     ax.set_ylabel(r"$\delta H / \langle H \rangle$")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7)
-    ax.set_title("Reference material, n = 400, L = 20 d: gap fluctuations against I", fontsize=9)
+    ax.set_title("Reference material, L = 20 d: gap fluctuations against I", fontsize=9)
+    ax2.axvline(ARREST_RATE, color="k", lw=0.8, label=f"arrested below {ARREST_RATE:g} V/H")
+    ax2.set_xlabel(r"central shear rate of each sample / (V/H)")
+    ax2.set_ylabel("probability density")
+    ax2.set_title("per-sample central rate (thin layer; thick layer at target I <= 0.01)", fontsize=9)
+    for a in (ax, ax2):
+        a.grid(alpha=0.3, which="both")
+        a.legend(fontsize=6)
     _save(fig, fig_dir, "intermittency", written)
-    lines = ["paper intermittency " + " ".join(f"I={r['I']:.3g}:{r['H_relative_fluctuation']:.4f}"
-                                               f"{'(int)' if r['intermittent'] else ''}" for r in rows)]
+    lines = []
+    for name, g in res["groups"].items():
+        lines.append(f"paper intermittency {name.split(' (')[0].replace(' ', '')} " + " ".join(
+            f"I={r['I']:.3g}:{r['H_relative_fluctuation']:.4f}{'(int)' if r['intermittent'] else ''}"
+            f"{'(2state)' if r['raw'].get('two_state') else ''}" for r in g["points"]))
     return res, lines
-
 
 
 def costs(out: Path) -> dict:
@@ -848,6 +1091,7 @@ def analyse(out: Path, fig_dir: Path) -> dict:
         ("frictionless", lambda: m_frictionless(S, fig_dir, written)),
         ("friction", lambda: m_friction(S, fig_dir, written, rows_par)),
         ("restitution", lambda: m_restitution(S, fig_dir, written)),
+        ("replicas", lambda: m_replicas(S)),
         ("stiffness", lambda: m_stiffness(S, fig_dir, written)),
         ("walls", lambda: m_geometry(S, fig_dir, written, "walls")),
         ("thin", lambda: m_geometry(S, fig_dir, written, "thin")),
