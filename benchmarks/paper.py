@@ -1121,6 +1121,15 @@ def analyse(out: Path, fig_dir: Path) -> dict:
     return result
 
 
+def labels_for(only) -> list[str]:
+    """The sweeps a run goes through: ``ORDER`` without ``--only``, else every sweep of the named families
+    in ``ORDER``'s order (the mono family, outside ``ORDER``, last)."""
+    if not only:
+        return list(ORDER)
+    everything = ORDER + [f"mono/{sw['name']}" for sw in SWEEPS["mono"]]
+    return [lab for lab in everything if lab.split("/")[0] in only]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -1135,7 +1144,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if not args.no_run:
-        labels = [lab for lab in ORDER if not args.only or lab.split("/")[0] in args.only]
+        labels = labels_for(args.only)
         try:
             run_sweeps(labels, out, args.workers)
         except Exception as exc:

@@ -84,3 +84,15 @@ def test_relative_gap_fluctuation_and_its_error(paper):
     assert np.mean(est) == pytest.approx(sd / H0, abs=3 * exact / math.sqrt(60))
     assert np.mean(err) == pytest.approx(exact, rel=0.25)
     assert np.std(est, ddof=1) == pytest.approx(np.mean(err), rel=0.25)
+
+
+def test_only_selects_the_named_families(paper):
+    """The mono family is outside the default order (its averaging lasts 20 times a uniform point's) and
+    runs with --only mono; --only intermittency runs its targets from the cheapest to the costliest."""
+    assert not any(lab.startswith("mono/") for lab in paper.labels_for(None))
+    assert paper.labels_for(["mono"]) == ["mono/polydispersity=0"]
+    assert paper.labels_for(["intermittency"]) == ["intermittency/I=0.005", "intermittency/I=0.002",
+                                                   "intermittency/I=0.001"]
+    assert set(paper.labels_for(["height", "replicas"])) == {
+        "height/n=200", "height/n=800", "replicas/e=0.1_seed=2", "replicas/e=0.1_seed=3",
+        "replicas/e=0.9_seed=2", "replicas/e=0.9_seed=3"}
