@@ -97,8 +97,12 @@ SWEEPS = {
     "thin": [_sweep("thin", "n=100", [0.01, 0.05, 0.1, 0.2],
                     ["geometry.n=100", "measure.exclude=0.5", "measure.bin_width=0.5"])],
     "walls": [_sweep("walls", f"wall_d={w:g}", [0.01, 0.1], [f"geometry.wall_d={w!r}"]) for w in (0.5, 2.0)],
+    # the same monodisperse run at target I = 0.1 averaged over 20 strain instead of 5: its centre compacts and
+    # stops shearing during the first 5 (docs/paper.md section i)
     "mono": [_sweep("mono", "polydispersity=0", [0.01, 0.1],
-                    ["grains.polydispersity=0.0", "measure.vtu=true"])],
+                    ["grains.polydispersity=0.0", "measure.vtu=true"]),
+             _sweep("mono", "polydispersity=0_strain=20", [0.1],
+                    ["grains.polydispersity=0.0", "measure.vtu=true", "run.strain=20"])],
     "restitution": [_sweep("restitution", f"e={e:g}_high", [0.5], [], e=float(e)) for e in (0.1, 0.9)],
     "replicas": [_sweep("replicas", f"e={e:g}_seed={k}", REPLICA_I, [f"run.seed={k}"], e=float(e))
                  for e in (0.1, 0.9) for k in REPLICA_SEEDS],

@@ -90,7 +90,7 @@ def test_only_selects_the_named_families(paper):
     """The mono family is outside the default order (its averaging lasts 20 times a uniform point's) and
     runs with --only mono; --only intermittency runs its targets from the cheapest to the costliest."""
     assert not any(lab.startswith("mono/") for lab in paper.labels_for(None))
-    assert paper.labels_for(["mono"]) == ["mono/polydispersity=0"]
+    assert paper.labels_for(["mono"]) == ["mono/polydispersity=0", "mono/polydispersity=0_strain=20"]
     assert paper.labels_for(["intermittency"]) == ["intermittency/I=0.005", "intermittency/I=0.002",
                                                    "intermittency/I=0.001"]
     assert set(paper.labels_for(["height", "replicas"])) == {
