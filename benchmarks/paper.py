@@ -760,9 +760,12 @@ def m_mono(S, fig_dir, out: Path, written):
     n, L = 400, 20.0
     res = {}
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.3))
-    for It, style in (("0.01", "o-"), ("0.1", "s--")):
-        runs = {"polydisperse (±20 %)": (out / "parametric" / "reference" / f"I={It}", "tab:blue"),
-                "monodisperse": (out / "mono" / "polydispersity=0" / f"I={It}", "tab:red")}
+    for It, style in (("0.01", "o-"), ("0.1", "s--"), ("0.1", "^:")):
+        if style == "^:":   # the target I = 0.1 run averaged over 20 strain
+            runs = {"monodisperse, 20 strain": (out / "mono" / "polydispersity=0_strain=20" / f"I={It}", "tab:purple")}
+        else:
+            runs = {"polydisperse (±20 %)": (out / "parametric" / "reference" / f"I={It}", "tab:blue"),
+                    "monodisperse": (out / "mono" / "polydispersity=0" / f"I={It}", "tab:red")}
         for lab, (d, c) in runs.items():
             snap = snapshot(d, n, L)
             if snap is None:
@@ -775,6 +778,8 @@ def m_mono(S, fig_dir, out: Path, written):
                                    "errors_unreliable", "notes")}
                 r["summary"]["rate_over_nominal"] = localisation(p)
                 r["summary"].update(psi6(p) or {})
+                raw = raw_series(d) or {}
+                r["summary"].update({k: raw.get(k) for k in ("rate_quarters", "nu_quarters")})
             res[f"{lab}, target I = {It}"] = r
             axes[0].plot(snap["y"], snap["u_over_V"], style, color=c, ms=3,
                          label=f"{lab}, target I = {It}, t = {snap['t']:.0f}")
@@ -981,7 +986,7 @@ def raw_series(run_dir) -> dict | None:
     f = Path(run_dir) / "checkpoint.npz"
     if not f.exists():
         return None
-    _, _, smp, st = load_run(f)
+    sc, _, smp, st = load_run(f)
     ts = {k: np.asarray(v, dtype=float) for k, v in smp.ts.items()}
     avg = ts["phase"] == 2
     H = ts.get("H_raw", ts["H"])[avg]
@@ -994,6 +999,14 @@ def raw_series(run_dir) -> dict | None:
     nominal = float(np.mean(ts["V"][avg])) / float(H.mean())
     out = series_stats(H, ts["E_kin"][avg], rate, nominal)
     out["rate"] = (rate / nominal).tolist()
+    # the drift over the averaging: the central rate and solid fraction (grain area in the central slabs
+    # over their area) of each quarter of the samples
+    prof = np.asarray(smp.prof)
+    sel = np.array([(yc > a) & (yc < b) for a, b in smp.slab])
+    nu = (prof[:, :, O.F_AREA] * sel).sum(axis=1) / (sc.geometry.L * bw * np.maximum(sel.sum(axis=1), 1))
+    q = np.array_split(np.arange(len(nu)), 4)
+    out["rate_quarters"] = [float(np.nanmean(rate[k]) / nominal) for k in q]
+    out["nu_quarters"] = [float(nu[k].mean()) for k in q]
     return out
 
 
