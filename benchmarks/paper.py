@@ -18,7 +18,7 @@ last; mono only with ``--only mono``). The families (the name is the ``--only`` 
     walls          wall grains of half and twice the flowing size (geometry.wall_d = 0.5, 2), two I
     mono           a monodisperse packing (grains.polydispersity = 0; particles.vtu kept), two I
     restitution    mu = 0.4 with e = 0.1 and 0.9 at target I = 0.5 (the top of the I range)
-    replicas       seeds 2 and 3 of e = 0.1 and 0.9 at target I = 0.05, 0.1, 0.2 (seed 1 is the parametric
+    replicas       seeds 2-5 of e = 0.1 and 0.9 at target I = 0.05, 0.1, 0.2 (seed 1 is the parametric
                    sweeps'): the seed-to-seed spread of the restitution comparison
     height         n = 200 and n = 800 at two I (dE/E against the layer height; n = 100, 400 from above)
     intermittency  the reference material at target I = 0.005, 0.002, 0.001 (one sweep each, cheapest first)
@@ -79,7 +79,7 @@ def _sweep(family, name, I, sets, **mat):
 
 #: the targets of the replicated restitution comparison, and the seeds added to the parametric sweeps' seed 1
 REPLICA_I = [0.05, 0.1, 0.2]
-REPLICA_SEEDS = (2, 3)
+REPLICA_SEEDS = (2, 3, 4, 5)
 #: the targets below the parametric range (measured I about 0.73, 0.65 and 0.6 of them)
 INTERMITTENCY_I = (0.005, 0.002, 0.001)
 #: family -> list of sweeps (folder OUT/<family>/<name>); the parametric family is handled by PS
