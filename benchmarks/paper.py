@@ -18,8 +18,8 @@ last; mono only with ``--only mono``). The families (the name is the ``--only`` 
     walls          wall grains of half and twice the flowing size (geometry.wall_d = 0.5, 2), two I
     mono           a monodisperse packing (grains.polydispersity = 0; particles.vtu kept), two I
     restitution    mu = 0.4 with e = 0.1 and 0.9 at target I = 0.5 (the top of the I range)
-    replicas       seeds 2-5 of e = 0.1 and 0.9 at target I = 0.05, 0.1, 0.2 (seed 1 is the parametric
-                   sweeps'): the seed-to-seed spread of the restitution comparison
+    replicas       seeds 1-5 of e = 0.1 and 0.9 at target I = 0.05, 0.1, 0.2 (seed 1 is the parametric
+                   sweeps' point): the seed-to-seed spread of the restitution comparison
     height         n = 200 and n = 800 at two I (dE/E against the layer height; n = 100, 400 from above)
     intermittency  the reference material at target I = 0.005, 0.002, 0.001 (one sweep each, cheapest first)
 
@@ -77,9 +77,10 @@ def _sweep(family, name, I, sets, **mat):
     return {"family": family, "name": name, "I": list(I), "sets": CELL + material(**mat) + list(sets)}
 
 
-#: the targets of the replicated restitution comparison, and the seeds added to the parametric sweeps' seed 1
+#: the targets of the replicated restitution comparison and their seeds (seed 1 is the parametric sweeps' run:
+#: its own folder holds the same trajectory, summarised by the same code as the other seeds)
 REPLICA_I = [0.05, 0.1, 0.2]
-REPLICA_SEEDS = (2, 3, 4, 5)
+REPLICA_SEEDS = (1, 2, 3, 4, 5)
 #: the targets below the parametric range (measured I about 0.73, 0.65 and 0.6 of them)
 INTERMITTENCY_I = (0.005, 0.002, 0.001)
 #: family -> list of sweeps (folder OUT/<family>/<name>); the parametric family is handled by PS
@@ -542,7 +543,7 @@ def _log_slope(pts, key, at: float) -> float:
 
 def m_replicas(S):
     """The seed-to-seed spread of the restitution comparison (section e): at each target I of REPLICA_I,
-    seed 1 (the parametric sweeps) and REPLICA_SEEDS for e = 0.1 and 0.9. Each seed's difference
+    the runs of REPLICA_SEEDS for e = 0.1 and 0.9. Each seed's difference
     e = 0.9 minus e = 0.1 is taken at the e = 0.9 run's measured I (the e = 0.1 value moved along the seed-1
     curve's local slope in log I, as the interpolation of section e does); its mean over the seeds has
     the error ``sd / sqrt(K)``; ``spread_over_err`` compares the between-seed standard deviation of each
@@ -554,7 +555,7 @@ def m_replicas(S):
     for It in REPLICA_I:
         runs = {}
         for e, curve in curves.items():
-            seeds = [p for p in curve if abs(p.get("I_target", 0) - It) < 1e-12]
+            seeds = []
             for k in REPLICA_SEEDS:
                 seeds += [p for p in S.get(f"replicas/e={e:g}_seed={k}", [])
                           if abs(p.get("I_target", 0) - It) < 1e-12]
