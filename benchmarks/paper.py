@@ -13,7 +13,7 @@ last; mono only with ``--only mono``). The families (the name is the ``--only`` 
     parametric     the six sweeps of the parametric study (reference, mu = 0 / 0.8, e = 0.9, kappa = 1e3 / 1e5)
     frictionless   mu = 0: e = 0.9 over the parametric I values, and both e at target I = 0.5, 0.7
     friction       mu = 0.1, 0.2, 0.6, 1.0 at target I = 0.02, 0.05, 0.1 (quasi-static mu_s, nu_max against mu)
-    soft           kappa = 40 and 100 (soft grains: localisation, Z_max against kappa)
+    soft           kappa = 40 and 100 (soft grains: localisation, Z_max against kappa); kappa = 40 at n = 200, 800
     thin           a thin layer, n = 100 (H about 5 d; 0.5 d excluded, slabs of 0.5 d)
     walls          wall grains of half and twice the flowing size (geometry.wall_d = 0.5, 2), two I
     mono           a monodisperse packing (grains.polydispersity = 0; particles.vtu kept), two I
@@ -94,7 +94,10 @@ SWEEPS = {
     # soft grains overlap by several times 3/kappa during the loose preparation's impacts (0.12 d at kappa = 100):
     # run.max_overlap 0.3 lets the run go on (the overlap is then part of the physics being measured)
     "soft": [_sweep("soft", f"kappa={k:g}", [0.01, 0.05, 0.1, 0.2], ["run.max_overlap=0.3"], kappa=float(k))
-             for k in (40, 100)],
+             for k in (40, 100)]
+            # the soft grains' localisation against the layer height (n = 100 is the thin cell of section h)
+            + [_sweep("soft", f"kappa=40_n={n}", [0.01], ["run.max_overlap=0.3", f"geometry.n={n}"] + ex, kappa=40.0)
+               for n, ex in ((200, ["measure.exclude=2"]), (800, []))],
     "thin": [_sweep("thin", "n=100", [0.01, 0.05, 0.1, 0.2],
                     ["geometry.n=100", "measure.exclude=0.5", "measure.bin_width=0.5"])],
     "walls": [_sweep("walls", f"wall_d={w:g}", [0.01, 0.1], [f"geometry.wall_d={w!r}"]) for w in (0.5, 2.0)],
@@ -539,6 +542,26 @@ def _log_slope(pts, key, at: float) -> float:
     lx, y = np.log(I[o]), y[o]
     k = int(np.clip(np.searchsorted(lx, math.log(at)), 1, len(lx) - 1))
     return float((y[k] - y[k - 1]) / (lx[k] - lx[k - 1]))
+
+
+def m_soft_height(S):
+    """The soft grains' (kappa = 40) central rate over V / H at target I = 0.01 against the layer height,
+    beside the rigid reference material's at the same n."""
+    rows = {}
+    for lab, name in (("kappa = 40", {200: "soft/kappa=40_n=200", 400: "soft/kappa=40", 800: "soft/kappa=40_n=800"}),
+                      ("kappa = 1e4", {200: "height/n=200", 400: "parametric/reference", 800: "height/n=800"})):
+        out = []
+        for n, sw in name.items():
+            for p in S.get(sw, []):
+                if abs(p.get("I_target", 0) - 0.01) < 1e-12:
+                    out.append({"n": n, "H": p["H_mean"], "I": p["I"], "rate_over_nominal": localisation(p),
+                                "nu": p["nu"], "mu_eff": p["mu_eff"], "mu_eff_err": p["mu_eff_err"],
+                                "localised": p.get("localised"), "run_dir": p["run_dir"]})
+        rows[lab] = out
+    lines = [f"paper soft_height {lab.replace(' ', '')} " + " ".join(
+        f"n={r['n']}:H={r['H']:.1f},I={r['I']:.3g},rate/(V/H)={r['rate_over_nominal']:.2f}" for r in rs)
+        for lab, rs in rows.items()]
+    return rows, lines
 
 
 def m_replicas(S):
@@ -1110,6 +1133,7 @@ def analyse(out: Path, fig_dir: Path) -> dict:
         ("friction", lambda: m_friction(S, fig_dir, written, rows_par)),
         ("restitution", lambda: m_restitution(S, fig_dir, written)),
         ("replicas", lambda: m_replicas(S)),
+        ("soft_height", lambda: m_soft_height(S)),
         ("stiffness", lambda: m_stiffness(S, fig_dir, written)),
         ("walls", lambda: m_geometry(S, fig_dir, written, "walls")),
         ("thin", lambda: m_geometry(S, fig_dir, written, "thin")),
