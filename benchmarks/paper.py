@@ -7,7 +7,7 @@ src/granrheo/presets.py), run through ``granrheo.sweep.run_sweep``: each sweep h
 their checkpoints and retries failed ones. The six sweeps of benchmarks/parametric_study.py (mu in
 {0, 0.4, 0.8}, e in {0.1, 0.9}, kappa in {1e3, 1e4, 1e5}) are run by that script's own function into
 ``OUT/parametric/`` (the same folders as ``parametric_study.py --out OUT/parametric``). A full run goes
-through ``ORDER`` (the cheap sweeps first; kappa = 1e5 and the target I = 0.002 point, the costliest,
+through ``ORDER`` (the cheap sweeps first; kappa = 1e5 and the target I = 0.002 and 0.001 points, the costliest,
 last; mono only with ``--only mono``). The families (the name is the ``--only`` argument)::
 
     parametric     the six sweeps of the parametric study (reference, mu = 0 / 0.8, e = 0.9, kappa = 1e3 / 1e5)
@@ -23,8 +23,8 @@ last; mono only with ``--only mono``). The families (the name is the ``--only`` 
     height         n = 200 and n = 800 at two I (dE/E against the layer height; n = 100, 400 from above)
     intermittency  the reference material at target I = 0.005, 0.002, 0.001 (one sweep each, cheapest first)
 
-Full-run cost on the quick cell: about 35 CPU-minutes without the target I = 0.002 and 0.001 points, the
-replicas and n = 800 at I = 0.01 (docs/paper.md gives each family's cost). ``--no-run``
+Full-run cost on the quick cell: about 58 CPU-minutes of worker CPU with every family (docs/paper.md gives
+each family's cost), of which the target I = 0.002 and 0.001 points take 15 and the mono family 12. ``--no-run``
 analyses what is on disk (about 1 CPU-minute): ``OUT/paper.json`` (every number docs/paper.md quotes),
 ``OUT/timing.json`` (CPU and wall time per sweep call, accumulated over calls) and the figures
 ``FIGURES/paper_*.png``. The last lines printed are one ``paper <measurement> key=value ...`` line
