@@ -465,6 +465,56 @@ def test_extra_runs_share_the_pool_and_are_not_points(scene, tmp_path):
         run_sweep(scene, sweep_points(I=[0.2]), out, extra={"I=0.2": (other, tmp_path / "x")})
 
 
+def test_a_folder_written_before_run_gravity_start_is_still_the_same_scene(scene, tmp_path):
+    """``run.gravity_start`` acts on gravity flows only: a plane-shear folder whose summary.json does not
+    have the key (written before it existed) is the same finished point, while a gravity flow's table
+    without it reads as ``"prepared"`` (how such runs started), which is another scene than ``"law"``."""
+    from granrheo.dem.scene import comparable, load_scene
+
+    plan = plan_sweep(scene, sweep_points(I=[0.2]), tmp_path)
+    old = plan[0].scene_dict
+    del old["run"]["gravity_start"]
+    plan[0].folder.mkdir(parents=True)
+    (plan[0].folder / "summary.json").write_text(json.dumps({"scene": old, "steps": 1}))
+    assert plan_sweep(scene, sweep_points(I=[0.2]), tmp_path)[0].status == "done"
+    flow = load_scene("dem/inclined_plane.toml").to_dict()
+    assert flow["run"]["gravity_start"] == "law"
+    del flow["run"]["gravity_start"]
+    assert comparable(flow)["run"]["gravity_start"] == "prepared"
+    assert "gravity_start" not in comparable(old)["run"]
+
+
+def test_hooks_run_in_the_caller_while_an_extra_run_still_runs(scene, tmp_path):
+    """``on_points_done`` (the pipeline's fit and solves) is called once, when every point is finished
+    and an extra run (a gravity flow) still runs, with sweep.json already written; ``on_extra_done``
+    after the extra run's outcome, with that outcome. The fast point (I = 0.2, about 0.6 s) ends while
+    the slow extra run (I = 0.02, about 3 s) runs on the other worker. A rerun, which runs nothing,
+    calls neither hook."""
+    from granrheo.dem.scene import load_scene
+
+    slow = load_scene(scene, ["drive.I=0.02"])
+    out, calls = tmp_path / "s", []
+
+    def points_done():
+        running = not (tmp_path / "slow" / "summary.json").exists()
+        calls.append(("points", [e["run_dir"] for e in load(out / "sweep.json")], running))
+
+    def extra_done(name, outcome):
+        calls.append(("extra", name, outcome[0], outcome[1]["steps"]))
+
+    def go():
+        return run_sweep(scene, sweep_points(I=[0.2]), out, workers=2, extra={"slow": (slow, tmp_path / "slow")},
+                         on_points_done=points_done, on_extra_done=extra_done)
+
+    res = go()
+    steps = load(tmp_path / "slow" / "summary.json")["steps"]
+    assert calls == [("points", ["I=0.2"], True), ("extra", "slow", "ok", steps)]
+    assert res.extra["slow"][0] == "ok" and [s["run_dir"] for s in load(out / "sweep.json")] == ["I=0.2"]
+    calls.clear()
+    go()
+    assert calls == []
+
+
 def test_flow_regime_names_where_the_flow_becomes_intermittent():
     """The sweep table and sweep.json name the lowest-I point that is steady and not intermittent and the
     highest-I point that is intermittent (by target I), with their measured I; None where there is none."""

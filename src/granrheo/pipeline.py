@@ -10,7 +10,10 @@
    preset's sizes -> ``OUT/flows/<scene>/`` (resumable like the sweep points); they run in the sweep's
    pool of workers, started with its points costliest first (``run_sweep(extra=...)``), so that no core
    idles; ``times_s``: ``dem`` the wall time of that shared stage, ``sweep`` and ``flows`` the seconds
-   from its start to the end of the last point and of the last flow;
+   from its start to the end of the last point and of the last flow (as collected by the sweep);
+   steps 2 and 3 run in the main process as soon as the last sweep point is done, while the pool still
+   runs flows (``run_sweep(on_points_done=...)``; ``stages_during_dem`` in pipeline.json), and so does
+   the comparison of each flow that ends after them (local model);
 5. **compare**: each flow against the continuum case set up from its own parameters -> ``OUT/compare/<scene>/``;
    with ``model = "nonlocal"`` (``granrheo pipeline --model nonlocal``) the nonlocal amplitude A is first
    fitted (``granrheo fit --nonlocal``) on the preset's ``nonlocal_fit`` flows into
@@ -74,14 +77,35 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
     flow_scenes = {name: load_scene(PR.scene_path(f"{name}.toml"), list(sets)) for name, sets in pr.flows.items()}
 
     # 1. sweep, with the gravity flows of step 4 in the same pool (costliest first: no core idles while a
-    # flow runs after the sweep)
+    # flow runs after the sweep); the fit and the solves run as soon as the last sweep point is done and
+    # each flow is compared as soon as it ends (local model), while the pool still runs the other flows
     t0 = time.perf_counter()
     _say(quiet, f"[1/5] sweep: {pr.sweep_scene} at I = {', '.join(map(str, pr.I))}, and the DEM flows "
                 f"{', '.join(flow_scenes)} in the same pool")
+    stages = {"law": None, "fit_problems": [], "solve_problems": [], "comps": {}, "compare_problems": {}}
+    state.update(law=None, fit_table=[], fit_notes=[], figures=[])
+
+    def fit_and_solve():
+        t1 = time.perf_counter()
+        _say(quiet, "[2/5] fit")
+        stages["law"] = _fit_stage(pr, out, state, stages["fit_problems"])
+        times["fit"] = time.perf_counter() - t1
+        t1 = time.perf_counter()
+        _say(quiet, "[3/5] solve the shipped continuum cases")
+        state["solves"] = _solve_stage(out, stages["law"], stages["solve_problems"], warnings)
+        times["solve"] = time.perf_counter() - t1
+
+    def flow_done(name, outcome):
+        if model == "local" and "fit" in times and stages["law"] is not None and outcome[0] == "ok":
+            t1 = time.perf_counter()
+            _compare_flow(name, out, stages["law"], "local", stages["comps"], stages["compare_problems"])
+            times["compare"] = times.get("compare", 0.0) + time.perf_counter() - t1
+
     res = run_sweep(PR.scene_path(pr.sweep_scene), sweep_points(I=list(pr.I)), out / "sweep",
                     workers=workers, dask=dask, quiet=quiet, sets=list(pr.sweep_sets),
                     extra={name: (scene, out / "flows" / name) for name, scene in flow_scenes.items()},
-                    neighbour_start=pr.neighbour_start if neighbour_start is None else bool(neighbour_start))
+                    neighbour_start=pr.neighbour_start if neighbour_start is None else bool(neighbour_start),
+                    on_points_done=fit_and_solve, on_extra_done=flow_done)
     for f in res.failures:
         problems.append(f"sweep point {f['folder']}: {f['reason']}")
     times["dem"] = time.perf_counter() - t0
@@ -93,48 +117,12 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
                       "failures": res.failures, "regime": flow_regime(res.summaries),
                       "neighbour_started": res.neighbour_started}
 
-    # 2. fit
-    t0 = time.perf_counter()
-    _say(quiet, "[2/5] fit")
-    from .fit.calibrate import calibrate
-
-    law_path = None
-    state.update(law=None, fit_table=[], fit_notes=[], figures=[])
-    try:
-        fit = calibrate(out / "sweep", law=pr.fit_law, include_unsteady=pr.fit_include_unsteady)
-    except ConfigError as exc:  # too few usable points: report it, run the flows, skip what needs a law
-        problems.append(f"fit: {exc}")
-    else:
-        law_path = Path(fit["path"])
-        state["law"] = str(law_path)
-        state["fit_table"] = fit_table(fit["result"])
-        state["fit_notes"] = list(fit["notes"])
-        state["figures"] = [str(Path(f).relative_to(out)) for f in fit["figures"] if str(f).endswith(".png")]
-        c = fit["result"].comparison
-        if c:
-            state["form_comparison"] = (f"{c['preferred']} preferred (delta BIC = {c['delta_bic']:.1f}, "
-                                        f"{c['evidence']})")
-    times["fit"] = time.perf_counter() - t0
-
-    # 3. solve the shipped layer cases
-    t0 = time.perf_counter()
-    _say(quiet, "[3/5] solve the shipped continuum cases")
-    from .continuum.solve import solve_case
-
-    solves = {}
-    for name in (LAYER_CASES if law_path is not None else ()):
-        case = PR.resource_dir("continuum") / f"{name}.toml"
-        try:
-            sol = solve_case(case, law_path, (), out / "solve" / name)
-        except (ConfigError, RuntimeError) as exc:
-            solves[name] = {"ok": False, "reason": str(exc).splitlines()[0]}
-            problems.append(f"solve {name}: {solves[name]['reason']}")
-            continue
-        solves[name] = {"ok": True, "iterations": sol["iterations"], "wall_time_s": sol["wall_time_s"],
-                        "error": sol.get("error", {}), "u_max": sol["u_max"], **solution_flags(sol)}
-        warnings.extend(f"solve {name}: {w}" for w in solves[name]["warnings"])
-    times["solve"] = time.perf_counter() - t0
-    state["solves"] = solves
+    # 2. fit and 3. solve, unless they ran while the flows did
+    state["stages_during_dem"] = "fit" in times
+    if "fit" not in times:
+        fit_and_solve()
+    law_path = stages["law"]
+    problems.extend(stages["fit_problems"] + stages["solve_problems"])
 
     # 4. DEM flows with gravity: run in step 1's pool
     flows = {}
@@ -152,41 +140,89 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
             problems.append(f"flow {name}: {status[1]}")
     state["flows"] = flows
 
-    # 5. compare
+    # 5. compare (the flows not compared yet)
     t0 = time.perf_counter()
     _say(quiet, "[5/5] compare")
-    from .compare import predict_and_compare
-
     cmp_law = law_path
     if model == "nonlocal" and law_path is not None:
         cmp_law = _fit_nonlocal(pr, out, law_path, flows, state, problems)
-    comps = {}
+    comps, cmp_problems = stages["comps"], stages["compare_problems"]
     for name, f in flows.items():
-        if not f["ok"] or law_path is None:
-            continue
-        try:
-            r = predict_and_compare(out / "flows" / name, cmp_law, out / "compare" / name,
-                                    model=model if cmp_law is not None else "local")
-        except (ConfigError, RuntimeError) as exc:
-            comps[name] = {"ok": False, "reason": str(exc).splitlines()[0]}
-            problems.append(f"compare {name}: {comps[name]['reason']}")
-            continue
-        sol = load_json(Path(r["continuum_run"]) / "solution.json")
-        comps[name] = {"ok": True, "errors": r["errors"], "errors_no_slip": r["errors_no_slip"],
-                       "geometry": r["geometry"], "zones": r["zones"]["local_y"],
-                       "dem_u_error_scale": r["dem_u_error_scale"], **solution_flags(sol)}
-        if r.get("nonlocal_model"):
-            comps[name]["nonlocal_errors"] = r["nonlocal_model"]["errors"]
-            comps[name]["warnings"] = list(comps[name]["warnings"]) + [
-                f"nonlocal solve: {w}" for w in r["nonlocal_model"]["warnings"]]
-        warnings.extend(f"compare {name} (continuum): {w}" for w in comps[name]["warnings"])
-    times["compare"] = time.perf_counter() - t0
+        if f["ok"] and law_path is not None and name not in comps:
+            _compare_flow(name, out, cmp_law, model if cmp_law is not None else "local", comps, cmp_problems)
+    # in the order of the flows, whichever finished first
+    comps = {name: comps[name] for name in flows if name in comps}
+    problems.extend(cmp_problems[name] for name in flows if name in cmp_problems)
+    for c in comps.values():
+        if c["ok"]:
+            warnings.extend(f"compare {c['flow']} (continuum): {w}" for w in c["warnings"])
+    times["compare"] = times.get("compare", 0.0) + time.perf_counter() - t0
     state["comparisons"] = comps
     times["total"] = time.perf_counter() - t_all
     state["law_content"] = load_json(law_path) if law_path is not None else {}
     write_json(out / "pipeline.json", state)
     atomic_write_bytes(out / "report.md", render_report(state).encode())
     return state
+
+
+def _fit_stage(pr, out: Path, state: dict, problems: list) -> Path | None:
+    """Step 2: ``granrheo fit`` of OUT/sweep; the path of LAW.json, or None (a problem) without a fit."""
+    from .fit.calibrate import calibrate
+
+    try:
+        fit = calibrate(out / "sweep", law=pr.fit_law, include_unsteady=pr.fit_include_unsteady)
+    except ConfigError as exc:  # too few usable points: report it, run the flows, skip what needs a law
+        problems.append(f"fit: {exc}")
+        return None
+    law_path = Path(fit["path"])
+    state["law"] = str(law_path)
+    state["fit_table"] = fit_table(fit["result"])
+    state["fit_notes"] = list(fit["notes"])
+    state["figures"] = [str(Path(f).relative_to(out)) for f in fit["figures"] if str(f).endswith(".png")]
+    c = fit["result"].comparison
+    if c:
+        state["form_comparison"] = (f"{c['preferred']} preferred (delta BIC = {c['delta_bic']:.1f}, "
+                                    f"{c['evidence']})")
+    return law_path
+
+
+def _solve_stage(out: Path, law_path: Path | None, problems: list, warnings: list) -> dict:
+    """Step 3: every shipped layer case of ``continuum/`` with the fitted law (none without a law)."""
+    from .continuum.solve import solve_case
+
+    solves = {}
+    for name in (LAYER_CASES if law_path is not None else ()):
+        case = PR.resource_dir("continuum") / f"{name}.toml"
+        try:
+            sol = solve_case(case, law_path, (), out / "solve" / name)
+        except (ConfigError, RuntimeError) as exc:
+            solves[name] = {"ok": False, "reason": str(exc).splitlines()[0]}
+            problems.append(f"solve {name}: {solves[name]['reason']}")
+            continue
+        solves[name] = {"ok": True, "iterations": sol["iterations"], "wall_time_s": sol["wall_time_s"],
+                        "error": sol.get("error", {}), "u_max": sol["u_max"], **solution_flags(sol)}
+        warnings.extend(f"solve {name}: {w}" for w in solves[name]["warnings"])
+    return solves
+
+
+def _compare_flow(name: str, out: Path, law, model: str, comps: dict, problems: dict) -> None:
+    """Step 5 for one flow: OUT/compare/<name>, its entry in ``comps`` (a problem in ``problems[name]``)."""
+    from .compare import predict_and_compare
+
+    try:
+        r = predict_and_compare(out / "flows" / name, law, out / "compare" / name, model=model)
+    except (ConfigError, RuntimeError) as exc:
+        comps[name] = {"ok": False, "reason": str(exc).splitlines()[0]}
+        problems[name] = f"compare {name}: {comps[name]['reason']}"
+        return
+    sol = load_json(Path(r["continuum_run"]) / "solution.json")
+    c = {"ok": True, "flow": name, "errors": r["errors"], "errors_no_slip": r["errors_no_slip"],
+         "geometry": r["geometry"], "zones": r["zones"]["local_y"], "dem_u_error_scale": r["dem_u_error_scale"],
+         **solution_flags(sol)}
+    if r.get("nonlocal_model"):
+        c["nonlocal_errors"] = r["nonlocal_model"]["errors"]
+        c["warnings"] = list(c["warnings"]) + [f"nonlocal solve: {w}" for w in r["nonlocal_model"]["warnings"]]
+    comps[name] = c
 
 
 def _fit_nonlocal(pr, out: Path, law_path: Path, flows: dict, state: dict, problems: list):
@@ -268,7 +304,9 @@ def render_report(st: dict) -> str:
          f"Total wall time **{st['times_s']['total']:.0f} s** (DEM {dem:.0f} s: the sweep "
          f"points and the gravity flows in one pool, the last point done at {st['times_s']['sweep']:.0f} s, "
          f"the last flow at {st['times_s']['flows']:.0f} s; fit {st['times_s']['fit']:.0f} s, solves "
-         f"{st['times_s']['solve']:.1f} s, comparisons {st['times_s']['compare']:.1f} s).", ""]
+         f"{st['times_s']['solve']:.1f} s, comparisons {st['times_s']['compare']:.1f} s"
+         + ("; the fit, the solves and the comparisons of the flows that ended after them ran while the pool "
+            "still ran flows" if st.get("stages_during_dem") else "") + ").", ""]
     L += [f"Outcome: **{_outcome(st)}**.", ""]
     L += _section("Problems", st["problems"], "A stage could not produce its result for these items "
                   "(`granrheo pipeline` exits with 1):")

@@ -194,7 +194,11 @@ def _set_value(table: dict, key: str, value):
 
 
 def _without(d: dict, ignored) -> dict:
-    d = copy.deepcopy(d)
+    """The scene table ``d`` for a comparison (``dem.scene.comparable``), without its name and the
+    ``ignored`` (section, key) pairs."""
+    from .dem.scene import comparable
+
+    d = comparable(d)
     d.pop("name", None)
     for sec, key in ignored:
         if isinstance(d.get(sec), dict):
@@ -1007,7 +1011,7 @@ class _Lock:
 def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: str | None = None,
               quiet: bool = True, sets=(), progress: bool | None = None, replicas: int | None = None,
               handover_min_n: int | None = HANDOVER_MIN_N, extra: dict | None = None,
-              neighbour_start: bool = False) -> SweepResult:
+              neighbour_start: bool = False, on_points_done=None, on_extra_done=None) -> SweepResult:
     """Run ``scene`` at every point (see the module docstring); returns a :class:`SweepResult`.
 
     ``scene`` is a scene file, a parsed scene table (dict) or a Scene;
@@ -1039,6 +1043,15 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
     at the time it is handed to a worker (``.neighbour_started``: point -> donor). Which points find a
     donor depends on the order in which points finish, so the results are not bit-identical between
     sweeps that ran on different numbers of workers; off by default.
+
+    Hooks for work of the calling process while extra runs still occupy the pool (``granrheo
+    pipeline``: the fit and the solves while the gravity flows run, each flow's comparison as soon as
+    it ends): ``on_points_done()`` is called once, when every point has an outcome while an extra run
+    is still running, after sweep.json, sweep_regime.json and failures.json have been written (they are
+    rewritten, identically, at the end); ``on_extra_done(name, outcome)`` after each extra run's outcome
+    (``.extra[name]``). Both run in the calling process between two polls of the pool, so the workers
+    go on meanwhile; neither is called for a sweep stopped by a signal. ``.finish_s`` is when the
+    sweep collected an outcome, which a hook that runs long may delay.
     """
     out = _check_out(out, workers)
     plan = plan_sweep(scene, points, out, sets, replicas)
@@ -1051,7 +1064,7 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
               **({"replicas": replicas} if replicas is not None else {}),
               "points": [{"point": p.canon, "folder": p.name, "scene": p.scene_dict} for p in plan]}
     res = _run_plan(out, plan, replicas, workers, dask, quiet, progress, header, handover_min_n, extra_tasks,
-                    neighbour_start and replicas is None and not dask)
+                    neighbour_start and replicas is None and not dask, (on_points_done, on_extra_done))
     if res.interrupted:
         how = ("the running ones were killed: they continue from their last periodic checkpoint" if res.forced
                else "the running ones wrote a checkpoint")
@@ -1118,11 +1131,13 @@ def _check_out(out, workers) -> Path:
 
 
 def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, progress, header,
-              handover_min_n: int | None = HANDOVER_MIN_N, extra_tasks=(), neighbour_start=False) -> SweepResult:
+              handover_min_n: int | None = HANDOVER_MIN_N, extra_tasks=(), neighbour_start=False,
+              hooks=(None, None)) -> SweepResult:
     """Run the tasks of a plan (its points, or their replicas) and collect the summaries.
 
     ``header`` (the sweep_points.json object) makes this a sweep: sweep_points.json, sweep.json and
     failures.json are written. Without it (one replicated run) only the point's summary.json is.
+    ``hooks``: ``(on_points_done, on_extra_done)`` of :func:`run_sweep`.
     """
     if progress is None:
         progress = not quiet and sys.stderr.isatty()
@@ -1148,30 +1163,42 @@ def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, prog
             finished = {t.name: t.summary for t in tasks if t.status == "done"}
             res.extra = {t.name: t.summary for t in extra_tasks if t.status == "done"}
             failures = []
+
+            def collect():
+                """res.summaries, .regimes, .failures of what has finished; the sweep's files written."""
+                summaries = finished if replicas is None else _combine_points(plan, finished)
+                # each entry is the point's summary.json plus "run_dir", its folder (relative to the sweep)
+                res.summaries = [dict(summaries[p.name], run_dir=p.name)
+                                 for p in sorted(plan, key=lambda p: sort_key(p, plan)) if p.name in summaries]
+                res.regimes = _regimes(plan, res.summaries)
+                order = {t.name: i for i, t in enumerate(tasks)}
+                res.failures = sorted(failures, key=lambda f: order[f["folder"]])
+                if header is not None:
+                    write_json(out / "sweep.json", res.summaries)
+                    write_json(out / "sweep_regime.json", res.regimes)
+                    write_json(out / "failures.json", res.failures)
+                else:
+                    res.summaries = [summaries[p.name] for p in plan if p.name in summaries]
+
+            on_points_done, on_extra_done = hooks
+
+            def points_done():
+                collect()
+                on_points_done()
+
             if todo and stop["sig"] is None:
                 runner = _DaskRunner(dask) if dask else _PoolRunner(min(workers or os.cpu_count() or 1, len(todo)))
                 try:
                     _drive(runner, todo, [*tasks, *extra_tasks], finished, failures, res, progress, stop,
-                           handover_min_n, neighbour_start)
+                           handover_min_n, neighbour_start, points_done if on_points_done else None,
+                           on_extra_done)
                 finally:
                     runner.close()
             if stop["sig"] is not None:
                 res.interrupted = True
                 done = set(finished) | {f["folder"] for f in failures} | set(res.unfinished) | set(res.extra)
                 res.unfinished.extend(t.name for t in todo if t.name not in done)
-            summaries = finished if replicas is None else _combine_points(plan, finished)
-            # each entry is the point's summary.json plus "run_dir", its folder (relative to the sweep)
-            res.summaries = [dict(summaries[p.name], run_dir=p.name)
-                             for p in sorted(plan, key=lambda p: sort_key(p, plan)) if p.name in summaries]
-            res.regimes = _regimes(plan, res.summaries)
-            order = {t.name: i for i, t in enumerate(tasks)}
-            res.failures = sorted(failures, key=lambda f: order[f["folder"]])
-            if header is not None:
-                write_json(out / "sweep.json", res.summaries)
-                write_json(out / "sweep_regime.json", res.regimes)
-                write_json(out / "failures.json", res.failures)
-            else:
-                res.summaries = [summaries[p.name] for p in plan if p.name in summaries]
+            collect()
     finally:
         for sig, h in handlers.items():
             signal.signal(sig, h)
@@ -1263,9 +1290,11 @@ def _handover_threads(idle: int) -> int:
 
 
 def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handover_min_n=None,
-           neighbour_start=False):
+           neighbour_start=False, points_done=None, extra_done=None):
     """Submit the points as workers free up, collect the outcomes, stop on a signal; with
-    ``handover_min_n`` give idle cores to the last running points (:func:`_hand_over`)."""
+    ``handover_min_n`` give idle cores to the last running points (:func:`_hand_over`); call
+    ``points_done()`` once when every point has an outcome while an extra run still runs, and
+    ``extra_done(name, outcome)`` after each extra run's outcome (:func:`run_sweep`'s hooks)."""
     bar = None
     if progress:
         from tqdm import tqdm
@@ -1333,6 +1362,13 @@ def _drive(runner, todo, plan, summaries, failures, res, progress, stop, handove
                 if bar is not None and point.name not in res.unfinished:
                     bar.set_postfix_str(f"failed {len(failures)}", refresh=False)
                     bar.update(1)
+                if point.extra and extra_done is not None and stop["sig"] is None and point.name in res.extra:
+                    extra_done(point.name, res.extra[point.name])
+            if (points_done is not None and stop["sig"] is None and not pending
+                    and not any(not p.extra for p in runner.running.values())
+                    and any(p.extra for p in runner.running.values())):
+                points_done()
+                points_done = None
     finally:
         if bar is not None:
             bar.close()

@@ -112,6 +112,12 @@ class Run:
     transient_strain: float = param(2.0, "minimum strain discarded before averaging", lo=0.0)
     max_transient_strain: float = param(40.0, "give up waiting for a steady state after this strain "
                                         "(the run is then flagged steady = false)", lo=0.0)
+    gravity_start: str = param("law", "velocity field a gravity flow (walls = base or chute, or shear with "
+                               "gravity) starts its transient from: law: the steady profile of local mu(I) with "
+                               "the shipped reference law (continuum/laws/dem_reference/LAW.json) for the "
+                               "prepared layer's depth, mass and drive; prepared: the velocities the preparation "
+                               "ends with (shear with gravity: the linear profile of plane shear)",
+                               choices=("law", "prepared"))
     preparation: str = param("loose", "loose: random deposit compressed under slow shear; dense: "
                              "compaction of frictionless grains, friction switched on afterwards",
                              choices=("loose", "dense"))
@@ -301,6 +307,12 @@ class Scene:
 
     # ------------------------------------------------------------- derived
     @property
+    def gravity_flow(self) -> bool:
+        """A flow driven by gravity, whose start ``run.gravity_start`` sets: incline, chute, or shear with
+        gravity."""
+        return _gravity_flow(self.geometry.walls, self.geometry.gravity)
+
+    @property
     def has_top_wall(self) -> bool:
         return self.geometry.walls in ("shear", "chute")
 
@@ -346,6 +358,28 @@ class Scene:
 
     def to_dict(self) -> dict:
         return to_table(self)
+
+
+def _gravity_flow(walls, gravity) -> bool:
+    return walls in ("base", "chute", "shear") and gravity > 0.0
+
+
+def comparable(table: dict) -> dict:
+    """A copy of a scene table as comparisons of scenes see it (a run folder's or a checkpoint's scene
+    against the one asked for): ``run.gravity_start`` only where it acts (``Scene.gravity_flow``), and
+    ``"prepared"`` where a gravity flow's table does not set it (tables written before the key existed,
+    by runs that started from the prepared velocities)."""
+    import copy
+
+    t = copy.deepcopy(table)
+    geo = t.get("geometry") if isinstance(t.get("geometry"), dict) else {}
+    run = t.get("run")
+    if isinstance(run, dict):
+        if _gravity_flow(geo.get("walls", "shear"), float(geo.get("gravity", 0.0) or 0.0)):
+            run.setdefault("gravity_start", "prepared")
+        else:
+            run.pop("gravity_start", None)
+    return t
 
 
 def _check_name(name: str) -> None:

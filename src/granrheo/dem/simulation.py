@@ -41,7 +41,7 @@ from ..io import atomic_write_bytes
 from . import observers as O
 from . import prepare
 from . import step as K
-from .scene import Scene, scene_from_dict
+from .scene import Scene, comparable, scene_from_dict
 from . import summary
 from .summary import rate_from_profile
 from .system import System
@@ -95,6 +95,64 @@ def window_trend(values) -> tuple[float, float]:
     resid = y - (slope * x + icpt)
     se = math.sqrt(float(resid @ resid) / (y.size - 2) / float(((x - x.mean()) ** 2).sum()))
     return abs(float(slope)) * span, se * span
+
+
+#: the law whose steady profile a gravity flow starts its transient from (``run.gravity_start = "law"``),
+#: under the shipped ``continuum/`` folder
+START_LAW = ("laws", "dem_reference", "LAW.json")
+
+
+def law_start_profile(scene: Scene, system: System, V: float) -> tuple[np.ndarray | None, np.ndarray | None, dict]:
+    """``(u, du_dy, info)``: the steady velocity of each flowing grain (and the shear rate at it) that
+    local mu(I) with the reference law (``START_LAW``) predicts for the prepared layer of a gravity flow.
+
+    The layer is the continuum one of ``granrheo.compare``: its base on the top of the bottom wall row
+    (the mean radius of its grains), a top wall on the bottom of the top row, an incline's free surface
+    where the law's solid fraction at ``I(tan theta)`` holds the flowing mass, and the density of a walled
+    layer the prepared packing's (its mass over the gap), so that the hydrostatic pressure is the DEM's;
+    the profile is the exact one of :mod:`granrheo.continuum.exact` at that constant density (the
+    regularised solver is not needed for a starting guess). The top wall of shear with gravity moves at
+    ``V``. Where the law has no steady flow for the layer (e.g. a slope beyond ``mu_2``) or the law
+    cannot be read, ``u`` is None and ``info["reason"]`` says why: the run starts from the prepared
+    velocities.
+    """
+    from ..continuum import exact
+    from ..continuum.law import load_solver_law
+    from ..presets import resource_dir
+
+    g = scene.geometry
+    n, nb = system.n, system.nb
+    rad = system.rad
+    r_b = float(rad[n:n + nb].mean()) if nb else 0.0
+    r_t = float(rad[n + nb:].mean()) if system.nt else 0.0
+    M_per_L = float(system.mass[:n].sum()) / g.L
+    info = {"from": "law"}
+    try:
+        path = resource_dir("continuum").joinpath(*START_LAW)
+        slaw = load_solver_law(path, delta=0.0)
+        info["law"] = str(path)
+        th = math.radians(g.angle_deg)
+        if g.walls == "base":
+            I = float(slaw.I_of_mu(math.tan(th)))
+            nu = float(slaw.nu(I)) if slaw.dilatancy is not None else 0.8
+            depth = M_per_L / (slaw.grain_density * nu)
+            ex = exact.inclined_plane(slaw, depth, g.angle_deg, g.gravity, "constant", nu)
+        else:
+            width = system.y_top - r_t - r_b
+            nu = M_per_L / (width * slaw.grain_density)
+            if g.walls == "chute":
+                ex = exact.vertical_chute(slaw, width, scene.drive.P, g.gravity * math.sin(th), "constant", nu)
+            else:
+                ex = exact.shear_gravity(slaw, width, V, scene.drive.P, g.gravity * math.cos(th), "constant", nu)
+    except ConfigError as exc:   # NoSteadyFlow is one, and so is a missing or malformed law
+        return None, None, {"from": "prepared", "reason": str(exc).splitlines()[0]}
+    grid = np.linspace(0.0, ex.L, 401)
+    u_grid = ex.u(grid)
+    yc = np.clip(system.pos[:n, 1] - r_b, 0.0, ex.L)
+    u = np.interp(yc, grid, u_grid)
+    du = np.interp(yc, grid, np.gradient(u_grid, grid))
+    info.update(kind=ex.kind, thickness=float(ex.L), u_max=float(u_grid.max()))
+    return u, du, info
 
 
 class RunStopped(RuntimeError):
@@ -225,6 +283,7 @@ class RunState:
     stop_reason: str = ""           # why the run ended otherwise (a note in summary.json)
     start: dict | None = None       # started from a neighbour's steady state (``from_neighbour``): its
                                     # folder, I and the velocity factor; None after a preparation
+    gravity_start: dict | None = None  # a gravity flow's start of the transient (``law_start_profile``)
     t_prepare_end: float = 0.0      # time at which the preparation ended
     prep_last_H: float | None = None  # gap (or mean height) at the end of the last preparation chunk
     wall_time: float = 0.0          # seconds spent in run(), summed over resumes
@@ -309,7 +368,7 @@ def load_run(path: Path) -> tuple[Scene, System, Samples, RunState]:
 
     try:
         meta = json.loads(str(d["meta"]))
-        scene_table = meta["scene"]
+        scene_table = comparable(meta["scene"])  # a gravity flow's table without run.gravity_start: prepared
         parts = (System.from_state(part("sys_")), Samples.from_arrays(part("smp_")),
                  RunState.join(meta["state"], part("run_")))
     except (KeyError, TypeError, ValueError) as exc:
@@ -361,7 +420,7 @@ class Simulation:
         out = Path(out_dir)
         saved, system, samples, state = load_run(out / "checkpoint.npz")
         if scene is not None:
-            a, b = saved.to_dict(), scene.to_dict()
+            a, b = comparable(saved.to_dict()), comparable(scene.to_dict())
             for k in ("strain", "target_error", "max_strain", "checkpoint_every_s"):
                 a["run"].pop(k, None)
                 b["run"].pop(k, None)
@@ -400,7 +459,7 @@ class Simulation:
         """
         donor = Path(donor)
         saved, system, _, dstate = load_run(donor / "checkpoint.npz")
-        a, b = saved.to_dict(), scene.to_dict()
+        a, b = comparable(saved.to_dict()), comparable(scene.to_dict())
         for t in (a, b):
             t.pop("name", None)
             t["drive"].pop("I", None)
@@ -633,8 +692,32 @@ class Simulation:
                 y = s.pos[: self.n, 1]
                 s.vel[: self.n, 0] = st.V * np.clip(y / max(self.H, 1e-9), 0.0, 1.0)
                 s.vp[: self.n, 0] = s.vel[: self.n, 0]
+            if sc.gravity_flow:
+                self._start_gravity_flow()
             st.gd_est = self._nominal_rate()
             self._setup_bins()
+
+    def _start_gravity_flow(self):
+        """``run.gravity_start = "law"``: the grains of a gravity flow start the transient from the steady
+        profile of the reference law (:func:`law_start_profile`) instead of the velocities of the
+        preparation, which accelerates (incline), overshoots (chute: the loose packing slides down as a
+        plug, about 15 times the steady kinetic energy) or shears the whole gap (shear with gravity,
+        whose steady flow is localised under the top wall). Each grain gets ``u(y)`` along the flow and
+        the spin ``-du/dy / 2`` of the mean flow's rotation; its velocity across the flow is kept. The
+        transient still ends on ``_is_steady`` alone."""
+        s, n, st = self.sys, self.n, self.state
+        if self.scene.run.gravity_start != "law":
+            st.gravity_start = {"from": "prepared"}
+            return
+        u, du, info = law_start_profile(self.scene, s, st.V)
+        st.gravity_start = info
+        if u is None:
+            return
+        s.vel[:n, 0] = u
+        s.vp[:n, 0] = u
+        s.omega[:n] = -0.5 * du
+        s.wp[:n] = s.omega[:n]
+        s.rebuild()   # the neighbour list's affine velocity profile, of the new velocities
 
     def _hold_solid_fraction(self, nu: float):
         """Lees-Edwards cell at fixed height: remap it to the solid fraction ``nu`` (``geometry.nu``)."""
@@ -943,6 +1026,8 @@ class Simulation:
         result = summary.summarize(self)
         result["stopped"] = bool(st.stopped)  # a gravity flow that came to rest (``_has_stopped``)
         result["start"] = st.start or {"from": None}  # the neighbour it started from (``from_neighbour``)
+        if st.gravity_start is not None:  # a gravity flow: the velocity field of its transient's start
+            result["gravity_start"] = st.gravity_start
         if self.out is not None:
             summary.write_outputs(self, result)
         return result
