@@ -5,7 +5,9 @@ and the averaging, in particle-steps (independent of the machine's load), and th
 
 OUT is a ``granrheo pipeline`` folder; with BASELINE_OUT each run's particle-steps are also given as a
 ratio to the baseline's. The phases are counted from timeseries.npz (``phase`` 0, 1, 2 per sample; the
-time spent in each phase over ``dt``); a run started from a neighbour has no preparation samples.
+time spent in each phase over ``dt``); a run started from a neighbour has no preparation samples. ``start``:
+the neighbour a sweep point started from, ``law`` for a gravity flow started from the reference law's
+profile (``run.gravity_start``), else ``prepared``.
 """
 
 from __future__ import annotations
@@ -34,8 +36,9 @@ def run_cost(folder: Path) -> dict | None:
         steps[name] = int(round((ends[k] - prev) / s["dt"]))
         prev = ends[k]
     start = (s.get("start") or {}).get("from")
+    how = Path(start).name if start else (s.get("gravity_start") or {}).get("from", "prepared")
     return {"steps": s["steps"], "particle_steps": s["steps"] * s["n"], "wall_time_s": s["wall_time_s"],
-            "transient_windows": s.get("strain_transient"), "start": Path(start).name if start else "prepared",
+            "transient_windows": s.get("strain_transient"), "start": how,
             **steps}
 
 

@@ -66,7 +66,7 @@ def timed_task(scene_dict, folder, threads=0, donor="", log=None):
     times = {"start": time.time(), "pid": os.getpid(), "task": Path(folder).name}
     _instrument_worker(times)
     try:
-        return sweep._original_pool_task(scene_dict, folder, threads, donor)
+        return sweep._pool_task(scene_dict, folder, threads, donor)   # the worker's own, unreplaced
     finally:
         times["end"] = time.time()
         with open(log, "a") as f:
@@ -92,7 +92,6 @@ def main():
     log = out / "tasks.jsonl"
     log.unlink(missing_ok=True)
     submits = {}
-    sweep._original_pool_task = sweep._pool_task
     task = functools.partial(me.timed_task, log=str(log))
     sweep._pool_task = task
     submit = sweep._PoolRunner.submit

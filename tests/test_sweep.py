@@ -484,6 +484,19 @@ def test_a_folder_written_before_run_gravity_start_is_still_the_same_scene(scene
     assert "gravity_start" not in comparable(old)["run"]
 
 
+def test_extra_last_starts_the_extra_runs_after_the_points(scene, tmp_path):
+    """``extra_last=True`` (the pipeline): with one worker, the costlier extra run (I = 0.02) starts only
+    after the cheap point (I = 0.2), which ends first; without it, costliest first, it starts first."""
+    from granrheo.dem.scene import load_scene
+
+    slow = load_scene(scene, ["drive.I=0.02"])
+    for last, first_done in ((True, "I=0.2"), (False, "slow")):
+        out = tmp_path / str(last)
+        res = run_sweep(scene, sweep_points(I=[0.2]), out / "s", workers=1, extra={"slow": (slow, out / "slow")},
+                        extra_last=last)
+        assert min(res.finish_s, key=res.finish_s.get) == first_done
+
+
 def test_hooks_run_in_the_caller_while_an_extra_run_still_runs(scene, tmp_path):
     """``on_points_done`` (the pipeline's fit and solves) is called once, when every point is finished
     and an extra run (a gravity flow) still runs, with sweep.json already written; ``on_extra_done``
@@ -508,6 +521,7 @@ def test_hooks_run_in_the_caller_while_an_extra_run_still_runs(scene, tmp_path):
 
     res = go()
     steps = load(tmp_path / "slow" / "summary.json")["steps"]
+    assert res.finish_s["I=0.2"] < res.finish_s["slow"]
     assert calls == [("points", ["I=0.2"], True), ("extra", "slow", "ok", steps)]
     assert res.extra["slow"][0] == "ok" and [s["run_dir"] for s in load(out / "sweep.json")] == ["I=0.2"]
     calls.clear()

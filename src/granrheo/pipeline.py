@@ -8,8 +8,8 @@
 3. **solve**: every shipped layer-flow case of ``continuum/`` with the fitted law -> ``OUT/solve/<case>/``;
 4. **flows**: the DEM scenes with gravity (inclined plane, shear with gravity, vertical chute) at the
    preset's sizes -> ``OUT/flows/<scene>/`` (resumable like the sweep points); they run in the sweep's
-   pool of workers, started with its points costliest first (``run_sweep(extra=...)``), so that no core
-   idles; ``times_s``: ``dem`` the wall time of that shared stage, ``sweep`` and ``flows`` the seconds
+   pool of workers, after its points have started, each group costliest first (``run_sweep(extra=...,
+   extra_last=True)``), so that no core idles and the points end before the last flows; ``times_s``: ``dem`` the wall time of that shared stage, ``sweep`` and ``flows`` the seconds
    from its start to the end of the last point and of the last flow (as collected by the sweep);
    steps 2 and 3 run in the main process as soon as the last sweep point is done, while the pool still
    runs flows (``run_sweep(on_points_done=...)``; ``stages_during_dem`` in pipeline.json), and so does
@@ -76,9 +76,9 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
 
     flow_scenes = {name: load_scene(PR.scene_path(f"{name}.toml"), list(sets)) for name, sets in pr.flows.items()}
 
-    # 1. sweep, with the gravity flows of step 4 in the same pool (costliest first: no core idles while a
-    # flow runs after the sweep); the fit and the solves run as soon as the last sweep point is done and
-    # each flow is compared as soon as it ends (local model), while the pool still runs the other flows
+    # 1. sweep, with the gravity flows of step 4 in the same pool (no core idles while a flow runs after
+    # the sweep), started after the points; the fit and the solves run as soon as the last sweep point is
+    # done and each flow is compared as soon as it ends (local model), while the pool still runs flows
     t0 = time.perf_counter()
     _say(quiet, f"[1/5] sweep: {pr.sweep_scene} at I = {', '.join(map(str, pr.I))}, and the DEM flows "
                 f"{', '.join(flow_scenes)} in the same pool")
@@ -105,7 +105,7 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
                     workers=workers, dask=dask, quiet=quiet, sets=list(pr.sweep_sets),
                     extra={name: (scene, out / "flows" / name) for name, scene in flow_scenes.items()},
                     neighbour_start=pr.neighbour_start if neighbour_start is None else bool(neighbour_start),
-                    on_points_done=fit_and_solve, on_extra_done=flow_done)
+                    on_points_done=fit_and_solve, on_extra_done=flow_done, extra_last=True)
     for f in res.failures:
         problems.append(f"sweep point {f['folder']}: {f['reason']}")
     times["dem"] = time.perf_counter() - t0

@@ -1011,7 +1011,8 @@ class _Lock:
 def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: str | None = None,
               quiet: bool = True, sets=(), progress: bool | None = None, replicas: int | None = None,
               handover_min_n: int | None = HANDOVER_MIN_N, extra: dict | None = None,
-              neighbour_start: bool = False, on_points_done=None, on_extra_done=None) -> SweepResult:
+              neighbour_start: bool = False, on_points_done=None, on_extra_done=None,
+              extra_last: bool = False) -> SweepResult:
     """Run ``scene`` at every point (see the module docstring); returns a :class:`SweepResult`.
 
     ``scene`` is a scene file, a parsed scene table (dict) or a Scene;
@@ -1051,7 +1052,9 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
     rewritten, identically, at the end); ``on_extra_done(name, outcome)`` after each extra run's outcome
     (``.extra[name]``). Both run in the calling process between two polls of the pool, so the workers
     go on meanwhile; neither is called for a sweep stopped by a signal. ``.finish_s`` is when the
-    sweep collected an outcome, which a hook that runs long may delay.
+    sweep collected an outcome, which a hook that runs long may delay. ``extra_last=True``: the extra
+    runs start after every point has started (each group costliest first), so that the points end
+    before the last extra runs and ``on_points_done`` has their time to work in.
     """
     out = _check_out(out, workers)
     plan = plan_sweep(scene, points, out, sets, replicas)
@@ -1064,7 +1067,7 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
               **({"replicas": replicas} if replicas is not None else {}),
               "points": [{"point": p.canon, "folder": p.name, "scene": p.scene_dict} for p in plan]}
     res = _run_plan(out, plan, replicas, workers, dask, quiet, progress, header, handover_min_n, extra_tasks,
-                    neighbour_start and replicas is None and not dask, (on_points_done, on_extra_done))
+                    neighbour_start and replicas is None and not dask, (on_points_done, on_extra_done), extra_last)
     if res.interrupted:
         how = ("the running ones were killed: they continue from their last periodic checkpoint" if res.forced
                else "the running ones wrote a checkpoint")
@@ -1132,12 +1135,12 @@ def _check_out(out, workers) -> Path:
 
 def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, progress, header,
               handover_min_n: int | None = HANDOVER_MIN_N, extra_tasks=(), neighbour_start=False,
-              hooks=(None, None)) -> SweepResult:
+              hooks=(None, None), extra_last: bool = False) -> SweepResult:
     """Run the tasks of a plan (its points, or their replicas) and collect the summaries.
 
     ``header`` (the sweep_points.json object) makes this a sweep: sweep_points.json, sweep.json and
     failures.json are written. Without it (one replicated run) only the point's summary.json is.
-    ``hooks``: ``(on_points_done, on_extra_done)`` of :func:`run_sweep`.
+    ``hooks``: ``(on_points_done, on_extra_done)`` and ``extra_last`` those of :func:`run_sweep`.
     """
     if progress is None:
         progress = not quiet and sys.stderr.isatty()
@@ -1158,7 +1161,9 @@ def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, prog
         with _Lock(out):
             if header is not None:
                 write_json(out / "sweep_points.json", header)
-            todo = start_order([t for t in [*tasks, *extra_tasks] if t.status != "done"])
+            todo = [t for t in [*tasks, *extra_tasks] if t.status != "done"]
+            todo = (start_order([t for t in todo if not t.extra]) + start_order([t for t in todo if t.extra])
+                    if extra_last else start_order(todo))
             res.skipped = [t.name for t in tasks if t.status == "done"]
             finished = {t.name: t.summary for t in tasks if t.status == "done"}
             res.extra = {t.name: t.summary for t in extra_tasks if t.status == "done"}

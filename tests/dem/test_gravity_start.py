@@ -102,3 +102,44 @@ def test_no_steady_flow_keeps_the_prepared_velocities():
     sc = _scene("inclined_plane", "geometry.angle_deg=45")
     u, du, info = law_start_profile(sc, _layer(sc), 0.0)
     assert u is None and du is None and info["from"] == "prepared" and "mu_2" in info["reason"]
+
+
+def _bulk(p):
+    """Slabs of the dense layer (nu > 0.5) of a run's slab profiles."""
+    return p["nu"] > 0.5
+
+
+@pytest.mark.slow
+def test_the_chute_started_from_the_law_reaches_the_same_steady_state_sooner(gravity_runs, tmp_path):
+    """The quick chute (seed 1) started from the law's profile (the default; fixture ``gravity_runs``)
+    against the same chute started from its preparation's velocities: the same steady flow, in fewer
+    transient windows.
+
+    Tolerances from the seed-to-seed scatter of the chute started from its preparation (seeds 1-3,
+    granrheo 0.1.0, 2026-12-17): the bulk means of u differ by 4-11 % of the largest u (the profiles'
+    own error bars, 0.01-0.02, are smaller than that scatter: chi2/n of 2-12 between seeds), of nu by
+    0.0005-0.0016 and of |S|/P by 0.000-0.009. Asserted: 15 %, 0.004 and 0.03. Measured between the two
+    starts (seed 1): 5.0 %, 0.0008 and 0.003 (the law's seed 2 against seed 1: 3.6 %, 0.0016, 0.002). A
+    start that biased the average, e.g. averaging a plug still decelerating from the preparation's
+    3-4 times faster flow, would move u by tens of per cent. The transient: 25 and 27 windows from the
+    law (seeds 1, 2), 41 from the preparation (seed 1); the preparation's plug has to slow down from
+    Q = 2.2 to 0.55 (about 20
+    windows) before the 16 windows of the flow-rate test can pass."""
+    from granrheo.dem.simulation import Simulation
+
+    sc_law, s_law, p_law, _ = gravity_runs["vertical_chute"]
+    assert s_law["gravity_start"]["from"] == "law" and s_law["steady"]
+    sc = _scene("vertical_chute", "run.gravity_start=prepared")
+    s_prep = Simulation(sc, tmp_path / "prepared").run()
+    assert s_prep["gravity_start"] == {"from": "prepared"} and s_prep["steady"]
+    with np.load(tmp_path / "prepared" / "profiles.npz") as z:
+        p_prep = {k: z[k] for k in z.files}
+    k = min(len(p_law["y"]), len(p_prep["y"]))
+    a, b = ({q: p[q][:k] for q in ("u", "nu", "mu")} for p in (p_law, p_prep))
+    bulk = _bulk(a) & _bulk(b)
+    assert bulk.sum() >= 10
+    u_scale = max(a["u"][bulk].max(), b["u"][bulk].max())
+    assert abs(a["u"][bulk].mean() - b["u"][bulk].mean()) < 0.15 * u_scale
+    assert abs(a["nu"][bulk].mean() - b["nu"][bulk].mean()) < 0.004
+    assert abs(np.abs(a["mu"][bulk]).mean() - np.abs(b["mu"][bulk]).mean()) < 0.03
+    assert s_law["strain_transient"] < s_prep["strain_transient"]

@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 
+from granrheo import presets
 from granrheo.dem.scene import load_scene
 from granrheo.dem.simulation import RunState, Simulation, window_trend
 
@@ -86,3 +87,51 @@ def test_the_quick_cell_at_low_I_ends_its_transient_on_the_first_four_windows():
     for x, H in zip(w, (20.560, 20.586, 20.626, 20.529)):
         x["H"] = H
     assert _judge(w, ("drive.I=0.01",))
+
+
+def _judge_flow(Q, E=50.0, H=16.0):
+    """``_is_steady`` of the quick chute whose last 16 closed transient windows have flow rates ``Q`` (a
+    steady gap and kinetic energy: only the flow-rate test decides)."""
+    sim = Simulation.__new__(Simulation)
+    path, sets = presets.gravity_scene("quick", "vertical_chute")
+    sim.scene = load_scene(path, sets)
+    windows = [{"H": H, "E": E, "I": math.nan, "V": 0.0, "Q": float(q), "adjusted": False} for q in Q]
+    sim.state = RunState(phase="transient", strain_tr=float(len(windows)), windows=windows)
+    return sim._is_steady()
+
+
+def test_noisy_stationary_flow_rate_is_steady():
+    """The quick chute's flow rate scatters by 10-15 % from window to window once it has reached its
+    level (Q = 0.45-0.68 around 0.55, windows 3-70 of a start from the law's profile, seed 1): a
+    stationary Q of that scatter (12 %) passes in most sets of 16 windows, 0.955 of these 400 draws with
+    the error term (asserted above 0.8), against 0.13 with the bare 1 % on the means of the two halves
+    (their difference has a standard deviation of 0.06 of Q: P(|N(0, 0.06)| < 0.012) = 0.16)."""
+    rng = np.random.default_rng(13)
+    draws = [0.55 * (1 + 0.12 * rng.standard_normal(16)) for _ in range(400)]
+    ok = np.mean([_judge_flow(Q) for Q in draws])
+    bare = np.mean([abs(Q[8:].mean() - Q[:8].mean()) < 0.01 * Q.mean() + 1e-3 for Q in draws])
+    assert ok > 0.8
+    assert bare < 0.25
+
+
+@pytest.mark.parametrize("decay", [0.03, 0.01, -0.01])
+def test_a_relaxing_flow_rate_is_not_steady(decay):
+    """A flow rate drifting by 1-3 % of its first window per window with 2 % scatter (the chute started
+    from its preparation: Q from 2.2 to 0.55 over 20 windows, 2-10 % per window; the quick incline
+    accelerating by 1-2 % per window) is a transient in every draw: its line's half-means differ by
+    8-24 % of Q, beyond 1 % + 2 sigma (about 2 % of Q)."""
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        Q = 0.55 * (1 - decay * np.arange(16.0)) * (1 + 0.02 * rng.standard_normal(16))
+        assert not _judge_flow(Q)
+
+
+def test_quiet_flow_rates_keep_the_bare_tolerance():
+    """With 0.2 % scatter the error term adds about 0.2 % of Q: a steady Q passes, a drift of 0.3 % per
+    window (2.4 % between the halves) fails, as with the bare 1 %; fewer than 16 windows never pass."""
+    rng = np.random.default_rng(9)
+    for _ in range(100):
+        noise = 1 + 0.002 * rng.standard_normal(16)
+        assert _judge_flow(0.55 * noise)
+        assert not _judge_flow(0.55 * (1 + 0.003 * np.arange(16.0)) * noise)
+    assert not _judge_flow([0.55] * 15)

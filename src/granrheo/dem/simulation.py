@@ -878,7 +878,8 @@ class Simulation:
         """The transient is over: at least ``run.transient_strain`` and four windows, no wall-velocity
         correction in the last three, and over the last four windows the gap drifts by less than 0.3 %
         + 0.02 d and the kinetic energy by less than 15 % + ``DRIFT_SIGMAS`` of its trend's error
-        (``window_trend``); gravity flows also need a stationary flow rate over sixteen windows."""
+        (``window_trend``); gravity flows also need a stationary flow rate over sixteen windows
+        (``_flow_rate_steady``)."""
         sc, windows = self.scene, self.state.windows
         if self.state.strain_tr < sc.run.transient_strain or len(windows) < 4:
             return False
@@ -891,16 +892,29 @@ class Simulation:
         dE, dE_err = window_trend(E)
         ok = dH < 0.003 * H.mean() + 0.02 and dE < 0.15 * E.mean() + DRIFT_SIGMAS * dE_err
         if ok and not self.shear_only:
-            # gravity flows approach their steady state slowly (momentum diffuses over the depth in
-            # ~h^2 rho gamma_dot / (mu P)): the mean velocity of the last 8 windows must differ from that
-            # of the 8 before by less than 1 % (a drift the fluctuations cannot hide)
-            if len(windows) < 16:
-                return False
-            Q = np.array([w["Q"] for w in windows[-16:]])
-            if not np.isfinite(Q).all():
-                return False
-            ok = abs(Q[8:].mean() - Q[:8].mean()) < 0.01 * abs(Q.mean()) + 1e-3 * math.sqrt(sc.drive.P)
+            ok = self._flow_rate_steady(windows)
         return ok
+
+    def _flow_rate_steady(self, windows) -> bool:
+        """Gravity flows approach their steady state slowly (momentum diffuses over the depth in
+        ~h^2 rho gamma_dot / (mu P)): over the last 16 windows the mean velocity Q must not drift. The
+        drift is that of the least-squares line through the 16 values of Q, as the difference of its
+        means over the last 8 and the 8 before (its slope times 8: ``window_trend``'s change times
+        8 / 15); it must be below 1 % of Q + 1e-3 sqrt(P) plus ``DRIFT_SIGMAS`` of its standard
+        error. The error term is what the window-to-window scatter of Q allows: 10-15 % in the quick
+        chute (8-window means differing by 0-20 % in a flow that reached its level within two
+        windows), where the bare 1 % ended the transient only when two 8-window means happened to agree
+        (44-70 windows); a real relaxation, a smooth drift of Q with little scatter about its line,
+        still fails (the chute started from its preparation: Q from 2.2 to 0.55 over 20 windows)."""
+        if len(windows) < 16:
+            return False
+        Q = np.array([w["Q"] for w in windows[-16:]])
+        if not np.isfinite(Q).all():
+            return False
+        change, err = window_trend(Q)
+        scale = 8.0 / 15.0
+        tol = 0.01 * abs(Q.mean()) + 1e-3 * math.sqrt(self.scene.drive.P)
+        return bool(change * scale < tol + DRIFT_SIGMAS * err * scale)
 
     def _start_averaging(self, steady: bool = True):
         sc, st = self.scene, self.state
