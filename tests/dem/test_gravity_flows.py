@@ -6,7 +6,8 @@ once per test session (fixture ``gravity_runs`` of tests/conftest.py). The balan
 coarse-grained profiles (Gaussian kernel, width 1 d):
 the kernel commutes with d/dy, so a steady flow must satisfy it exactly up to (i) the statistical error
 of the time average (about 1-3 % per point here), (ii) the residual acceleration allowed by the steady
-state test (mean velocity drifting by less than 1 % over 16 windows), and (iii) the kinetic stress, which
+state test (a drift of the mean velocity over 16 windows below 1 % plus two standard errors of it:
+``Simulation._flow_rate_steady``), and (iii) the kinetic stress, which
 is assigned by grain centre rather than by plane crossings (a small part of the stress in the dense bulk).
 Hence the tolerances on the inclined plane, averaged over the bulk: 10 % on the shear stress, 7 % on the
 normal stress. They are set from the seed-to-seed scatter of this small layer (10 d deep, 10 strain),

@@ -112,7 +112,8 @@ def law_start_profile(scene: Scene, system: System, V: float) -> tuple[np.ndarra
     layer the prepared packing's (its mass over the gap), so that the hydrostatic pressure is the DEM's;
     the profile is the exact one of :mod:`granrheo.continuum.exact` at that constant density (the
     regularised solver is not needed for a starting guess). The top wall of shear with gravity moves at
-    ``V``. Where the law has no steady flow for the layer (e.g. a slope beyond ``mu_2``) or the law
+    ``V``; gravity counts by its component along the flow (chute) or across it (the others). Where the
+    law has no steady flow for the layer (e.g. a slope beyond ``mu_2``) or the law
     cannot be read, ``u`` is None and ``info["reason"]`` says why: the run starts from the prepared
     velocities.
     """
