@@ -66,7 +66,8 @@ def test_outputs_follow_the_contract(small_run):
 
 
 def test_intermittency_is_judged_on_the_raw_gap(small_run):
-    """MODEL.md's intermittency test (relative fluctuations of H above 1 %) uses the instantaneous gap
+    """MODEL.md's intermittency test (relative fluctuations of H above 1 %, about the gap's trend) uses the
+    instantaneous gap
     of each sample (timeseries H_raw), not the gap averaged over each sampling interval (H), whose
     fluctuations hide those faster than the interval: the raw series is the wall's own height at the
     sample instants and it fluctuates at least as much as the interval means (a mean over an interval
@@ -80,7 +81,10 @@ def test_intermittency_is_judged_on_the_raw_gap(small_run):
     assert s["H_relative_fluctuation_interval"] == pytest.approx(np.std(ts["H"][avg]) / np.mean(ts["H"][avg]),
                                                                  rel=1e-12)
     assert s["H_relative_fluctuation"] >= 0.95 * s["H_relative_fluctuation_interval"]
-    assert s["intermittent"] == (s["H_relative_fluctuation"] > 0.01)
+    # the flag is taken about the gap's linear trend (summary.detrended_fluctuation), which removes variance
+    assert s["H_relative_fluctuation_detrended"] <= s["H_relative_fluctuation"] * (1 + 1e-12)
+    assert s["intermittent"] == (s["H_relative_fluctuation_detrended"] > 0.01)
+    assert isinstance(s["averaging_drift"]["drifting"], bool)
 
 
 def test_same_seed_same_run_and_resume_is_bit_identical(tmp_path, repo_root):
