@@ -468,7 +468,7 @@ def test_extra_runs_share_the_pool_and_are_not_points(scene, tmp_path):
 def test_a_folder_written_before_run_gravity_start_is_still_the_same_scene(scene, tmp_path):
     """``run.gravity_start`` acts on gravity flows only: a plane-shear folder whose summary.json does not
     have the key (written before it existed) is the same finished point, while a gravity flow's table
-    without it reads as ``"prepared"`` (how such runs started), which is another scene than ``"law"``."""
+    without it reads as ``"prepared"`` (how such runs started, the default), another scene than ``"law"``."""
     from granrheo.dem.scene import comparable, load_scene
 
     plan = plan_sweep(scene, sweep_points(I=[0.2]), tmp_path)
@@ -478,7 +478,9 @@ def test_a_folder_written_before_run_gravity_start_is_still_the_same_scene(scene
     (plan[0].folder / "summary.json").write_text(json.dumps({"scene": old, "steps": 1}))
     assert plan_sweep(scene, sweep_points(I=[0.2]), tmp_path)[0].status == "done"
     flow = load_scene("dem/inclined_plane.toml").to_dict()
-    assert flow["run"]["gravity_start"] == "law"
+    assert flow["run"]["gravity_start"] == "prepared"
+    flow["run"]["gravity_start"] = "law"
+    assert comparable(flow)["run"]["gravity_start"] == "law"
     del flow["run"]["gravity_start"]
     assert comparable(flow)["run"]["gravity_start"] == "prepared"
     assert "gravity_start" not in comparable(old)["run"]

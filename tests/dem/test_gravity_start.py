@@ -111,9 +111,9 @@ def _bulk(p):
 
 @pytest.mark.slow
 def test_the_chute_started_from_the_law_reaches_the_same_steady_state_sooner(gravity_runs, tmp_path):
-    """The quick chute (seed 1) started from the law's profile (the default; fixture ``gravity_runs``)
-    against the same chute started from its preparation's velocities: the same steady flow, in fewer
-    transient windows.
+    """The quick chute (seed 1) started from the law's profile (``run.gravity_start = law``) against the
+    same chute started from its preparation's velocities (the default; fixture ``gravity_runs``): the
+    same steady flow, in fewer transient windows.
 
     Tolerances from the seed-to-seed scatter of the chute started from its preparation (seeds 1-3,
     granrheo 0.1.0, 2026-12-17): the bulk means of u differ by 4-11 % of the largest u (the profiles'
@@ -127,13 +127,13 @@ def test_the_chute_started_from_the_law_reaches_the_same_steady_state_sooner(gra
     windows) before the 16 windows of the flow-rate test can pass."""
     from granrheo.dem.simulation import Simulation
 
-    sc_law, s_law, p_law, _ = gravity_runs["vertical_chute"]
-    assert s_law["gravity_start"]["from"] == "law" and s_law["steady"]
-    sc = _scene("vertical_chute", "run.gravity_start=prepared")
-    s_prep = Simulation(sc, tmp_path / "prepared").run()
+    sc_prep, s_prep, p_prep, _ = gravity_runs["vertical_chute"]
     assert s_prep["gravity_start"] == {"from": "prepared"} and s_prep["steady"]
-    with np.load(tmp_path / "prepared" / "profiles.npz") as z:
-        p_prep = {k: z[k] for k in z.files}
+    sc = _scene("vertical_chute", "run.gravity_start=law")
+    s_law = Simulation(sc, tmp_path / "law").run()
+    assert s_law["gravity_start"]["from"] == "law" and s_law["steady"]
+    with np.load(tmp_path / "law" / "profiles.npz") as z:
+        p_law = {k: z[k] for k in z.files}
     k = min(len(p_law["y"]), len(p_prep["y"]))
     a, b = ({q: p[q][:k] for q in ("u", "nu", "mu")} for p in (p_law, p_prep))
     bulk = _bulk(a) & _bulk(b)

@@ -112,11 +112,13 @@ class Run:
     transient_strain: float = param(2.0, "minimum strain discarded before averaging", lo=0.0)
     max_transient_strain: float = param(40.0, "give up waiting for a steady state after this strain "
                                         "(the run is then flagged steady = false)", lo=0.0)
-    gravity_start: str = param("law", "velocity field a gravity flow (walls = base or chute, or shear with "
-                               "gravity) starts its transient from: law: the steady profile of local mu(I) with "
-                               "the shipped reference law (continuum/laws/dem_reference/LAW.json) for the "
-                               "prepared layer's depth, mass and drive; prepared: the velocities the preparation "
-                               "ends with (shear with gravity: the linear profile of plane shear)",
+    gravity_start: str = param("prepared", "velocity field a gravity flow (walls = base or chute, or shear "
+                               "with gravity) starts its transient from: prepared: the velocities the preparation "
+                               "ends with (shear with gravity: the linear profile of plane shear); law: the steady "
+                               "profile of local mu(I) with the shipped reference law "
+                               "(continuum/laws/dem_reference/LAW.json) for the prepared layer's depth, mass and "
+                               "drive (shorter chute transients; the DEM then starts from the continuum's answer "
+                               "that it is compared with, docs/calibration.md)",
                                choices=("law", "prepared"))
     preparation: str = param("loose", "loose: random deposit compressed under slow shear; dense: "
                              "compaction of frictionless grains, friction switched on afterwards",
