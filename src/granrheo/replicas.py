@@ -230,8 +230,10 @@ def _common_scene(summaries, labels, seeds):
     scenes = [s.get("scene") for s in summaries]
     if not all(isinstance(sc, dict) for sc in scenes):
         return None
-    def unseeded(sc):
-        sc = copy.deepcopy(sc)
+    from .dem.scene import comparable
+
+    def unseeded(sc):   # the scene as comparisons see it (keys that act only in other flows dropped)
+        sc = comparable(sc)
         sc.pop("name", None)
         if isinstance(sc.get("run"), dict):
             sc["run"].pop("seed", None)
