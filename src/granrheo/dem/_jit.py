@@ -6,7 +6,41 @@ hide a blow-up from the run-time guards). Bounds checks are off and division
 by zero follows numpy (no exception path in the loop).
 """
 
+import sys
+
 from numba import njit
+
+
+class _NoScipyLinalg:
+    """An import finder that refuses ``scipy.linalg`` (``_import_without_blas_probe``)."""
+
+    @staticmethod
+    def find_spec(name, path=None, target=None):
+        if name == "scipy.linalg":
+            raise ImportError("scipy.linalg is not imported for numba's BLAS probe (granrheo.dem._jit)")
+        return None
+
+
+def _import_without_blas_probe():
+    """Import ``numba.np.arraymath`` with ``scipy.linalg`` refused, unless that is already imported.
+
+    When numba loads or compiles its first kernel it imports ``numba.np.arraymath``, which probes for a BLAS
+    by importing ``scipy.linalg.cython_blas``: 0.3 s of a 1 s warm start, for a library the engine never
+    uses (its kernels call no ``np.dot`` or linear algebra). Refused, the probe records "no BLAS", which
+    only makes ``np.convolve`` and ``np.correlate`` in jitted code use numba's own loop; ``np.dot`` and
+    ``np.linalg`` in jitted code still import scipy when they are compiled, and ``import scipy.linalg``
+    works as usual afterwards (the finder is removed at once)."""
+    if "numba.np.arraymath" in sys.modules or "scipy.linalg" in sys.modules:
+        return
+    finder = _NoScipyLinalg()
+    sys.meta_path.insert(0, finder)
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        sys.meta_path.remove(finder)
+
+
+_import_without_blas_probe()
 
 FASTMATH = {"contract", "arcp", "nsz"}
 

@@ -3,7 +3,12 @@
 ``run_chunk`` advances the system by ``nsteps`` steps inside numba (no Python
 between steps). Its feature flags are *compile-time* constants (numba
 ``literally``): each scene compiles, and runs, only the branches it needs, and
-each variant is cached on disk after its first compilation.
+each variant is cached on disk after its first compilation. The body is an
+``overload`` (``_chunk``) whose implementation holds the flags as constants of a
+closure: numba's branch pruning removes the branches they decide before type
+inference (a branch on a literal *argument* survives until LLVM, after numba
+has typed it and compiled its callees), and so do the force loop (``_forces``)
+and the Verlet sweeps (``_verlet``).
 
 * ``INTEGRATOR``: ``VERLET`` (velocity Verlet; damping and sliding use the
   predicted full-step velocity ``v(n+1/2) + a(n) dt/2``, which keeps the
@@ -26,9 +31,9 @@ each variant is cached on disk after its first compilation.
 * ``LAW``: the normal-force switches of ``granrheo.dem.contact`` (``law_code``: clipping of the
   attractive force, the Coulomb cap on the total normal force);
 * ``THREADED``: ``run.threads > 1``, the force loop and the Verlet sweeps on threads (numba's parallel
-  mode, ``forces_threaded``, ``verlet_pass_threaded``); chosen by overloads, so that a one-thread
-  step does not even compile them (and so is the Lees-Edwards cell's list build: ``_build_list``,
-  ``_list_reference``).
+  mode, ``forces_threaded``, ``verlet_pass_threaded``; a one-thread step does not compile them);
+* ``FLAT``: the flat two-pass force loop (``_flat_forces_cell``, from ``FLAT_MIN`` flowing grains on, and
+  always on threads) instead of the loop over owners (``_owner_loop_forces_cell``).
 
 Particle layout: flowing grains ``[0, n)``, then bottom-wall grains
 ``[n, n + nb)``, then top-wall grains ``[n + nb, N)``. Wall grains have
@@ -52,7 +57,8 @@ from __future__ import annotations
 import math
 
 from numba import literally, prange
-from numba.extending import overload
+from numba.core import types
+from numba.extending import intrinsic, overload
 
 from numba import njit
 
@@ -181,7 +187,7 @@ def _owner_forces(FRICTION, LAW, WALL, i, pos, vel, omega, rad, zeta_k, start, n
 @inline
 def _owner_loop_forces_cell(FRICTION, LAW, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
                  force, torque, kn, kt, mu, dt, L, inv_L, le, top0):
-    """``_pair_forces`` as a loop over owners, with an early exit for the listed pairs that do not touch."""
+    """The force loop (``_forces``) as a loop over owners, with an early exit for the listed pairs that do not touch."""
     kyw = 0.0
     cyw = 0.0
     hmax = 0.0
@@ -297,19 +303,6 @@ def _flat_forces(FRICTION, LAW, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, sta
                              own, ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, _NO_LE, top0, lim, sj, sf)
 
 
-@inline
-def _pair_forces(FRICTION, LAW, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                 force, torque, kn, kt, mu, dt, L, inv_L, le, top0):
-    """Half-list force loop over the pairs owned by grains ``[i0, i1)``: (y stiffness and y damping of
-    the top-wall contacts, max overlap; Lees-Edwards: see ``_owner_forces``)."""
-    if i1 - i0 >= FLAT_MIN:
-        ky, cy, h, _ = _flat_forces_cell(FRICTION, LAW, WALL, False, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr,
-                                    own, ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, 0, ck, force)
-        return ky, cy, h
-    return _owner_loop_forces_cell(FRICTION, LAW, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
-                              force, torque, kn, kt, mu, dt, L, inv_L, le, top0)
-
-
 @hot_parallel
 def forces_threaded(FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
                     force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
@@ -321,7 +314,7 @@ def forces_threaded(FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, 
     across the boundary and the wall grains) into ``sj[t], sf[t]``, added afterwards in thread order:
     no races, and the same result for the same ``T`` (at rounding level different from ``T = 1``).
     ``bounds`` int64 ``(T+1,)``, ``sj`` int32 ``(T, cap)``, ``sf`` ``(T, cap, 3)``, ``red`` ``(4 T,)``
-    scratch. Returns what ``_pair_forces`` returns.
+    scratch. Returns what ``_forces`` returns.
     """
     FRICTION = literally(FRICTION)
     LAW = literally(LAW)
@@ -465,7 +458,7 @@ def _verlet_grain(FRICTION, GRAVITY, WALL, KICK, DRIFT, i, pos, vel, acc, theta,
     return a2
 
 
-@exact
+@inline
 def verlet_pass(FRICTION, GRAVITY, WALL, KICK, DRIFT, n, pos, vel, acc, theta, omega, alpha, vp, wp, force,
                 torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le):
     """One sweep of velocity Verlet over the flowing grains; returns the largest squared
@@ -476,14 +469,10 @@ def verlet_pass(FRICTION, GRAVITY, WALL, KICK, DRIFT, n, pos, vel, acc, theta, o
     ``DRIFT``: the opening half kick and the drift of the next step, its predicted full-step
     velocities ``vp, wp``, and its forces zeroed for the next force loop. In the middle of a chunk
     both are done in one sweep through memory; at a chunk's ends apart, so that a chunk ends with
-    synchronised velocities and accelerations. Compiled ``exact``: the fused and the separate sweeps
-    round the same, so a run does not depend on where its chunks (checkpoints) end.
+    synchronised velocities and accelerations. ``KICK`` and ``DRIFT`` are run-time switches (one compiled
+    sweep for the three call sites of a step: ``_verlet``). Compiled ``exact``: the fused and the separate
+    sweeps round the same, so a run does not depend on where its chunks (checkpoints) end.
     """
-    FRICTION = literally(FRICTION)
-    GRAVITY = literally(GRAVITY)
-    WALL = literally(WALL)
-    KICK = literally(KICK)
-    DRIFT = literally(DRIFT)
     hdt = 0.5 * dt
     inv_L = 1.0 / L
     a2max = 0.0
@@ -502,8 +491,6 @@ def verlet_pass_threaded(FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, a
     FRICTION = literally(FRICTION)
     GRAVITY = literally(GRAVITY)
     WALL = literally(WALL)
-    KICK = literally(KICK)
-    DRIFT = literally(DRIFT)
     hdt = 0.5 * dt
     inv_L = 1.0 / L
     for t in prange(T):
@@ -608,95 +595,86 @@ def _le_stress_and_height(WALL, ksum, lf, n, vp, inv_m, prm, sc):
         sc[S_HDOT] = (fy - prm[P_P] * prm[P_L]) / prm[P_GP]
 
 
-def _forces(THREADED, FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+def _literals(*tys):
+    """The values of the literal types ``tys`` (the flags of an overload, when it is typed), or None if one
+    is not literal (a plain call, before ``literally`` asks for the literal retry)."""
+    if not all(hasattr(t, "literal_value") for t in tys):
+        return None
+    return tuple(t.literal_value for t in tys)
+
+
+def _forces(threaded, friction, law, wall, flat, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
             force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
-    """The force loop of the time step: ``forces_threaded`` or ``_pair_forces`` (chosen when compiling)."""
+    """The force loop of the time step: ``forces_threaded``, ``_flat_forces_cell`` or
+    ``_owner_loop_forces_cell``; returns (y stiffness and y damping of the top-wall contacts, max overlap;
+    Lees-Edwards: see ``_owner_forces``)."""
 
 
 @overload(_forces, prefer_literal=True, jit_options=dict(fastmath=FASTMATH, error_model="numpy", boundscheck=False))
-def _forces_impl(THREADED, FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                 force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
-    # an overload, so that a one-thread step never types (and compiles) the parallel kernels: a plain
-    # ``if THREADED:`` is removed by LLVM but only after its callees were compiled
-    if getattr(THREADED, "literal_value", False):
-        def impl(THREADED, FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                 force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
+def _forces_impl(threaded, friction, law, wall, flat, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck,
+                 delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
+    # the flags are constants of the closure: numba removes the branches they decide before it types the
+    # loop (a branch on a literal argument is typed, and its callees compiled, before LLVM removes it)
+    flags = _literals(threaded, friction, law, wall, flat)
+    if flags is None:
+        return None
+    THREADED, FRICTION, LAW, WALL, FLAT = flags
+
+    def impl(threaded, friction, law, wall, flat, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+             force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
+        if THREADED:
             return forces_threaded(FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck,
                                    delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red)
-    else:
-        def impl(THREADED, FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                 force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
-            return _pair_forces(FRICTION, LAW, WALL, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                                force, torque, kn, kt, mu, dt, L, inv_L, le, top0)
+        if FLAT:
+            ky, cy, h, _ = _flat_forces_cell(FRICTION, LAW, WALL, False, 0, n, pos, vel, omega, rad, zeta_k, start,
+                                             nbr, own, ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, 0,
+                                             ck, force)
+            return ky, cy, h
+        return _owner_loop_forces_cell(FRICTION, LAW, WALL, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, delta,
+                                       force, torque, kn, kt, mu, dt, L, inv_L, le, top0)
     return impl
 
 
-def _verlet(THREADED, FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp, force,
+def _verlet(threaded, friction, gravity, wall, kick, drift, T, n, pos, vel, acc, theta, omega, alpha, vp, wp, force,
             torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
-    """A Verlet sweep of the time step: ``verlet_pass_threaded`` or ``verlet_pass``."""
+    """A Verlet sweep of the time step (``verlet_pass`` on one thread, ``verlet_pass_threaded``): one compiled
+    sweep per variant, ``kick`` and ``drift`` run-time switches (``_runtime``)."""
 
 
 @overload(_verlet, prefer_literal=True, jit_options=dict(fastmath=False, error_model="numpy", boundscheck=False))
-def _verlet_impl(THREADED, FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+def _verlet_impl(threaded, friction, gravity, wall, kick, drift, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
                  force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
-    if getattr(THREADED, "literal_value", False):
-        def impl(THREADED, FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
-                 force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
-            return verlet_pass_threaded(FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, acc, theta, omega,
+    flags = _literals(threaded, friction, gravity, wall)
+    if flags is None:
+        return None
+    THREADED, FRICTION, GRAVITY, WALL = flags
+
+    def impl(threaded, friction, gravity, wall, kick, drift, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+             force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
+        if THREADED:
+            return verlet_pass_threaded(FRICTION, GRAVITY, WALL, kick, drift, T, n, pos, vel, acc, theta, omega,
                                         alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le,
                                         red)
-    else:
-        def impl(THREADED, FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
-                 force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
-            return verlet_pass(FRICTION, GRAVITY, WALL, KICK, DRIFT, n, pos, vel, acc, theta, omega, alpha, vp, wp,
-                               force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le)
+        return verlet_pass(FRICTION, GRAVITY, WALL, kick, drift, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                           force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le)
     return impl
 
 
-def _is_le(WALL) -> bool:
-    """Whether the literal wall mode ``WALL`` (a numba type when compiling) is the Lees-Edwards cell's."""
-    return WALL_LE <= getattr(WALL, "literal_value", -1) <= WALL_LE_P
+@intrinsic
+def _runtime(typingctx, x):
+    """``x`` as a run-time value: its literal type dropped, so that a callee compiles once for all its values
+    (the ``KICK`` and ``DRIFT`` switches of ``_verlet``), not once per constant passed."""
+    ty = types.unliteral(x)
 
-
-def _build_list(WALL, pos, rad, n, N, L, skin, sc, start, nbr, cell_of, order):
-    """The list build of the cell: ``cells.build_half_list_le`` or ``cells.build_half_list``."""
-
-
-@overload(_build_list, prefer_literal=True, jit_options=dict(fastmath=FASTMATH, error_model="numpy", boundscheck=False))
-def _build_list_impl(WALL, pos, rad, n, N, L, skin, sc, start, nbr, cell_of, order):
-    # an overload, as ``_forces``: a scene compiles only its cell's list build (``if`` branches on a literal
-    # are typed, and their callees compiled, before LLVM removes them)
-    if _is_le(WALL):
-        def impl(WALL, pos, rad, n, N, L, skin, sc, start, nbr, cell_of, order):
-            return build_half_list_le(pos, rad, n, L, sc[S_YW], sc[S_XW], skin, start, nbr, cell_of, order)
-    else:
-        def impl(WALL, pos, rad, n, N, L, skin, sc, start, nbr, cell_of, order):
-            return build_half_list(pos, rad, n, N, L, skin, start, nbr, cell_of, order)
-    return impl
-
-
-def _list_reference(WALL, pos, vel, rad, n, nb, N, skin, ua, sc):
-    """The skin criterion's state at a list build: ``le_reference`` or ``cells.affine_profile``."""
-
-
-@overload(_list_reference, prefer_literal=True,
-          jit_options=dict(fastmath=FASTMATH, error_model="numpy", boundscheck=False))
-def _list_reference_impl(WALL, pos, vel, rad, n, nb, N, skin, ua, sc):
-    if _is_le(WALL):
-        def impl(WALL, pos, vel, rad, n, nb, N, skin, ua, sc):
-            le_reference(pos, rad, n, skin, ua, sc)
-    else:
-        def impl(WALL, pos, vel, rad, n, nb, N, skin, ua, sc):
-            sc[S_GROW], sc[S_UB] = affine_profile(pos, vel, rad, n, nb, N, skin, ua)
-    return impl
+    def codegen(context, builder, sig, args):
+        return context.cast(builder, args[0], sig.args[0], sig.return_type)
+    return ty(x), codegen
 
 
 @hot
-def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, LAW, THREADED, nsteps,
-              pos, vel, acc, jerk, theta, omega, alpha, alpha_dot, vp, wp,
-              force, torque, rad, inv_m, inv_I, wall_x0,
-              ref, ua, start, nbr, own, ck, delta, zeta_k, tmp_start, tmp_nbr, tmp_delta, cell_of, order,
-              pbounds, psj, psf, pred, prm, sc, ic):
+def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, LAW, THREADED, FLAT, nsteps, pos, vel, acc, jerk, theta, omega,
+              alpha, alpha_dot, vp, wp, force, torque, rad, inv_m, inv_I, wall_x0, ref, ua, start, nbr, own, ck, delta,
+              zeta_k, tmp_start, tmp_nbr, tmp_delta, cell_of, order, pbounds, psj, psf, pred, prm, sc, ic):
     """Advance ``nsteps`` time steps; return a status code (``OK``, ``LIST_FULL``, ...). ``nsteps < 0``: only
     the forces and torques of the current state, from the velocities ``vp, wp`` (the tangential history is
     advanced over ``dt`` as in a step), so that a scene compiles one kernel, not a second one for this.
@@ -720,236 +698,268 @@ def run_chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, LAW, THREADED, nsteps,
     force loop, as soon as its force is complete, was measured slower: 38.8 against 33 ns per
     particle-step at n = 1000.)
     """
-    INTEGRATOR = literally(INTEGRATOR)
-    FRICTION = literally(FRICTION)
-    GRAVITY = literally(GRAVITY)
-    WALL = literally(WALL)
-    LAW = literally(LAW)
-    literally(THREADED)  # (not reassigned: the overloads _forces, _verlet need its literal type)
-    T = pbounds.shape[0] - 1  # threads (THREADED)
+    literally(INTEGRATOR)
+    literally(FRICTION)
+    literally(GRAVITY)
+    literally(WALL)
+    literally(LAW)
+    literally(THREADED)
+    literally(FLAT)
+    return _chunk(INTEGRATOR, FRICTION, GRAVITY, WALL, LAW, THREADED, FLAT, nsteps, pos, vel, acc, jerk, theta, omega,
+                  alpha, alpha_dot, vp, wp, force, torque, rad, inv_m, inv_I, wall_x0, ref, ua, start, nbr, own, ck,
+                  delta, zeta_k, tmp_start, tmp_nbr, tmp_delta, cell_of, order, pbounds, psj, psf, pred, prm, sc, ic)
 
-    n = ic[I_N]
-    nb = ic[I_NB]
-    nt = ic[I_NT]
-    N = n + nb + nt
-    top0 = n + nb
-    kn = prm[P_KN]
-    kt = prm[P_KT]
-    zf = prm[P_ZF]
-    mu = prm[P_MU]
-    dt = prm[P_DT]
-    L = prm[P_L]
-    inv_L = 1.0 / L
-    skin = prm[P_SKIN]
-    gx = prm[P_GX]
-    gy = prm[P_GY]
-    dt2 = dt * dt
-    status = OK
 
-    if nsteps < 0:  # the forces and torques of the current state only (``System.refresh_forces``)
-        for i in range(N):
-            force[i, 0] = 0.0
-            force[i, 1] = 0.0
-            torque[i] = 0.0
-        le = (0.0, 0.0, 0.0, 0.0)
-        if WALL_LE <= WALL <= WALL_LE_P:
-            le = _le_geometry(sc)
-        _forces(THREADED, FRICTION, LAW, WALL, T, n, N, pos, vp, wp, rad, zeta_k, start, nbr, own, ck, delta, force,
-                torque, kn, kt, mu, dt, L, inv_L, le, top0, pbounds, psj, psf, pred)
-        return OK
+def _chunk(integrator, friction, gravity, wall, law, threaded, flat, nsteps, pos, vel, acc, jerk, theta, omega, alpha,
+           alpha_dot, vp, wp, force, torque, rad, inv_m, inv_I, wall_x0, ref, ua, start, nbr, own, ck, delta, zeta_k,
+           tmp_start, tmp_nbr, tmp_delta, cell_of, order, pbounds, psj, psf, pred, prm, sc, ic):
+    """The body of ``run_chunk`` for the variant of the literal flags."""
 
-    # positions are at step index ic[I_STEP] + 1 once a step's drift is done; the list was built at
-    # step index ic[I_SB]
-    a2max = 0.0
-    if INTEGRATOR == VERLET and nsteps > 0:  # the first drift of the chunk, from synchronised velocities
-        tsb = (ic[I_STEP] + 1 - ic[I_SB]) * dt
-        a2max = _verlet(THREADED, FRICTION, GRAVITY, WALL, False, True, T, n, pos, vel, acc, theta, omega, alpha,
-                        vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L,
-                        _le_drift(WALL, sc, dt, L, inv_L), pred)
-    for _step in range(nsteps):
-        tsb = (ic[I_STEP] + 1 - ic[I_SB]) * dt
-        # ---- 1. advance flowing grains to the new positions (tracking the largest non-affine
-        #         displacement since the last list build). Verlet: done by the previous sweep.
-        if INTEGRATOR == GEAR:
-            a2max = 0.0
-            for i in range(n):
-                for a in range(2):
-                    x = pos[i, a] + dt * vel[i, a] + 0.5 * dt2 * acc[i, a] + dt2 * dt * jerk[i, a] / 6.0
-                    if a == 0:
-                        x = into_box(x, L, inv_L)
-                    pos[i, a] = x
-                    vel[i, a] += dt * acc[i, a] + 0.5 * dt2 * jerk[i, a]
-                    acc[i, a] += dt * jerk[i, a]
-                    vp[i, a] = vel[i, a]
-                    force[i, a] = 0.0
-                if FRICTION:
-                    theta[i] += dt * omega[i] + 0.5 * dt2 * alpha[i] + dt2 * dt * alpha_dot[i] / 6.0
-                    omega[i] += dt * alpha[i] + 0.5 * dt2 * alpha_dot[i]
-                    alpha[i] += dt * alpha_dot[i]
-                    wp[i] = omega[i]
-                    torque[i] = 0.0
-                ddx = min_image(pos[i, 0] - ref[i, 0], L, inv_L) - tsb * ua[i]
-                ddy = pos[i, 1] - ref[i, 1]
-                a2max = max(a2max, ddx * ddx + ddy * ddy)
 
-        # ---- 2. the top wall moves rigidly (all its grains by the same displacement)
-        if WALL == WALL_DRIVEN or WALL == WALL_PRESSURE or WALL == WALL_INERTIAL:
-            V = sc[S_V]
-            xw = sc[S_XW] + V * dt
-            xw = into_box(xw, L, inv_L)
-            sc[S_XW] = xw
-            hd = 0.0
-            if WALL == WALL_PRESSURE or WALL == WALL_INERTIAL:
-                hd = sc[S_HDOT]
-                sc[S_YW] += hd * dt
-            yw = sc[S_YW]
-            for q in range(nt):
-                i = top0 + q
-                x = wall_x0[q] + xw
-                pos[i, 0] = into_box(x, L, inv_L)
-                pos[i, 1] = yw
-                vp[i, 0] = V
-                vp[i, 1] = hd
-                vel[i, 0] = V  # kept in step so that observers see the wall's velocity too
-                vel[i, 1] = hd
-            if nt > 0:
-                ddx = min_image(pos[top0, 0] - ref[top0, 0], L, inv_L) - tsb * ua[top0]
-                ddy = pos[top0, 1] - ref[top0, 1]
-                a2max = max(a2max, ddx * ddx + ddy * ddy)
-        elif WALL_LE <= WALL <= WALL_LE_P:
-            # the image one period up moves at V = gamma_dot Ly: its offset, and (pressure control)
-            # the height, the grains remapped affinely in y with their list references
-            V = sc[S_V]
-            sc[S_XW] = into_box(sc[S_XW] + V * dt, L, inv_L)
-            sc[S_DOFF] += V * dt
-            if WALL == WALL_LE_P:
-                Ly = sc[S_YW]
-                Ly_new = Ly + sc[S_HDOT] * dt
-                f = Ly_new / Ly
-                for i in range(n):
-                    pos[i, 1] *= f
-                    ref[i, 1] *= f
-                sc[S_YW] = Ly_new
-                sc[S_V] = V * f  # gamma_dot = V / Ly unchanged
-                sc[S_SDEV] = max(sc[S_SDEV], abs(Ly_new / sc[S_LYB] - 1.0))
+@overload(_chunk, prefer_literal=True, jit_options=dict(fastmath=FASTMATH, error_model="numpy", boundscheck=False))
+def _chunk_impl(integrator, friction, gravity, wall, law, threaded, flat, nsteps, pos, vel, acc, jerk, theta, omega,
+                alpha, alpha_dot, vp, wp, force, torque, rad, inv_m, inv_I, wall_x0, ref, ua, start, nbr, own, ck,
+                delta, zeta_k, tmp_start, tmp_nbr, tmp_delta, cell_of, order, pbounds, psj, psf, pred, prm, sc, ic):
+    flags = _literals(integrator, friction, gravity, wall, law, threaded, flat)
+    if flags is None:
+        return None
+    INTEGRATOR, FRICTION, GRAVITY, WALL, LAW, THREADED, FLAT = flags
 
-        # ---- 3. neighbour list upkeep
-        if _expired(WALL, a2max, tsb, skin, sc):
-            k = _build_list(WALL, pos, rad, n, N, L, skin, sc, tmp_start, tmp_nbr, cell_of, order)
-            if k < 0:
-                # cannot happen while the caller keeps 25 % headroom (see below)
-                ic[I_NPAIR] = -k
-                return LIST_OVERFLOW
-            if k > 0.8 * nbr.shape[0]:
-                status = LIST_FULL  # finish this chunk's step, then the caller grows the arrays
-            if FRICTION:
-                carry_history(start, nbr, delta, tmp_start, tmp_nbr, tmp_delta, n)
-            for i in range(N + 1):
-                start[i] = tmp_start[i]
-            for q in range(k):
-                nbr[q] = tmp_nbr[q]
-            if FRICTION:
-                for q in range(k):
-                    delta[q] = tmp_delta[q]
+    def impl(integrator, friction, gravity, wall, law, threaded, flat, nsteps, pos, vel, acc, jerk, theta, omega, alpha,
+             alpha_dot, vp, wp, force, torque, rad, inv_m, inv_I, wall_x0, ref, ua, start, nbr, own, ck, delta, zeta_k,
+             tmp_start, tmp_nbr, tmp_delta, cell_of, order, pbounds, psj, psf, pred, prm, sc, ic):
+        T = pbounds.shape[0] - 1  # threads (THREADED)
+
+        n = ic[I_N]
+        nb = ic[I_NB]
+        nt = ic[I_NT]
+        N = n + nb + nt
+        top0 = n + nb
+        kn = prm[P_KN]
+        kt = prm[P_KT]
+        zf = prm[P_ZF]
+        mu = prm[P_MU]
+        dt = prm[P_DT]
+        L = prm[P_L]
+        inv_L = 1.0 / L
+        skin = prm[P_SKIN]
+        gx = prm[P_GX]
+        gy = prm[P_GY]
+        dt2 = dt * dt
+        status = OK
+
+        if nsteps < 0:  # the forces and torques of the current state only (``System.refresh_forces``)
             for i in range(N):
-                ref[i, 0] = pos[i, 0]
-                ref[i, 1] = pos[i, 1]
-            _list_reference(WALL, pos, vel, rad, n, nb, N, skin, ua, sc)
-            ic[I_SB] = ic[I_STEP] + 1
-            ic[I_NPAIR] = k
-            ic[I_NREB] += 1
-            pair_damping(start, nbr, inv_m, zf, n, zeta_k, own)
-
-        # ---- 4. forces (those of the flowing grains were zeroed by the drift)
-        for i in range(n, N):
-            force[i, 0] = 0.0
-            force[i, 1] = 0.0
-        if FRICTION:
-            for i in range(n, N):
+                force[i, 0] = 0.0
+                force[i, 1] = 0.0
                 torque[i] = 0.0
-        le = (0.0, 0.0, 0.0, 0.0)
-        if WALL_LE <= WALL <= WALL_LE_P:
-            le = _le_geometry(sc)
-        kwall, cwall, hmax = _forces(THREADED, FRICTION, LAW, WALL, T, n, N, pos, vp, wp, rad, zeta_k, start, nbr,
-                                     own, ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, pbounds, psj,
-                                     psf, pred)
-        sc[S_HMAX] = max(sc[S_HMAX], hmax)
+            le = (0.0, 0.0, 0.0, 0.0)
+            if WALL_LE <= WALL <= WALL_LE_P:
+                le = _le_geometry(sc)
+            _forces(THREADED, FRICTION, LAW, WALL, FLAT, T, n, N, pos, vp, wp, rad, zeta_k, start, nbr, own, ck, delta,
+                    force, torque, kn, kt, mu, dt, L, inv_L, le, top0, pbounds, psj, psf, pred)
+            return OK
 
-        # ---- 5. wall forces and pressure control
-        fxb, fyb = _total_force(force, n, top0)
-        sc[S_FXB] += fxb
-        sc[S_FYB] += fyb
-        if WALL_LE <= WALL <= WALL_LE_P:
-            _le_stress_and_height(WALL, kwall, cwall, n, vp, inv_m, prm, sc)
-        elif WALL != WALL_NONE:
-            fxt, fyt = _total_force(force, top0, N)
-            sc[S_FXT] += fxt
-            sc[S_FYT] += fyt
-            if WALL == WALL_PRESSURE:
-                # g_p dH/dt = F_y(H, dH/dt) - P L over one step with the grains held. The wall
-                # contacts add a viscosity C = sum zeta n_y^2 (about 50 g_p at the defaults: it
-                # must be implicit, fyt was computed with the previous dH/dt) and a stiffness
-                # K = k_n sum n_y^2 against which the wall relaxes exponentially.
-                hd_old = sc[S_HDOT]
-                g_eff = prm[P_GP] + cwall
-                x = dt * kwall / g_eff
-                phi = 1.0 - 0.5 * x + x * x / 6.0 if x < 1e-4 else -math.expm1(-x) / x
-                sc[S_HDOT] = (fyt + cwall * hd_old - prm[P_P] * L) / g_eff * phi
-                sc[S_HSUM] += sc[S_YW]
-            elif WALL == WALL_INERTIAL:
-                # M dV_y/dt = F_y - P L (symplectic Euler: the height moved with the old velocity above);
-                # explicit, stable while dt (K / M)^(1/2) and dt C / M are small (about 0.03 at the defaults)
-                sc[S_HDOT] += dt * (fyt - prm[P_P] * L) / prm[P_MW]
-                sc[S_HSUM] += sc[S_YW]
-        sc[S_NSUM] += 1.0
+        # positions are at step index ic[I_STEP] + 1 once a step's drift is done; the list was built at
+        # step index ic[I_SB]
+        a2max = 0.0
+        if INTEGRATOR == VERLET and nsteps > 0:  # the first drift of the chunk, from synchronised velocities
+            tsb = (ic[I_STEP] + 1 - ic[I_SB]) * dt
+            a2max = _verlet(THREADED, FRICTION, GRAVITY, WALL, _runtime(False), _runtime(True), T, n, pos, vel, acc,
+                            theta, omega, alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L,
+                            _le_drift(WALL, sc, dt, L, inv_L), pred)
+        for _step in range(nsteps):
+            tsb = (ic[I_STEP] + 1 - ic[I_SB]) * dt
+            # ---- 1. advance flowing grains to the new positions (tracking the largest non-affine
+            #         displacement since the last list build). Verlet: done by the previous sweep.
+            if INTEGRATOR == GEAR:
+                a2max = 0.0
+                for i in range(n):
+                    for a in range(2):
+                        x = pos[i, a] + dt * vel[i, a] + 0.5 * dt2 * acc[i, a] + dt2 * dt * jerk[i, a] / 6.0
+                        if a == 0:
+                            x = into_box(x, L, inv_L)
+                        pos[i, a] = x
+                        vel[i, a] += dt * acc[i, a] + 0.5 * dt2 * jerk[i, a]
+                        acc[i, a] += dt * jerk[i, a]
+                        vp[i, a] = vel[i, a]
+                        force[i, a] = 0.0
+                    if FRICTION:
+                        theta[i] += dt * omega[i] + 0.5 * dt2 * alpha[i] + dt2 * dt * alpha_dot[i] / 6.0
+                        omega[i] += dt * alpha[i] + 0.5 * dt2 * alpha_dot[i]
+                        alpha[i] += dt * alpha_dot[i]
+                        wp[i] = omega[i]
+                        torque[i] = 0.0
+                    ddx = min_image(pos[i, 0] - ref[i, 0], L, inv_L) - tsb * ua[i]
+                    ddy = pos[i, 1] - ref[i, 1]
+                    a2max = max(a2max, ddx * ddx + ddy * ddy)
 
-        # ---- 6. correct velocities
-        if INTEGRATOR == VERLET:
-            # the closing half kick, and (unless the chunk ends here) the next step's drift
-            if _step == nsteps - 1 or status != OK:
-                _verlet(THREADED, FRICTION, GRAVITY, WALL, True, False, T, n, pos, vel, acc, theta, omega, alpha, vp,
-                        wp, force, torque, inv_m, inv_I, ref, ua, 0.0, gx, gy, dt, L, (0.0, 0.0, 0.0, 0.0), pred)
-            else:
-                tsb = (ic[I_STEP] + 2 - ic[I_SB]) * dt  # the next step's positions (after a rebuild too)
-                a2max = _verlet(THREADED, FRICTION, GRAVITY, WALL, True, True, T, n, pos, vel, acc, theta, omega, alpha,
-                                vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L,
-                                _le_drift(WALL, sc, dt, L, inv_L), pred)
-        else:  # Gear corrector
-            for i in range(n):
-                for a in range(2):
-                    ac = force[i, a] * inv_m[i]
-                    if GRAVITY:
-                        ac += gx if a == 0 else gy
-                    da = ac - acc[i, a]
-                    x = pos[i, a] + G0 * 0.5 * dt2 * da
-                    if a == 0:
-                        x = into_box(x, L, inv_L)
-                    pos[i, a] = x
-                    vel[i, a] += G1 * 0.5 * dt * da
-                    acc[i, a] = ac
-                    j3 = jerk[i, a] + 3.0 * G3 * da / dt
-                    # flushed to zero: in free flight the jerk decays into denormals (acc + dt jerk
-                    # underflows and does not correct it), and denormal arithmetic is ~3x slower
-                    jerk[i, a] = j3 if abs(j3) > 1e-280 else 0.0
+            # ---- 2. the top wall moves rigidly (all its grains by the same displacement)
+            if WALL == WALL_DRIVEN or WALL == WALL_PRESSURE or WALL == WALL_INERTIAL:
+                V = sc[S_V]
+                xw = sc[S_XW] + V * dt
+                xw = into_box(xw, L, inv_L)
+                sc[S_XW] = xw
+                hd = 0.0
+                if WALL == WALL_PRESSURE or WALL == WALL_INERTIAL:
+                    hd = sc[S_HDOT]
+                    sc[S_YW] += hd * dt
+                yw = sc[S_YW]
+                for q in range(nt):
+                    i = top0 + q
+                    x = wall_x0[q] + xw
+                    pos[i, 0] = into_box(x, L, inv_L)
+                    pos[i, 1] = yw
+                    vp[i, 0] = V
+                    vp[i, 1] = hd
+                    vel[i, 0] = V  # kept in step so that observers see the wall's velocity too
+                    vel[i, 1] = hd
+                if nt > 0:
+                    ddx = min_image(pos[top0, 0] - ref[top0, 0], L, inv_L) - tsb * ua[top0]
+                    ddy = pos[top0, 1] - ref[top0, 1]
+                    a2max = max(a2max, ddx * ddx + ddy * ddy)
+            elif WALL_LE <= WALL <= WALL_LE_P:
+                # the image one period up moves at V = gamma_dot Ly: its offset, and (pressure control)
+                # the height, the grains remapped affinely in y with their list references
+                V = sc[S_V]
+                sc[S_XW] = into_box(sc[S_XW] + V * dt, L, inv_L)
+                sc[S_DOFF] += V * dt
+                if WALL == WALL_LE_P:
+                    Ly = sc[S_YW]
+                    Ly_new = Ly + sc[S_HDOT] * dt
+                    f = Ly_new / Ly
+                    for i in range(n):
+                        pos[i, 1] *= f
+                        ref[i, 1] *= f
+                    sc[S_YW] = Ly_new
+                    sc[S_V] = V * f  # gamma_dot = V / Ly unchanged
+                    sc[S_SDEV] = max(sc[S_SDEV], abs(Ly_new / sc[S_LYB] - 1.0))
+
+            # ---- 3. neighbour list upkeep
+            if _expired(WALL, a2max, tsb, skin, sc):
+                if WALL_LE <= WALL <= WALL_LE_P:
+                    k = build_half_list_le(pos, rad, n, L, sc[S_YW], sc[S_XW], skin, tmp_start, tmp_nbr, cell_of, order)
+                else:
+                    k = build_half_list(pos, rad, n, N, L, skin, tmp_start, tmp_nbr, cell_of, order)
+                if k < 0:
+                    # cannot happen while the caller keeps 25 % headroom (see below)
+                    ic[I_NPAIR] = -k
+                    return LIST_OVERFLOW
+                if k > 0.8 * nbr.shape[0]:
+                    status = LIST_FULL  # finish this chunk's step, then the caller grows the arrays
                 if FRICTION:
-                    ac = torque[i] * inv_I[i]
-                    da = ac - alpha[i]
-                    theta[i] += G0 * 0.5 * dt2 * da
-                    omega[i] += G1 * 0.5 * dt * da
-                    alpha[i] = ac
-                    ad = alpha_dot[i] + 3.0 * G3 * da / dt
-                    alpha_dot[i] = ad if abs(ad) > 1e-280 else 0.0
-        sc[S_T] += dt
-        ic[I_STEP] += 1
-        if status != OK:
-            break
+                    carry_history(start, nbr, delta, tmp_start, tmp_nbr, tmp_delta, n)
+                for i in range(N + 1):
+                    start[i] = tmp_start[i]
+                for q in range(k):
+                    nbr[q] = tmp_nbr[q]
+                if FRICTION:
+                    for q in range(k):
+                        delta[q] = tmp_delta[q]
+                for i in range(N):
+                    ref[i, 0] = pos[i, 0]
+                    ref[i, 1] = pos[i, 1]
+                if WALL_LE <= WALL <= WALL_LE_P:
+                    le_reference(pos, rad, n, skin, ua, sc)
+                else:
+                    sc[S_GROW], sc[S_UB] = affine_profile(pos, vel, rad, n, nb, N, skin, ua)
+                ic[I_SB] = ic[I_STEP] + 1
+                ic[I_NPAIR] = k
+                ic[I_NREB] += 1
+                pair_damping(start, nbr, inv_m, zf, n, zeta_k, own)
 
-    # ---- guards, once per chunk
-    if sc[S_HMAX] > prm[P_MAXH]:
-        return OVERLAP
-    e = 0.0
-    for i in range(n):
-        e += vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1] + pos[i, 1]
-    if not math.isfinite(e) or not math.isfinite(sc[S_YW]):
-        return BAD_NUMBER
-    return status
+            # ---- 4. forces (those of the flowing grains were zeroed by the drift)
+            for i in range(n, N):
+                force[i, 0] = 0.0
+                force[i, 1] = 0.0
+            if FRICTION:
+                for i in range(n, N):
+                    torque[i] = 0.0
+            le = (0.0, 0.0, 0.0, 0.0)
+            if WALL_LE <= WALL <= WALL_LE_P:
+                le = _le_geometry(sc)
+            kwall, cwall, hmax = _forces(THREADED, FRICTION, LAW, WALL, FLAT, T, n, N, pos, vp, wp, rad, zeta_k,
+                                         start, nbr, own, ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0,
+                                         pbounds, psj, psf, pred)
+            sc[S_HMAX] = max(sc[S_HMAX], hmax)
+
+            # ---- 5. wall forces and pressure control
+            fxb, fyb = _total_force(force, n, top0)
+            sc[S_FXB] += fxb
+            sc[S_FYB] += fyb
+            if WALL_LE <= WALL <= WALL_LE_P:
+                _le_stress_and_height(WALL, kwall, cwall, n, vp, inv_m, prm, sc)
+            elif WALL != WALL_NONE:
+                fxt, fyt = _total_force(force, top0, N)
+                sc[S_FXT] += fxt
+                sc[S_FYT] += fyt
+                if WALL == WALL_PRESSURE:
+                    # g_p dH/dt = F_y(H, dH/dt) - P L over one step with the grains held. The wall
+                    # contacts add a viscosity C = sum zeta n_y^2 (about 50 g_p at the defaults: it
+                    # must be implicit, fyt was computed with the previous dH/dt) and a stiffness
+                    # K = k_n sum n_y^2 against which the wall relaxes exponentially.
+                    hd_old = sc[S_HDOT]
+                    g_eff = prm[P_GP] + cwall
+                    x = dt * kwall / g_eff
+                    phi = 1.0 - 0.5 * x + x * x / 6.0 if x < 1e-4 else -math.expm1(-x) / x
+                    sc[S_HDOT] = (fyt + cwall * hd_old - prm[P_P] * L) / g_eff * phi
+                    sc[S_HSUM] += sc[S_YW]
+                elif WALL == WALL_INERTIAL:
+                    # M dV_y/dt = F_y - P L (symplectic Euler: the height moved with the old velocity above);
+                    # explicit, stable while dt (K / M)^(1/2) and dt C / M are small (about 0.03 at the defaults)
+                    sc[S_HDOT] += dt * (fyt - prm[P_P] * L) / prm[P_MW]
+                    sc[S_HSUM] += sc[S_YW]
+            sc[S_NSUM] += 1.0
+
+            # ---- 6. correct velocities
+            if INTEGRATOR == VERLET:
+                # the closing half kick, and (unless the chunk ends here) the next step's drift
+                if _step == nsteps - 1 or status != OK:
+                    _verlet(THREADED, FRICTION, GRAVITY, WALL, _runtime(True), _runtime(False), T, n, pos, vel, acc,
+                            theta, omega, alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, 0.0, gx, gy, dt, L, (0.0,
+                            0.0, 0.0, 0.0), pred)
+                else:
+                    tsb = (ic[I_STEP] + 2 - ic[I_SB]) * dt  # the next step's positions (after a rebuild too)
+                    a2max = _verlet(THREADED, FRICTION, GRAVITY, WALL, _runtime(True), _runtime(True), T, n, pos, vel,
+                                    acc, theta, omega, alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy,
+                                    dt, L, _le_drift(WALL, sc, dt, L, inv_L), pred)
+            else:  # Gear corrector
+                for i in range(n):
+                    for a in range(2):
+                        ac = force[i, a] * inv_m[i]
+                        if GRAVITY:
+                            ac += gx if a == 0 else gy
+                        da = ac - acc[i, a]
+                        x = pos[i, a] + G0 * 0.5 * dt2 * da
+                        if a == 0:
+                            x = into_box(x, L, inv_L)
+                        pos[i, a] = x
+                        vel[i, a] += G1 * 0.5 * dt * da
+                        acc[i, a] = ac
+                        j3 = jerk[i, a] + 3.0 * G3 * da / dt
+                        # flushed to zero: in free flight the jerk decays into denormals (acc + dt jerk
+                        # underflows and does not correct it), and denormal arithmetic is ~3x slower
+                        jerk[i, a] = j3 if abs(j3) > 1e-280 else 0.0
+                    if FRICTION:
+                        ac = torque[i] * inv_I[i]
+                        da = ac - alpha[i]
+                        theta[i] += G0 * 0.5 * dt2 * da
+                        omega[i] += G1 * 0.5 * dt * da
+                        alpha[i] = ac
+                        ad = alpha_dot[i] + 3.0 * G3 * da / dt
+                        alpha_dot[i] = ad if abs(ad) > 1e-280 else 0.0
+            sc[S_T] += dt
+            ic[I_STEP] += 1
+            if status != OK:
+                break
+
+        # ---- guards, once per chunk
+        if sc[S_HMAX] > prm[P_MAXH]:
+            return OVERLAP
+        e = 0.0
+        for i in range(n):
+            e += vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1] + pos[i, 1]
+        if not math.isfinite(e) or not math.isfinite(sc[S_YW]):
+            return BAD_NUMBER
+        return status
+    return impl
