@@ -7,11 +7,11 @@ strain 3) at the given sizes and saves their states (``System.state_arrays``) as
     python benchmarks/engine_ab.py prepare --sizes 1000,5000 --out /tmp/states
 
 ``time`` runs each state with each source tree (``--src``, a folder holding ``granrheo``; each with its
-own numba cache, ``--cache-root``/<name of the source's parent folder>) in fresh processes, alternating the sources ``--rounds``
-times; each process loads the state, runs 50 steps untimed (compile or cache load included there), then
-``--blocks`` timed blocks of ``--steps`` steps, CPU time (``time.process_time``). Prints the ns per
-particle-step of every block and, per source and size, the median over all its blocks with min-max and
-the ratio to the first source:
+own numba cache, ``--cache-root``/<name of the source's parent folder>) in fresh processes, alternating the
+sources ``--rounds`` times; each process loads the state, runs 50 steps untimed (compile or cache load
+included there), then ``--blocks`` timed blocks of ``--steps`` steps, CPU time (``time.process_time``).
+Prints the ns per particle-step of every block and, per source and size, the median over all its blocks
+with min-max and the ratio to the first source:
 
     python benchmarks/engine_ab.py time --src /base/src --src src --states /tmp/states --sizes 1000,5000
 """

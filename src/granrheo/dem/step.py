@@ -57,8 +57,7 @@ from __future__ import annotations
 import math
 
 from numba import literally, prange
-from numba.core import types
-from numba.extending import intrinsic, overload
+from numba.extending import overload
 
 from numba import njit
 
@@ -101,12 +100,12 @@ BAD_NUMBER = 2     # NaN or Inf in the state
 OVERLAP = 3        # an overlap beyond run.max_overlap
 LIST_OVERFLOW = 4  # the list overflowed (a bug or an exploding state)
 
-#: from this many owners on, the flat two-pass force loop (``_flat_forces``) instead of the loop over
-#: owners (``_owner_loop_forces``). Measured on this machine, whole time step, steady shear (ns per
-#: particle-step, loop / flat): n = 1000 33.6 / 40.1, 2000 37.5 / 39.7, 3000 41.8 / 41.4, 5000 52.4 /
-#: 38.8. Our explanation (no hardware counters on that VM): the branches of the loop over owners are
-#: predicted well while the predictor can learn their pattern, which repeats from step to step;
-#: beyond a few thousand grains it cannot.
+#: from this many flowing grains on, the flat two-pass force loop (``_flat_forces_cell``) instead of the loop
+#: over owners (``_owner_loop_forces_cell``): the compile-time flag ``FLAT`` (``System._flags``). Measured on
+#: this machine, whole time step, steady shear (ns per particle-step, loop / flat): n = 1000 33.6 / 40.1, 2000
+#: 37.5 / 39.7, 3000 41.8 / 41.4, 5000 52.4 / 38.8. Our explanation (no hardware counters on that VM): the
+#: branches of the loop over owners are predicted well while the predictor can learn their pattern, which
+#: repeats from step to step; beyond a few thousand grains it cannot.
 FLAT_MIN = 3000
 
 # Gear order-3 corrector coefficients (Allen & Tildesley, Computer Simulation of Liquids, app. E)
@@ -469,9 +468,8 @@ def verlet_pass(FRICTION, GRAVITY, WALL, KICK, DRIFT, n, pos, vel, acc, theta, o
     ``DRIFT``: the opening half kick and the drift of the next step, its predicted full-step
     velocities ``vp, wp``, and its forces zeroed for the next force loop. In the middle of a chunk
     both are done in one sweep through memory; at a chunk's ends apart, so that a chunk ends with
-    synchronised velocities and accelerations. ``KICK`` and ``DRIFT`` are run-time switches (one compiled
-    sweep for the three call sites of a step: ``_verlet``). Compiled ``exact``: the fused and the separate
-    sweeps round the same, so a run does not depend on where its chunks (checkpoints) end.
+    synchronised velocities and accelerations. Inlined into ``_verlet``, compiled ``exact``: the fused and
+    the separate sweeps round the same, so a run does not depend on where its chunks (checkpoints) end.
     """
     hdt = 0.5 * dt
     inv_L = 1.0 / L
@@ -491,6 +489,8 @@ def verlet_pass_threaded(FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, a
     FRICTION = literally(FRICTION)
     GRAVITY = literally(GRAVITY)
     WALL = literally(WALL)
+    KICK = literally(KICK)
+    DRIFT = literally(DRIFT)
     hdt = 0.5 * dt
     inv_L = 1.0 / L
     for t in prange(T):
@@ -637,38 +637,26 @@ def _forces_impl(threaded, friction, law, wall, flat, T, n, N, pos, vel, omega, 
 
 def _verlet(threaded, friction, gravity, wall, kick, drift, T, n, pos, vel, acc, theta, omega, alpha, vp, wp, force,
             torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
-    """A Verlet sweep of the time step (``verlet_pass`` on one thread, ``verlet_pass_threaded``): one compiled
-    sweep per variant, ``kick`` and ``drift`` run-time switches (``_runtime``)."""
+    """A Verlet sweep of the time step: ``verlet_pass`` (inlined) on one thread, ``verlet_pass_threaded``."""
 
 
 @overload(_verlet, prefer_literal=True, jit_options=dict(fastmath=False, error_model="numpy", boundscheck=False))
 def _verlet_impl(threaded, friction, gravity, wall, kick, drift, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
                  force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
-    flags = _literals(threaded, friction, gravity, wall)
+    flags = _literals(threaded, friction, gravity, wall, kick, drift)
     if flags is None:
         return None
-    THREADED, FRICTION, GRAVITY, WALL = flags
+    THREADED, FRICTION, GRAVITY, WALL, KICK, DRIFT = flags
 
     def impl(threaded, friction, gravity, wall, kick, drift, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
              force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
         if THREADED:
-            return verlet_pass_threaded(FRICTION, GRAVITY, WALL, kick, drift, T, n, pos, vel, acc, theta, omega,
+            return verlet_pass_threaded(FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, acc, theta, omega,
                                         alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le,
                                         red)
-        return verlet_pass(FRICTION, GRAVITY, WALL, kick, drift, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+        return verlet_pass(FRICTION, GRAVITY, WALL, KICK, DRIFT, n, pos, vel, acc, theta, omega, alpha, vp, wp,
                            force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le)
     return impl
-
-
-@intrinsic
-def _runtime(typingctx, x):
-    """``x`` as a run-time value: its literal type dropped, so that a callee compiles once for all its values
-    (the ``KICK`` and ``DRIFT`` switches of ``_verlet``), not once per constant passed."""
-    ty = types.unliteral(x)
-
-    def codegen(context, builder, sig, args):
-        return context.cast(builder, args[0], sig.args[0], sig.return_type)
-    return ty(x), codegen
 
 
 @hot
@@ -765,8 +753,8 @@ def _chunk_impl(integrator, friction, gravity, wall, law, threaded, flat, nsteps
         a2max = 0.0
         if INTEGRATOR == VERLET and nsteps > 0:  # the first drift of the chunk, from synchronised velocities
             tsb = (ic[I_STEP] + 1 - ic[I_SB]) * dt
-            a2max = _verlet(THREADED, FRICTION, GRAVITY, WALL, _runtime(False), _runtime(True), T, n, pos, vel, acc,
-                            theta, omega, alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L,
+            a2max = _verlet(THREADED, FRICTION, GRAVITY, WALL, False, True, T, n, pos, vel, acc, theta, omega, alpha,
+                            vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L,
                             _le_drift(WALL, sc, dt, L, inv_L), pred)
         for _step in range(nsteps):
             tsb = (ic[I_STEP] + 1 - ic[I_SB]) * dt
@@ -915,12 +903,12 @@ def _chunk_impl(integrator, friction, gravity, wall, law, threaded, flat, nsteps
             if INTEGRATOR == VERLET:
                 # the closing half kick, and (unless the chunk ends here) the next step's drift
                 if _step == nsteps - 1 or status != OK:
-                    _verlet(THREADED, FRICTION, GRAVITY, WALL, _runtime(True), _runtime(False), T, n, pos, vel, acc,
-                            theta, omega, alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, 0.0, gx, gy, dt, L, (0.0,
-                            0.0, 0.0, 0.0), pred)
+                    _verlet(THREADED, FRICTION, GRAVITY, WALL, True, False, T, n, pos, vel, acc, theta, omega, alpha,
+                            vp, wp, force, torque, inv_m, inv_I, ref, ua, 0.0, gx, gy, dt, L, (0.0, 0.0, 0.0, 0.0),
+                            pred)
                 else:
                     tsb = (ic[I_STEP] + 2 - ic[I_SB]) * dt  # the next step's positions (after a rebuild too)
-                    a2max = _verlet(THREADED, FRICTION, GRAVITY, WALL, _runtime(True), _runtime(True), T, n, pos, vel,
+                    a2max = _verlet(THREADED, FRICTION, GRAVITY, WALL, True, True, T, n, pos, vel,
                                     acc, theta, omega, alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy,
                                     dt, L, _le_drift(WALL, sc, dt, L, inv_L), pred)
             else:  # Gear corrector
