@@ -211,6 +211,7 @@ def main():
         raise SystemExit(f"--sizes: not a list of integers: {args.sizes!r}") from None
     lammps = run_lammps(args.lammps_dir) if args.lammps else {}
     compile_s = start_time(cold=True) if args.cold else float("nan")
+    start_time(cold=False)   # fills the default numba cache if the sources changed since it was written
     warm_s = start_time(cold=False)
     print(f"start cold_s={compile_s:.2f} warm_s={warm_s:.2f}")
     ns_1000 = None
