@@ -84,7 +84,6 @@ def test_intermittency_is_judged_on_the_raw_gap(small_run):
     # the flag is taken about the gap's linear trend (summary.detrended_fluctuation), which removes variance
     assert s["H_relative_fluctuation_detrended"] <= s["H_relative_fluctuation"] * (1 + 1e-12)
     assert s["intermittent"] == (s["H_relative_fluctuation_detrended"] > 0.01)
-    assert isinstance(s["averaging_drift"]["drifting"], bool)
 
 
 def test_same_seed_same_run_and_resume_is_bit_identical(tmp_path, repo_root):

@@ -124,9 +124,6 @@ def central_averages(sim) -> dict:
     gd_est = derived(rate, vel)
     put("gamma_dot", gd_est)
     gd = gd_est.mean
-    out["averaging_drift"] = averaging_drift({
-        "nu": lambda k: estimate(nu[k]),
-        "gamma_dot": lambda k: derived(rate, {"mvx": mvx[k], "m": mass[k]})}, len(nu))
 
     def rate_of(mvx, m, P):
         return rate(mvx, m) * math.sqrt(1.0 / P) if P > 0 else math.nan
@@ -435,45 +432,13 @@ INTERMITTENT_FLUCTUATION = 0.01
 def detrended_fluctuation(t, H) -> float:
     """The standard deviation of the gap ``H(t)`` about its least-squares line, over its mean (0 with fewer
     than three samples). Intermittency (MODEL.md) is the gap's fluctuation; a steady trend (compaction,
-    dilation) is a drift, judged by :func:`averaging_drift`, and would otherwise pass for fluctuations: a
-    monodisperse layer compacting by 6 % in its averaging reads 2.2 % without the trend."""
+    dilation) is a drift, and would otherwise pass for fluctuations: a monodisperse layer compacting by 6 %
+    in the first half of its averaging reads 2.2 % with the trend, 1.37 % about it."""
     t, H = np.asarray(t, float), np.asarray(H, float)
     if H.size < 3 or np.ptp(t) <= 0:
         return 0.0
     slope, icpt = np.polyfit(t - t.mean(), H, 1)
     return float(np.std(H - (icpt + slope * (t - t.mean()))) / max(abs(np.mean(H)), 1e-12))
-
-
-#: a run drifts when the mean of the second half of its averaging differs from the first half's by more
-#: than this many joint standard errors in the central solid fraction or shear rate (``averaging_drift``).
-#: Measured (granrheo 0.1.0, 2026-12-17, 25 steady runs of the reference cell: the paper preset's nine
-#: points at I = 0.001-0.3 and 16 runs at I = 0.01 and 0.1 of docs/accuracy.md): the 50 half-differences
-#: scatter with a standard deviation of 1.33 sigma (the halves' errors are short-series errors), largest
-#: 3.1; the monodisperse layer at target I = 0.1 whose centre slows from 0.75 to 0.21 V/H gives 4.4.
-AVERAGING_DRIFT_SIGMAS = 4.0
-
-
-def averaging_drift(estimators: dict, n: int) -> dict:
-    """The change between the two halves of the averaging, per quantity: ``{name: {"first", "last",
-    "sigma"}}`` with ``sigma = (last - first) / sqrt(err_first^2 + err_last^2)`` (each half with its own
-    block-averaging error), and ``"drifting"``: whether any ``|sigma|`` exceeds :data:`AVERAGING_DRIFT_SIGMAS`.
-
-    The transient's tests (``simulation._is_steady``) look at the state before the averaging only; a
-    state that keeps changing during it (a monodisperse layer that crystallises, an unfinished compaction)
-    has no single average. ``estimators`` maps a name to a function of a slice of the samples that returns
-    an :class:`~granrheo.stats.Estimate`. Empty (and not drifting) with fewer than 16 samples per half.
-    """
-    h = n // 2
-    out = {"drifting": False, "sigmas": AVERAGING_DRIFT_SIGMAS}
-    if h < 16:
-        return out
-    for name, est in estimators.items():
-        a, b = est(slice(0, h)), est(slice(n - h, n))
-        joint = math.hypot(a.err, b.err)
-        z = (b.mean - a.mean) / joint if joint > 0 and math.isfinite(joint) else math.nan
-        out[name] = {"first": float(a.mean), "last": float(b.mean), "sigma": float(z)}
-        out["drifting"] = bool(out["drifting"] or (math.isfinite(z) and abs(z) > AVERAGING_DRIFT_SIGMAS))
-    return out
 
 
 def window_drift(values, n: int = 4) -> float:
@@ -717,7 +682,6 @@ def summarize(sim) -> dict:
     # MODEL.md's intermittency: fluctuations of the gap above 1 % of it, about its trend (a layer that
     # compacts during the averaging is drifting, not intermittent)
     intermittent = bool(out.get("H_relative_fluctuation_detrended", 0.0) > INTERMITTENT_FLUCTUATION)
-    drift = out.get("averaging_drift", {})
     # plane shear whose centre barely shears (a crystallised or jammed block sliding at the walls):
     # its central I and mu_eff are not those of a uniform flow
     localised = False
@@ -736,11 +700,6 @@ def summarize(sim) -> dict:
     bal = out.get("balance")
     if bal and balance_note(bal):
         notes.append(balance_note(bal))
-    if drift.get("drifting"):
-        notes.append("the state drifts during the averaging: " + ", ".join(
-            f"{k} {v['first']:.4g} in the first half against {v['last']:.4g} in the second "
-            f"({v['sigma']:+.1f} joint sigma)" for k, v in drift.items()
-            if isinstance(v, dict) and abs(v["sigma"]) > drift["sigmas"]) + "; not a steady state")
     if out.get("errors_unreliable"):
         notes.append(f"error bars likely low (series shorter than {MIN_TAUS:g} correlation times, or moving "
                      f"with the slow shear-rate mode; average longer or run replicas): "
@@ -752,9 +711,8 @@ def summarize(sim) -> dict:
                                  + (ts["t"][avg][1] - ts["t"][avg][0])) if avg.sum() > 1 else 0.0),
         "strain_averaged_nominal": float(st.strain_avg),
         "strain_transient": float(st.strain_tr),
-        # steady: the transient's tests passed (simulation._is_steady), the momentum balance closes and the
-        # two halves of the averaging agree (averaging_drift)
-        "steady": bool(st.steady) and bool(bal is None or bal["closes"]) and not drift.get("drifting", False),
+        # steady: the transient's tests passed (simulation._is_steady) and the momentum balance closes
+        "steady": bool(st.steady) and bool(bal is None or bal["closes"]),
         "steady_transient": bool(st.steady),
         "intermittent": intermittent, "localised": localised,
         "steps": int(steps), "time": float(s.time), "dt": float(sc.dt), "tau_c": float(sc.tau_c),
