@@ -35,3 +35,14 @@ class _GravityRuns(dict):
 @pytest.fixture(scope="session")
 def gravity_runs(tmp_path_factory):
     return _GravityRuns(tmp_path_factory)
+
+
+@pytest.fixture(scope="session")
+def paper(repo_root):
+    """benchmarks/paper.py as a module (the seed paper's measurements; tests of its analysis helpers)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("paper_benchmark", repo_root / "benchmarks" / "paper.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

@@ -7,24 +7,12 @@ and a uniform normal force is ``zeta_T / zeta_N = a cos 2phi`` exactly at the bi
 ``a`` to rounding; a summary written with the opposite sign of ``f_T`` must give the same value.
 """
 
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from granrheo.dem.summary import fabric_parts
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def paper():
-    spec = importlib.util.spec_from_file_location("paper_benchmark", ROOT / "benchmarks" / "paper.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _fabric(a: float, nphi: int = 18) -> np.ndarray:

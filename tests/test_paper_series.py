@@ -6,22 +6,10 @@ relative gap fluctuation's error is checked against the exact large-N error of a
 estimated from an AR(1) series, ``sigma sqrt((1 + phi^2) / (2 N (1 - phi^2)))``.
 """
 
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def paper():
-    spec = importlib.util.spec_from_file_location("paper_benchmark", ROOT / "benchmarks" / "paper.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _ar1(rng, n, phi, sd):
