@@ -107,11 +107,12 @@ class Estimate:
 
     def info(self) -> dict:
         """The summary's description of the error bar (``uncertainty.<key>`` in summary.json)."""
-        return {"tau_int": _num(self.tau), "tau_int_err": _num(self.tau_err), "window": int(self.window),
+        return {"tau_int": finite_or_none(self.tau), "tau_int_err": finite_or_none(self.tau_err), "window": int(self.window),
                 "n_samples": int(self.n), "reliable": bool(self.ok)}
 
 
-def _num(x) -> float | None:
+def finite_or_none(x) -> float | None:
+    """``float(x)``, or None where it is not finite (JSON has no NaN or infinity)."""
     x = float(x)
     return x if math.isfinite(x) else None
 

@@ -40,7 +40,7 @@ import numpy as np
 
 from .. import __version__
 from ..io import _UMASK, save_npz, write_json
-from ..stats import MIN_TAUS, Estimate, blocks, blocks_for_tau, derived, estimate, relative_sd
+from ..stats import MIN_TAUS, Estimate, blocks, blocks_for_tau, derived, estimate, finite_or_none, relative_sd
 from . import observers as O
 from . import step as K
 
@@ -209,12 +209,7 @@ def with_preparation(out: dict, info: dict, name: str, sd: float) -> None:
     out[name + "_preparation_sd"] = float(sd)
     out[name + "_time_err"] = out[name + "_err"]
     out[name + "_err"] = float(math.hypot(out[name + "_err"], sd))
-    info[name]["preparation_sd"] = _finite_or_none(sd)
-
-
-def _finite_or_none(x):
-    x = float(x)
-    return x if math.isfinite(x) else None
+    info[name]["preparation_sd"] = finite_or_none(sd)
 
 
 def preparation_sd_of_height(scene, H: float) -> float:
