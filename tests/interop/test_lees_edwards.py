@@ -17,7 +17,7 @@ from granrheo.dem.scene import load_scene
 from granrheo.interop.frames import Frame, write_lammps_dumps, write_npz_frame
 from granrheo.interop.measure import measure_frames
 
-from .test_roundtrip import _walls_file, record
+from .test_roundtrip import measure_npz, record
 
 #: summary keys of a Lees-Edwards run compared (no wall friction in this cell)
 KEYS = ("I", "nu", "mu_eff", "P", "S", "gamma_dot", "sigma_xx", "sigma_yy", "Z", "Z_sliding",
@@ -49,13 +49,7 @@ def test_npz_frames_round_trip(recorded, tmp_path):
     fr = frames[-1]
     dy = fr.pos[fr.pairs[:, 1], 1] - fr.pos[fr.pairs[:, 0], 1]
     assert np.any(np.abs(dy) > 0.5 * fr.extra["ly"])
-    paths = []
-    for q, fr in enumerate(frames):
-        paths.append(tmp_path / f"frame_{q:04d}.npz")
-        write_npz_frame(paths[-1], fr)
-    _walls_file(tmp_path / "walls.txt", walls)
-    out = tmp_path / "measured"
-    m = measure_frames(paths + [tmp_path / "walls.txt"], sc, out=out)
+    m, out = measure_npz(frames, walls, sc, tmp_path)
     assert m["n_samples"] == summary["n_samples"] == len(frames)
     _compare(summary, m, prof, out)
     # V: the mean image velocity of the frames (gamma_dot Ly, following the height), in the run's summary too

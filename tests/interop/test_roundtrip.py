@@ -76,15 +76,20 @@ def _compare(summary, measured, prof, out):
         assert z["p"].shape == (18,)
 
 
-def test_npz_frames_round_trip(recorded, tmp_path):
-    sc, summary, prof, frames, walls, d = recorded
+def measure_npz(frames, walls, sc, tmp_path):
+    """Write the frames as npz files and the walls as text, measure them: (measured summary, out folder)."""
     paths = []
     for q, fr in enumerate(frames):
         paths.append(tmp_path / f"frame_{q:04d}.npz")
         write_npz_frame(paths[-1], fr)
     _walls_file(tmp_path / "walls.txt", walls)
     out = tmp_path / "measured"
-    m = measure_frames(paths + [tmp_path / "walls.txt"], sc, out=out)
+    return measure_frames(paths + [tmp_path / "walls.txt"], sc, out=out), out
+
+
+def test_npz_frames_round_trip(recorded, tmp_path):
+    sc, summary, prof, frames, walls, d = recorded
+    m, out = measure_npz(frames, walls, sc, tmp_path)
     assert m["n_samples"] == summary["n_samples"] == len(frames)
     _compare(summary, m, prof, out)
 
