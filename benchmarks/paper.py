@@ -266,6 +266,16 @@ def _errbar(ax, pts, xkey, ykey, label, fmt="o", color=None, yscale=1.0):
                 label=label)
 
 
+def _log_I_axes(axes, ylabels, xlabel=r"$I$", legend=7):
+    """Log-scale x axes of I with their labels, a grid and a legend."""
+    for ax, yl in zip(axes, ylabels):
+        ax.set_xscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(yl)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=legend)
+
+
 def _save(fig, fig_dir: Path, name: str, written: list):
     fig.tight_layout()
     path = fig_dir / f"paper_{name}.png"
@@ -372,12 +382,8 @@ def m_frictionless(S, fig_dir, written):
                          "steady": p.get("steady"), "intermittent": p.get("intermittent"),
                          "run_dir": p["run_dir"]})
         res["e"][str(e)] = {"points": rows, "mu_dense_kt": kinetic.mu_dense(e)}
-    for ax, yl in zip(axes, (r"solid fraction $\nu$", r"$\mu_{eff} = S/P$", r"$\delta v/(\dot\gamma d)$")):
-        ax.set_xscale("log")
-        ax.set_xlabel(r"$I$ (measured, central region)")
-        ax.set_ylabel(yl)
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7)
+    _log_I_axes(axes, (r"solid fraction $\nu$", r"$\mu_{eff} = S/P$", r"$\delta v/(\dot\gamma d)$"),
+                xlabel=r"$I$ (measured, central region)")
     axes[0].set_xlim(5e-3, 1.5)
     axes[1].set_xlim(5e-3, 1.5)
     axes[2].set_yscale("log")
@@ -468,12 +474,7 @@ def m_friction(S, fig_dir, written, rows_par):
                                            mean_offset_per_mu=offs, n_points=int(len(r)))
         lines.append(f"paper collapse common_slope={fl['p1']:.2f}+-{fl['p1_err']:.2f} chi2_dof={fl['chi2_dof']:.2f} "
                      f"rms={res['collapse_common_line']['rms_residual']:.4f} n={len(r)}")
-    for ax, yl in ((a1, r"$\nu$"), (a2, r"$\mu_{eff}$")):
-        ax.set_xscale("log")
-        ax.set_xlabel(r"$I$")
-        ax.set_ylabel(yl)
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7)
+    _log_I_axes((a1, a2), (r"$\nu$", r"$\mu_{eff}$"))
     fig.suptitle("Grain friction mu from 0 to 1 (e = 0.1, kappa = 1e4; n = 400, L = 20 d)", fontsize=10)
     _save(fig, fig_dir, "friction_curves", written)
     if qs:
@@ -518,12 +519,7 @@ def m_restitution(S, fig_dir, written):
         for ax, key in zip(axes, ("nu", "mu_eff")):
             if pts:
                 _errbar(ax, pts, "I", key, lab, color=c)
-    for ax, yl in zip(axes, (r"$\nu$", r"$\mu_{eff}$")):
-        ax.set_xscale("log")
-        ax.set_xlabel(r"$I$")
-        ax.set_ylabel(yl)
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8)
+    _log_I_axes(axes, (r"$\nu$", r"$\mu_{eff}$"), legend=8)
     fig.suptitle("Restitution at mu = 0.4, kappa = 1e4 (n = 400, L = 20 d, 5 strain)", fontsize=10)
     _save(fig, fig_dir, "restitution", written)
     res = {k: _compare(a, b, k) for k in ("nu", "mu_eff", "Z", "dv_over_gamma_dot_d")}
