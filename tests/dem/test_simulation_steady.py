@@ -135,3 +135,20 @@ def test_quiet_flow_rates_keep_the_bare_tolerance():
         assert _judge_flow(0.55 * noise)
         assert not _judge_flow(0.55 * (1 + 0.003 * np.arange(16.0)) * noise)
     assert not _judge_flow([0.55] * 15)
+
+
+@pytest.mark.parametrize("window", [0.5, 1.0])
+def test_transient_windows_last_run_window_strain(window, tmp_path):
+    """A transient window closes after ``run.window_strain`` of strain (``samples_per_strain x
+    window_strain`` samples of 1 / samples_per_strain strain each): the counted transient strain is
+    ``window_strain`` per closed window (to the rounding of the samples' step counts, below 1 %), and
+    the transient lasts at least four windows and ``run.transient_strain``."""
+    scene = load_scene("dem/plane_shear.toml", ["geometry.L=10", "geometry.n=100", "measure.exclude=2",
+                                                "drive.I=0.2", "run.strain=0.5", "run.transient_strain=1",
+                                                "run.max_transient_strain=6", f"run.window_strain={window}",
+                                                "measure.vtu=false"])
+    sim = Simulation(scene, tmp_path)
+    sim.run_until("average")
+    st = sim.state
+    assert len(st.windows) >= 4 and st.strain_tr >= 1.0 - 1e-9
+    assert st.strain_tr / len(st.windows) == pytest.approx(window, rel=0.01)

@@ -110,6 +110,10 @@ class Run:
     integrator: str = param("verlet", "time integrator", choices=("verlet", "gear"))
     strain: float = param(10.0, "shear strain averaged after the steady state (gamma_dot * t)", lo=0.0)
     transient_strain: float = param(2.0, "minimum strain discarded before averaging", lo=0.0)
+    window_strain: float = param(1.0, "strain of one transient window: the steadiness test compares the last "
+                                 "four windows, so a transient lasts at least four windows and "
+                                 "run.transient_strain (docs/calibration.md, section 3: 0.5 below I = 0.01 in the "
+                                 "paper preset)", lo=0.05, hi=10.0)
     max_transient_strain: float = param(40.0, "give up waiting for a steady state after this strain "
                                         "(the run is then flagged steady = false)", lo=0.0)
     gravity_start: str = param("prepared", "velocity field a gravity flow (walls = base or chute, or shear "
@@ -370,13 +374,15 @@ def comparable(table: dict) -> dict:
     """A copy of a scene table as comparisons of scenes see it (a run folder's or a checkpoint's scene
     against the one asked for): ``run.gravity_start`` only where it acts (``Scene.gravity_flow``), and
     ``"prepared"`` where a gravity flow's table does not set it (tables written before the key existed,
-    by runs that started from the prepared velocities)."""
+    by runs that started from the prepared velocities); ``run.window_strain`` 1 where a table does not set
+    it (the one-strain windows of the runs written before the key existed)."""
     import copy
 
     t = copy.deepcopy(table)
     geo = t.get("geometry") if isinstance(t.get("geometry"), dict) else {}
     run = t.get("run")
     if isinstance(run, dict):
+        run.setdefault("window_strain", 1.0)   # tables written before the key existed: one-strain windows
         if _gravity_flow(geo.get("walls", "shear"), float(geo.get("gravity", 0.0) or 0.0)):
             run.setdefault("gravity_start", "prepared")
         else:

@@ -6,11 +6,12 @@
    wall under slow shear) or dense (compaction of frictionless grains, friction
    switched on afterwards) preparation, until the gap stops moving;
 2. ``transient``: shear at the target; with ``drive.I_control = "central"``
-   the wall velocity is corrected once per unit strain so that the measured
+   the wall velocity is corrected once per window so that the measured
    central inertial number matches ``drive.I``; the state is steady when the
-   gap and the kinetic energy do not drift over the last four units of
-   strain beyond what their window-to-window scatter allows (and, in gravity
-   flows, the flow rate over the last sixteen): ``_is_steady``;
+   gap and the kinetic energy do not drift over the last four windows
+   (``run.window_strain`` of strain each, one by default) beyond what their
+   window-to-window scatter allows (and, in gravity flows, the flow rate over
+   the last sixteen): ``_is_steady``;
 3. ``average``: samples every ``1 / run.samples_per_strain`` of strain, over
    ``run.strain``; with ``run.target_error`` on from there until the error bar
    of mu_eff is below the target (``target_reached``; ``run.strain = 0``: the
@@ -293,7 +294,7 @@ class RunState:
     u_ref: np.ndarray | None = None  # running mean velocity and rotation per slab (reference of the
     w_ref: np.ndarray | None = None  # fluctuations)
     windows: list = field(default_factory=list)  # closed transient windows (dicts: H, E, I, V, Q, adjusted)
-    # the open transient window (one unit of strain): number of samples and sums of H, E, m vx, m per slab
+    # the open transient window (run.window_strain of strain): number of samples and sums of H, E, m vx, m per slab
     win_n: int = 0
     win_H: float = 0.0
     win_E: float = 0.0
@@ -798,7 +799,7 @@ class Simulation:
         st.win_mvx += prof[:, O.F_MVX]
         st.win_m += prof[:, O.F_M]
         st.strain_tr += nsps * sc.dt * st.gd_est
-        if st.win_n >= sc.run.samples_per_strain:  # one unit of strain
+        if st.win_n >= max(1, round(sc.run.samples_per_strain * sc.run.window_strain)):  # run.window_strain
             self._close_window()
 
     def _close_window(self):
