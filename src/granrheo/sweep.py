@@ -70,10 +70,12 @@ _IGNORED_RESUME = (("run", "strain"), ("run", "target_error"), ("run", "max_stra
 #: how many times a point may be caught in a broken worker pool before it counts as failed
 _MAX_LOST = 3
 
-#: point keys that set how long a point averages, not which point it is: not in its folder name nor in
-#: the order of sweep.json (``{"drive.I": 0.01, "run.target_error": 0.005}`` runs in ``I=0.01``), and a
-#: rerun with another value extends the finished point from its checkpoint
-PER_POINT = ("run.target_error",)
+#: point keys that set how a point is measured, not which point it is: not in its folder name nor in the
+#: order of sweep.json (``{"drive.I": 0.01, "run.target_error": 0.005}`` runs in ``I=0.01``); a rerun
+#: with another ``run.target_error`` extends the finished point from its checkpoint, one with another
+#: ``run.window_strain`` (the length of its transient windows: the paper preset's points below I = 0.01)
+#: finds a run of a different scene in the folder
+PER_POINT = ("run.target_error", "run.window_strain")
 
 #: the cost model of a point (``point_cost``): the preparation lasts about 60 time units (loose packing,
 #: reference cell: 60.0 at I = 0.1, 0.2, 0.3), the transient at least 4 units of strain (4 windows;
@@ -395,6 +397,57 @@ def start_order(tasks: list[Point]) -> list[Point]:
     """The order in which the points (or replicas) start: costliest first (:func:`point_cost`), so that
     no long point starts last while the other workers idle; equal costs by I."""
     return sorted(tasks, key=lambda t: (-point_cost(t.scene), t.I))
+
+
+def plan_order(tasks: list[Point], workers: int, extra_last: bool = False,
+               points_done_cost: float = 0.0) -> list[Point]:
+    """The order in which a sweep hands its tasks (points, replicas, extra runs) to ``workers`` workers.
+
+    Without ``extra_last``: :func:`start_order` of all of them. With it (``run_sweep(extra_last=True)``:
+    the caller has work of ``points_done_cost`` particle-steps to do once every point is done, the
+    pipeline's fit and solves), the points costliest first with the ``k`` costliest extra runs merged
+    among them by cost and the other extra runs after them, costliest first, for the ``k`` (0 to all
+    extra runs) whose estimated end (:func:`estimated_span`) is earliest, the smallest such ``k`` on a
+    tie: the long extra runs then start early enough not to end last on one worker while the other
+    idles, and the short ones end the sweep after the points, while the caller's work runs."""
+    if not extra_last:
+        return start_order(tasks)
+    points = start_order([t for t in tasks if not t.extra])
+    extra = start_order([t for t in tasks if t.extra])
+    best = None
+    for k in range(len(extra) + 1):
+        merged = sorted(points + extra[:k], key=lambda t: (-point_cost(t.scene), t.extra, t.I))
+        order = merged + extra[k:]
+        span = estimated_span(order, workers, points_done_cost)
+        if best is None or span < best[0] * (1 - 1e-9):
+            best = (span, order)
+    return best[1]
+
+
+def estimated_span(order: list[Point], workers: int, points_done_cost: float = 0.0) -> float:
+    """The particle-steps from the start to the end of the last task when ``workers`` workers take the
+    tasks in ``order`` as they free (:func:`point_cost` each), and ``points_done_cost`` of work starts,
+    on the first worker to free, once every point is done (the caller's work, counted as a task)."""
+    import heapq
+
+    free = [0.0] * max(int(workers), 1)
+    n_points = sum(not t.extra for t in order)
+    seen, t_points, hook = 0, 0.0, points_done_cost > 0 and n_points > 0
+    for t in order:
+        f = heapq.heappop(free)
+        if hook and seen == n_points and f >= t_points:
+            heapq.heappush(free, f + points_done_cost)
+            hook = False
+            f = heapq.heappop(free)
+        end = f + point_cost(t.scene)
+        heapq.heappush(free, end)
+        if not t.extra:
+            seen += 1
+            t_points = max(t_points, end)
+    if hook:
+        f = max(heapq.heappop(free), t_points)
+        heapq.heappush(free, f + points_done_cost)
+    return max(free)
 
 
 def sort_key(point: Point, plan: list[Point]):
@@ -1012,7 +1065,7 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
               quiet: bool = True, sets=(), progress: bool | None = None, replicas: int | None = None,
               handover_min_n: int | None = HANDOVER_MIN_N, extra: dict | None = None,
               neighbour_start: bool = False, on_points_done=None, on_extra_done=None,
-              extra_last: bool = False) -> SweepResult:
+              extra_last: bool = False, points_done_cost: float = 0.0) -> SweepResult:
     """Run ``scene`` at every point (see the module docstring); returns a :class:`SweepResult`.
 
     ``scene`` is a scene file, a parsed scene table (dict) or a Scene;
@@ -1026,8 +1079,8 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
     ``.failures`` (and failures.json); an interruption raises
     :class:`SweepInterrupted` after writing sweep.json.
 
-    A point may carry ``run.target_error`` (``PER_POINT``): its own target, not part of its folder
-    name. The points start costliest first (:func:`point_cost`). Once nothing is left to start, an
+    A point may carry ``run.target_error`` and ``run.window_strain`` (``PER_POINT``): its own, not part
+    of its folder name. The points start costliest first (:func:`point_cost`). Once nothing is left to start, an
     idle worker's core goes to the costliest running point with at least ``handover_min_n`` flowing
     grains (default ``HANDOVER_MIN_N``; ``None``: never): it checkpoints and goes on with more threads
     (``.handed_over``; process pool only).
@@ -1052,9 +1105,10 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
     rewritten, identically, at the end); ``on_extra_done(name, outcome)`` after each extra run's outcome
     (``.extra[name]``). Both run in the calling process between two polls of the pool, so the workers
     go on meanwhile; neither is called for a sweep stopped by a signal. ``.finish_s`` is when the
-    sweep collected an outcome, which a hook that runs long may delay. ``extra_last=True``: the extra
-    runs start after every point has started (each group costliest first), so that the points end
-    before the last extra runs and ``on_points_done`` has their time to work in.
+    sweep collected an outcome, which a hook that runs long may delay. ``extra_last=True``: the points
+    end before the last extra runs, so that ``on_points_done`` has their time to work in; the costliest
+    extra runs may start among the points where that ends the sweep earlier (:func:`plan_order`, with
+    ``points_done_cost`` the particle-steps that ``on_points_done``'s work is worth; 0: none).
     """
     out = _check_out(out, workers)
     plan = plan_sweep(scene, points, out, sets, replicas)
@@ -1067,7 +1121,8 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
               **({"replicas": replicas} if replicas is not None else {}),
               "points": [{"point": p.canon, "folder": p.name, "scene": p.scene_dict} for p in plan]}
     res = _run_plan(out, plan, replicas, workers, dask, quiet, progress, header, handover_min_n, extra_tasks,
-                    neighbour_start and replicas is None and not dask, (on_points_done, on_extra_done), extra_last)
+                    neighbour_start and replicas is None and not dask, (on_points_done, on_extra_done), extra_last,
+                    points_done_cost)
     if res.interrupted:
         how = ("the running ones were killed: they continue from their last periodic checkpoint" if res.forced
                else "the running ones wrote a checkpoint")
@@ -1135,12 +1190,13 @@ def _check_out(out, workers) -> Path:
 
 def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, progress, header,
               handover_min_n: int | None = HANDOVER_MIN_N, extra_tasks=(), neighbour_start=False,
-              hooks=(None, None), extra_last: bool = False) -> SweepResult:
+              hooks=(None, None), extra_last: bool = False, points_done_cost: float = 0.0) -> SweepResult:
     """Run the tasks of a plan (its points, or their replicas) and collect the summaries.
 
     ``header`` (the sweep_points.json object) makes this a sweep: sweep_points.json, sweep.json and
     failures.json are written. Without it (one replicated run) only the point's summary.json is.
-    ``hooks``: ``(on_points_done, on_extra_done)`` and ``extra_last`` those of :func:`run_sweep`.
+    ``hooks``: ``(on_points_done, on_extra_done)``, ``extra_last`` and ``points_done_cost`` those of
+    :func:`run_sweep`.
     """
     if progress is None:
         progress = not quiet and sys.stderr.isatty()
@@ -1162,8 +1218,8 @@ def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, prog
             if header is not None:
                 write_json(out / "sweep_points.json", header)
             todo = [t for t in [*tasks, *extra_tasks] if t.status != "done"]
-            todo = (start_order([t for t in todo if not t.extra]) + start_order([t for t in todo if t.extra])
-                    if extra_last else start_order(todo))
+            n_workers = min(workers or os.cpu_count() or 1, len(todo)) if todo else 1
+            todo = plan_order(todo, len(todo) if dask else n_workers, extra_last, points_done_cost)
             res.skipped = [t.name for t in tasks if t.status == "done"]
             finished = {t.name: t.summary for t in tasks if t.status == "done"}
             res.extra = {t.name: t.summary for t in extra_tasks if t.status == "done"}
@@ -1192,7 +1248,7 @@ def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, prog
                 on_points_done()
 
             if todo and stop["sig"] is None:
-                runner = _DaskRunner(dask) if dask else _PoolRunner(min(workers or os.cpu_count() or 1, len(todo)))
+                runner = _DaskRunner(dask) if dask else _PoolRunner(n_workers)
                 try:
                     _drive(runner, todo, [*tasks, *extra_tasks], finished, failures, res, progress, stop,
                            handover_min_n, neighbour_start, points_done if on_points_done else None,
