@@ -556,15 +556,17 @@ def test_flow_regime_names_where_the_flow_becomes_intermittent():
 
 
 def test_gravity_flow_costs_follow_the_measured_order():
-    """The cost model puts the quick preset's gravity flows in the order of their measured particle-steps
-    (granrheo 0.1.0, 2026-12-17, ``benchmarks/pipeline_cost.py``: inclined plane 2.0e8, shear with gravity
-    2.7e8, vertical chute 5.5e8) and within a factor 2.2 of them (they count the 16 windows the flow-rate
-    test needs at least; the chute took 44)."""
+    """The cost model puts the gravity flows of both presets in the order of their measured particle-steps
+    (granrheo 0.1.0, 2026-12-17, ``benchmarks/pipeline_cost.py``: quick inclined plane 2.0e8, shear with
+    gravity 2.7e8, vertical chute 5.5e8; paper 6.7e8, 5.1e8, 1.32e9) and within 30 % of them (it counts
+    the transient windows these flows took, ``TRANSIENT_GRAVITY``: the remaining differences are their
+    seed-to-seed scatter, 31-35 windows for the quick incline, and the windows' length)."""
     from granrheo import presets
     from granrheo.dem.scene import load_scene
     from granrheo.sweep import point_cost
 
-    measured = {"inclined_plane": 2.02e8, "shear_gravity": 2.69e8, "vertical_chute": 5.54e8}
-    cost = {name: point_cost(load_scene(*presets.gravity_scene("quick", name))) for name in measured}
-    assert sorted(cost, key=cost.get) == sorted(measured, key=measured.get)
-    assert all(1 / 2.2 < cost[k] / measured[k] < 2.2 for k in measured), cost
+    for preset, measured in (("quick", {"inclined_plane": 2.02e8, "shear_gravity": 2.69e8, "vertical_chute": 5.54e8}),
+                             ("paper", {"inclined_plane": 6.7e8, "shear_gravity": 5.1e8, "vertical_chute": 1.32e9})):
+        cost = {name: point_cost(load_scene(*presets.gravity_scene(preset, name))) for name in measured}
+        assert sorted(cost, key=cost.get) == sorted(measured, key=measured.get)
+        assert all(1 / 1.3 < cost[k] / measured[k] < 1.3 for k in measured), (preset, cost)

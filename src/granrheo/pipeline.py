@@ -8,12 +8,14 @@
 3. **solve**: every shipped layer-flow case of ``continuum/`` with the fitted law -> ``OUT/solve/<case>/``;
 4. **flows**: the DEM scenes with gravity (inclined plane, shear with gravity, vertical chute) at the
    preset's sizes -> ``OUT/flows/<scene>/`` (resumable like the sweep points); they run in the sweep's
-   pool of workers, after its points have started, each group costliest first (``run_sweep(extra=...,
-   extra_last=True)``), so that no core idles and the points end before the last flows; ``times_s``: ``dem`` the wall time of that shared stage, ``sweep`` and ``flows`` the seconds
-   from its start to the end of the last point and of the last flow (as collected by the sweep);
-   steps 2 and 3 run in the main process as soon as the last sweep point is done, while the pool still
-   runs flows (``run_sweep(on_points_done=...)``; ``stages_during_dem`` in pipeline.json), and so does
-   the comparison of each flow that ends after them (local model);
+   pool of workers (``run_sweep(extra=..., extra_last=True)``): the points end before the last flows,
+   and the costliest flows start among the points where that ends the DEM earlier
+   (``granrheo.sweep.plan_order``), so that no core idles; ``times_s``: ``dem`` the wall time of that
+   shared stage, ``sweep`` and ``flows`` the seconds from its start to the end of the last point and of
+   the last flow (as collected by the sweep); steps 2 and 3 start as soon as the last sweep point is
+   done, and the comparison of each flow that ends after them (local model) as soon as it ends, in a
+   thread of the main process, while the pool runs on (``run_sweep(on_points_done=...)``;
+   ``stages_during_dem`` in pipeline.json);
 5. **compare**: each flow against the continuum case set up from its own parameters -> ``OUT/compare/<scene>/``;
    with ``model = "nonlocal"`` (``granrheo pipeline --model nonlocal``) the nonlocal amplitude A is first
    fitted (``granrheo fit --nonlocal``) on the preset's ``nonlocal_fit`` flows into
@@ -37,6 +39,7 @@ and the report.
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from . import presets as PR
@@ -46,6 +49,11 @@ from .report import extrapolation, fit_table, percent, solution_warnings, value_
 
 #: shipped continuum cases solved in step 3 (the 2D cases are verified by their own tests)
 LAYER_CASES = ("plane_shear", "shear_gravity", "inclined_plane", "vertical_chute")
+
+#: the work of the fit and the solves in particle-steps, which the sweep's order counts as a task after
+#: the points (``run_sweep(points_done_cost=...)``): 7 CPU-s of the quick preset (its fit's eight figures
+#: 5.7, the solves about 1; granrheo 0.1.0, 2026-12-17) at 2.5e7 particle-steps per second
+STAGES_COST = 7.0 * 2.5e7
 
 
 def _say(quiet, msg):
@@ -59,7 +67,7 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
     (default: the preset's, off for both shipped presets, whose results must not depend on the order in
     which points finish; ``granrheo pipeline --neighbour-start`` turns it on): a sweep point starts from the steady state of a finished slower neighbour
     (``run_sweep(neighbour_start=True)``) instead of a preparation."""
-    from .sweep import flow_regime, run_sweep, sweep_points
+    from .sweep import flow_regime, run_sweep
 
     if model not in ("local", "nonlocal"):
         raise ConfigError(f"--model {model!r}: choose local or nonlocal")
@@ -95,20 +103,44 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
         state["solves"] = _solve_stage(out, stages["law"], stages["solve_problems"], warnings)
         times["solve"] = time.perf_counter() - t1
 
-    def flow_done(name, outcome):
-        if model == "local" and "fit" in times and stages["law"] is not None and outcome[0] == "ok":
+    def compare_now(name):
+        if stages["law"] is not None:
             t1 = time.perf_counter()
             _compare_flow(name, out, stages["law"], "local", stages["comps"], stages["compare_problems"])
             times["compare"] = times.get("compare", 0.0) + time.perf_counter() - t1
 
-    res = run_sweep(PR.scene_path(pr.sweep_scene), sweep_points(I=list(pr.I)), out / "sweep",
-                    workers=workers, dask=dask, quiet=quiet, sets=list(pr.sweep_sets),
-                    extra={name: (scene, out / "flows" / name) for name, scene in flow_scenes.items()},
-                    neighbour_start=pr.neighbour_start if neighbour_start is None else bool(neighbour_start),
-                    on_points_done=fit_and_solve, on_extra_done=flow_done, extra_last=True)
+    # the hooks hand their stage to one background thread (in order: the fit and the solves, then each
+    # flow's comparison), so that the sweep's loop goes on handing tasks to the workers meanwhile
+    background = ThreadPoolExecutor(1, thread_name_prefix="granrheo-stages")
+    jobs, ended = [], []
+
+    def points_done():
+        stages["during_dem"] = True
+        jobs.append(background.submit(fit_and_solve))
+        for name in ended:   # the flows that ended before the points
+            jobs.append(background.submit(compare_now, name))
+
+    def flow_done(name, outcome):
+        if model == "local" and outcome[0] == "ok":
+            if stages.get("during_dem"):
+                jobs.append(background.submit(compare_now, name))
+            else:
+                ended.append(name)
+
+    try:
+        res = run_sweep(PR.scene_path(pr.sweep_scene), pr.points(), out / "sweep",
+                        workers=workers, dask=dask, quiet=quiet, sets=list(pr.sweep_sets),
+                        extra={name: (scene, out / "flows" / name) for name, scene in flow_scenes.items()},
+                        neighbour_start=pr.neighbour_start if neighbour_start is None else bool(neighbour_start),
+                        on_points_done=points_done, on_extra_done=flow_done, extra_last=True,
+                        points_done_cost=STAGES_COST)
+        times["dem"] = time.perf_counter() - t0
+    finally:
+        background.shutdown(wait=True)
+    for job in jobs:
+        job.result()   # an exception of a stage is raised here, as if it had run after the sweep
     for f in res.failures:
         problems.append(f"sweep point {f['folder']}: {f['reason']}")
-    times["dem"] = time.perf_counter() - t0
     points_end = [res.finish_s[p.name] for p in res.points if p.name in res.finish_s]
     flows_end = [res.finish_s[n] for n in flow_scenes if n in res.finish_s]
     times["sweep"] = max(points_end, default=0.0)
@@ -118,7 +150,7 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
                       "neighbour_started": res.neighbour_started}
 
     # 2. fit and 3. solve, unless they ran while the flows did
-    state["stages_during_dem"] = "fit" in times
+    state["stages_during_dem"] = bool(stages.get("during_dem"))
     if "fit" not in times:
         fit_and_solve()
     law_path = stages["law"]
@@ -305,7 +337,7 @@ def render_report(st: dict) -> str:
          f"points and the gravity flows in one pool, the last point done at {st['times_s']['sweep']:.0f} s, "
          f"the last flow at {st['times_s']['flows']:.0f} s; fit {st['times_s']['fit']:.0f} s, solves "
          f"{st['times_s']['solve']:.1f} s, comparisons {st['times_s']['compare']:.1f} s"
-         + ("; the fit, the solves and the comparisons of the flows that ended after them ran while the pool "
+         + ("; the fit, the solves and the comparisons of the flows ran while the pool "
             "still ran flows" if st.get("stages_during_dem") else "") + ").", ""]
     L += [f"Outcome: **{_outcome(st)}**.", ""]
     L += _section("Problems", st["problems"], "A stage could not produce its result for these items "

@@ -84,8 +84,11 @@ PER_POINT = ("run.target_error", "run.window_strain")
 #: (TARGET_C / E)^2 (mu_eff_err = 0.0036 after 10 strain on the reference cell at I = 0.1)
 T_PREPARE, MIN_TRANSIENT, SLIP, TARGET_C = 60.0, 4.0, 0.8, 0.0036 * 10 ** 0.5
 #: the transient of a gravity flow lasts at least 16 windows (its flow-rate test compares the last 8 with
-#: the 8 before; the quick preset's flows took 31-44)
+#: the 8 before); the estimate takes what the quick preset's flows took from their preparation (granrheo
+#: 0.1.0, 2026-12-17, seeds 1-3, docs/calibration.md section 3): shear with gravity 22 windows, the
+#: inclined plane 31-35, the vertical chute 41 (it slides down as a plug, then decelerates)
 MIN_TRANSIENT_GRAVITY = 16.0
+TRANSIENT_GRAVITY = {"shear": 22.0, "base": 33.0, "chute": 41.0}
 
 #: the fewest flowing grains for which a sweep hands an idle worker's core to its last running point
 #: (run.threads = 2 from a checkpoint on): two threads are 0.88x one at n = 1000 and 1.59x at n = 5000
@@ -365,11 +368,12 @@ def point_cost(scene) -> float:
     target error and no strain ``(TARGET_C / E)^2`` within ``[MIN_TARGET_SAMPLES / run.samples_per_strain,
     run.max_strain]``) at the central shear rate, about ``SLIP`` of ``drive.I sqrt(P/m)`` (``drive.V / H``
     with ``H ~ n / L``; ``sqrt(g / h)`` with ``h ~ n / L`` for gravity flows without a moving wall, whose
-    transient lasts at least ``MIN_TRANSIENT_GRAVITY``; the Lees-Edwards cell imposes its rate exactly).
+    transient lasts ``TRANSIENT_GRAVITY`` windows; the Lees-Edwards cell imposes its rate exactly).
     On the reference cell (n = 1000) this gives 4.27e5, 2.68e5 and 2.15e5 steps at I = 0.1, 0.2, 0.3
     (measured, seed 1-2: 4.21e5, 2.95e5, 2.57e5-3.10e5; the transient is longer at high I) and 3.19e7 at
-    I = 1e-3 (38.9e6 in issue 18's run); for the quick preset's gravity flows 1.6e8, 2.1e8 and 2.6e8
-    particle-steps (inclined plane, shear with gravity, vertical chute; measured 2.0e8, 2.7e8, 5.5e8).
+    I = 1e-3 (38.9e6 in issue 18's run); for the quick preset's gravity flows 2.4e8, 2.5e8 and 4.8e8
+    particle-steps (inclined plane, shear with gravity, vertical chute; measured 1.97e8, 2.08e8, 5.16e8),
+    for the paper preset's 6.7e8, 4.2e8 and 1.29e9 (measured 6.7e8, 5.1e8, 1.32e9).
     The cost per particle-step (contacts, threads) is taken equal for all points: the estimate orders the
     points, it does not time them.
     """
@@ -388,7 +392,8 @@ def point_cost(scene) -> float:
     if r.target_error > 0 and r.strain <= 0:
         averaged = min(max((TARGET_C / r.target_error) ** 2, MIN_TARGET_SAMPLES / r.samples_per_strain),
                        r.max_strain)
-    least = MIN_TRANSIENT_GRAVITY if scene.geometry.gravity > 0 else MIN_TRANSIENT
+    least = (TRANSIENT_GRAVITY.get(scene.geometry.walls, MIN_TRANSIENT_GRAVITY) if scene.geometry.gravity > 0
+             else MIN_TRANSIENT)
     strain = max(r.transient_strain, least) + averaged
     return scene.n_flowing * (T_PREPARE + strain / rate) / scene.dt
 

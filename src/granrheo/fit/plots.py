@@ -56,12 +56,17 @@ def _has(points, key, n=1):
 
 
 def _save(fig: Figure, folder: Path, name: str) -> list[Path]:
+    """The figure as PNG (150 dpi) and PDF. The layout is computed once, for the PNG, and kept for the
+    PDF (``set_layout_engine("none")`` after the first save): the constrained layout positions the axes
+    in figure coordinates from the text sizes in points, the same at both resolutions, and computing it
+    was half of the figures' cost."""
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
     for ext in ("png", "pdf"):
         path = folder / f"{name}.{ext}"
         tmp = folder / f".{name}.tmp.{ext}"
         fig.savefig(tmp, dpi=150 if ext == "png" else None, format=ext)
+        fig.set_layout_engine("none")
         tmp.replace(path)
         paths.append(path)
     return paths
