@@ -385,12 +385,14 @@ def predict_and_compare(dem_run, law, out, wall_zone: float = 3.0, quiet: bool =
     out = Path(out)
     case, _ = continuum_case_for(dem_run, law)
     cdir = out / "continuum"
-    solve_case(case, law, (), cdir, quiet=quiet)  # its solution.json records law_path
+    # no profile.png of the continuum runs: comparison.png draws their profiles against the DEM's (the
+    # figure was a third of a comparison's cost)
+    solve_case(case, law, (), cdir, quiet=quiet, figure=False)  # its solution.json records law_path
     nl_dir = None
     if model == "nonlocal":
         nl_case = {**case, "solver": {**case.get("solver", {}), "model": "nonlocal"}}
         if nonlocal_table:
             nl_case["nonlocal"] = dict(nonlocal_table)
         nl_dir = out / "continuum_nonlocal"
-        solve_case(nl_case, law, (), nl_dir, quiet=quiet)
+        solve_case(nl_case, law, (), nl_dir, quiet=quiet, figure=False)
     return compare_runs(dem_run, cdir, out, law=law, wall_zone=wall_zone, nonlocal_run=nl_dir)

@@ -67,7 +67,7 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
     (default: the preset's, off for both shipped presets, whose results must not depend on the order in
     which points finish; ``granrheo pipeline --neighbour-start`` turns it on): a sweep point starts from the steady state of a finished slower neighbour
     (``run_sweep(neighbour_start=True)``) instead of a preparation."""
-    from .sweep import flow_regime, run_sweep
+    from .sweep import flow_regime, run_sweep, sweep_points
 
     if model not in ("local", "nonlocal"):
         raise ConfigError(f"--model {model!r}: choose local or nonlocal")
@@ -128,7 +128,7 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
                 ended.append(name)
 
     try:
-        res = run_sweep(PR.scene_path(pr.sweep_scene), pr.points(), out / "sweep",
+        res = run_sweep(PR.scene_path(pr.sweep_scene), sweep_points(I=list(pr.I)), out / "sweep",
                         workers=workers, dask=dask, quiet=quiet, sets=list(pr.sweep_sets),
                         extra={name: (scene, out / "flows" / name) for name, scene in flow_scenes.items()},
                         neighbour_start=pr.neighbour_start if neighbour_start is None else bool(neighbour_start),

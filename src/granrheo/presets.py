@@ -30,17 +30,7 @@ class Preset:
     neighbour_start: bool = False           # sweep points start from a finished slower neighbour's steady state
                                             # (off: the donors depend on the finishing order, so results would
                                             # differ between runs; granrheo pipeline --neighbour-start)
-    short_windows: tuple = ()               # (I_below, strain): the points below I_below get transient windows
-                                            # of that strain (run.window_strain; docs/calibration.md section 3)
     description: str = ""
-
-    def points(self) -> list[dict]:
-        """The sweep's points (``granrheo.sweep.sweep_points``): ``drive.I``, and with ``short_windows``
-        ``run.window_strain`` for every point (1, the default, from I_below on)."""
-        if not self.short_windows:
-            return [{"drive.I": I} for I in self.I]
-        below, strain = self.short_windows
-        return [{"drive.I": I, "run.window_strain": strain if I < below else 1.0} for I in self.I]
 
 
 PRESETS = {

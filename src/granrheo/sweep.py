@@ -70,12 +70,10 @@ _IGNORED_RESUME = (("run", "strain"), ("run", "target_error"), ("run", "max_stra
 #: how many times a point may be caught in a broken worker pool before it counts as failed
 _MAX_LOST = 3
 
-#: point keys that set how a point is measured, not which point it is: not in its folder name nor in the
-#: order of sweep.json (``{"drive.I": 0.01, "run.target_error": 0.005}`` runs in ``I=0.01``); a rerun
-#: with another ``run.target_error`` extends the finished point from its checkpoint, one with another
-#: ``run.window_strain`` (the length of its transient windows: the paper preset's points below I = 0.01)
-#: finds a run of a different scene in the folder
-PER_POINT = ("run.target_error", "run.window_strain")
+#: point keys that set how long a point averages, not which point it is: not in its folder name nor in
+#: the order of sweep.json (``{"drive.I": 0.01, "run.target_error": 0.005}`` runs in ``I=0.01``), and a
+#: rerun with another value extends the finished point from its checkpoint
+PER_POINT = ("run.target_error",)
 
 #: the cost model of a point (``point_cost``): the preparation lasts about 60 time units (loose packing,
 #: reference cell: 60.0 at I = 0.1, 0.2, 0.3), the transient at least 4 units of strain (4 windows;
@@ -392,8 +390,8 @@ def point_cost(scene) -> float:
     if r.target_error > 0 and r.strain <= 0:
         averaged = min(max((TARGET_C / r.target_error) ** 2, MIN_TARGET_SAMPLES / r.samples_per_strain),
                        r.max_strain)
-    least = (TRANSIENT_GRAVITY.get(scene.geometry.walls, MIN_TRANSIENT_GRAVITY) if scene.geometry.gravity > 0
-             else MIN_TRANSIENT)
+    least = r.window_strain * (TRANSIENT_GRAVITY.get(scene.geometry.walls, MIN_TRANSIENT_GRAVITY)
+                               if scene.geometry.gravity > 0 else MIN_TRANSIENT)   # windows of run.window_strain
     strain = max(r.transient_strain, least) + averaged
     return scene.n_flowing * (T_PREPARE + strain / rate) / scene.dt
 
@@ -1084,8 +1082,8 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
     ``.failures`` (and failures.json); an interruption raises
     :class:`SweepInterrupted` after writing sweep.json.
 
-    A point may carry ``run.target_error`` and ``run.window_strain`` (``PER_POINT``): its own, not part
-    of its folder name. The points start costliest first (:func:`point_cost`). Once nothing is left to start, an
+    A point may carry ``run.target_error`` (``PER_POINT``): its own target, not part of its folder
+    name. The points start costliest first (:func:`point_cost`). Once nothing is left to start, an
     idle worker's core goes to the costliest running point with at least ``handover_min_n`` flowing
     grains (default ``HANDOVER_MIN_N``; ``None``: never): it checkpoints and goes on with more threads
     (``.handed_over``; process pool only).

@@ -112,8 +112,8 @@ class Run:
     transient_strain: float = param(2.0, "minimum strain discarded before averaging", lo=0.0)
     window_strain: float = param(1.0, "strain of one transient window: the steadiness test compares the last "
                                  "four windows, so a transient lasts at least four windows and "
-                                 "run.transient_strain (docs/calibration.md, section 3: 0.5 below I = 0.01 in the "
-                                 "paper preset)", lo=0.05, hi=10.0)
+                                 "run.transient_strain (docs/calibration.md, section 3: half-strain windows at "
+                                 "I = 0.005 gave larger error bars)", lo=0.05, hi=10.0)
     max_transient_strain: float = param(40.0, "give up waiting for a steady state after this strain "
                                         "(the run is then flagged steady = false)", lo=0.0)
     gravity_start: str = param("prepared", "velocity field a gravity flow (walls = base or chute, or shear "
