@@ -50,10 +50,12 @@ from .report import extrapolation, fit_table, percent, solution_warnings, value_
 #: shipped continuum cases solved in step 3 (the 2D cases are verified by their own tests)
 LAYER_CASES = ("plane_shear", "shear_gravity", "inclined_plane", "vertical_chute")
 
-#: the work of the fit and the solves in particle-steps, which the sweep's order counts as a task after
-#: the points (``run_sweep(points_done_cost=...)``): 7 CPU-s of the quick preset (its fit's eight figures
-#: 5.7, the solves about 1; granrheo 0.1.0, 2026-12-17) at 2.5e7 particle-steps per second
-STAGES_COST = 7.0 * 2.5e7
+#: the main process's work after the sweep points in particle-steps, which the sweep's order counts as a
+#: process sharing the cores with the workers (``run_sweep(points_done_cost=...)``): 10 CPU-s of the quick
+#: preset (the fit 5.8, nearly all its eight figures; the four solves 1.2; the three comparisons 3.1;
+#: granrheo 0.1.0, 2026-12-17, ``python benchmarks/pipeline_stages.py OUT``) at 2.5e7 particle-steps per
+#: second
+STAGES_COST = 10.0 * 2.5e7
 
 
 def _say(quiet, msg):

@@ -428,29 +428,44 @@ def plan_order(tasks: list[Point], workers: int, extra_last: bool = False,
 
 
 def estimated_span(order: list[Point], workers: int, points_done_cost: float = 0.0) -> float:
-    """The particle-steps from the start to the end of the last task when ``workers`` workers take the
-    tasks in ``order`` as they free (:func:`point_cost` each), and ``points_done_cost`` of work starts,
-    on the first worker to free, once every point is done (the caller's work, counted as a task)."""
-    import heapq
-
-    free = [0.0] * max(int(workers), 1)
+    """The particle-steps from the start to the end of the last task and of the caller's work when
+    ``workers`` workers, one core each, take the tasks in ``order`` as they free (:func:`point_cost`
+    each) and the caller's ``points_done_cost`` of work starts once every point is done, in its own
+    process: while it runs, the ``k`` busy processes share the ``workers`` cores, each at ``min(1,
+    workers / k)`` of a core (``granrheo pipeline``'s fit and solves beside two workers on two cores)."""
+    workers = max(int(workers), 1)
+    queue = list(order)
+    left = {}                      # running task index -> particle-steps left
     n_points = sum(not t.extra for t in order)
-    seen, t_points, hook = 0, 0.0, points_done_cost > 0 and n_points > 0
-    for t in order:
-        f = heapq.heappop(free)
-        if hook and seen == n_points and f >= t_points:
-            heapq.heappush(free, f + points_done_cost)
-            hook = False
-            f = heapq.heappop(free)
-        end = f + point_cost(t.scene)
-        heapq.heappush(free, end)
-        if not t.extra:
-            seen += 1
-            t_points = max(t_points, end)
-    if hook:
-        f = max(heapq.heappop(free), t_points)
-        heapq.heappush(free, f + points_done_cost)
-    return max(free)
+    points_left = n_points
+    hook = None                    # the caller's work left, once it has started
+    t, k_next = 0.0, 0
+    while True:
+        while queue and len(left) < workers:
+            task = queue.pop(0)
+            left[k_next] = (task, point_cost(task.scene))
+            k_next += 1
+        busy = len(left) + (1 if hook else 0)
+        if busy == 0:
+            return t
+        rate = min(1.0, workers / busy)
+        dt = min([c for _, c in left.values()] + ([hook] if hook else [])) / rate
+        t += dt
+        if hook:
+            hook -= dt * rate
+            if hook <= 1e-9 * max(points_done_cost, 1.0):
+                hook = 0.0
+        for i in list(left):
+            task, c = left[i]
+            c -= dt * rate
+            if c <= 1e-9 * max(point_cost(task.scene), 1.0):
+                del left[i]
+                if not task.extra:
+                    points_left -= 1
+                    if points_left == 0 and points_done_cost > 0:
+                        hook = float(points_done_cost)
+            else:
+                left[i] = (task, c)
 
 
 def sort_key(point: Point, plan: list[Point]):
