@@ -137,8 +137,10 @@ def run_pipeline(preset_name: str = "quick", out=None, workers=None, dask=None, 
                         on_points_done=points_done, on_extra_done=flow_done, extra_last=True,
                         points_done_cost=STAGES_COST)
         times["dem"] = time.perf_counter() - t0
-    finally:
-        background.shutdown(wait=True)
+    except BaseException:   # an interrupted sweep: the running stage ends, the queued ones are dropped
+        background.shutdown(wait=True, cancel_futures=True)
+        raise
+    background.shutdown(wait=True)
     for job in jobs:
         job.result()   # an exception of a stage is raised here, as if it had run after the sweep
     for f in res.failures:
