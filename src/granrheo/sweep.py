@@ -82,8 +82,11 @@ PER_POINT = ("run.target_error",)
 #: (TARGET_C / E)^2 (mu_eff_err = 0.0036 after 10 strain on the reference cell at I = 0.1)
 T_PREPARE, MIN_TRANSIENT, SLIP, TARGET_C = 60.0, 4.0, 0.8, 0.0036 * 10 ** 0.5
 #: the transient of a gravity flow lasts at least 16 windows (its flow-rate test compares the last 8 with
-#: the 8 before; the quick preset's flows took 31-44)
+#: the 8 before); the estimate takes what the quick preset's flows took from their preparation (granrheo
+#: 0.1.0, 2026-12-17, seeds 1-3, docs/calibration.md section 3): shear with gravity 22 windows, the
+#: inclined plane 31-35, the vertical chute 41 (it slides down as a plug, then decelerates)
 MIN_TRANSIENT_GRAVITY = 16.0
+TRANSIENT_GRAVITY = {"shear": 22.0, "base": 33.0, "chute": 41.0}
 
 #: the fewest flowing grains for which a sweep hands an idle worker's core to its last running point
 #: (run.threads = 2 from a checkpoint on): two threads are 0.88x one at n = 1000 and 1.59x at n = 5000
@@ -363,11 +366,12 @@ def point_cost(scene) -> float:
     target error and no strain ``(TARGET_C / E)^2`` within ``[MIN_TARGET_SAMPLES / run.samples_per_strain,
     run.max_strain]``) at the central shear rate, about ``SLIP`` of ``drive.I sqrt(P/m)`` (``drive.V / H``
     with ``H ~ n / L``; ``sqrt(g / h)`` with ``h ~ n / L`` for gravity flows without a moving wall, whose
-    transient lasts at least ``MIN_TRANSIENT_GRAVITY``; the Lees-Edwards cell imposes its rate exactly).
+    transient lasts ``TRANSIENT_GRAVITY`` windows; the Lees-Edwards cell imposes its rate exactly).
     On the reference cell (n = 1000) this gives 4.27e5, 2.68e5 and 2.15e5 steps at I = 0.1, 0.2, 0.3
     (measured, seed 1-2: 4.21e5, 2.95e5, 2.57e5-3.10e5; the transient is longer at high I) and 3.19e7 at
-    I = 1e-3 (38.9e6 in issue 18's run); for the quick preset's gravity flows 1.6e8, 2.1e8 and 2.6e8
-    particle-steps (inclined plane, shear with gravity, vertical chute; measured 2.0e8, 2.7e8, 5.5e8).
+    I = 1e-3 (38.9e6 in issue 18's run); for the quick preset's gravity flows 2.4e8, 2.5e8 and 4.8e8
+    particle-steps (inclined plane, shear with gravity, vertical chute; measured 1.97e8, 2.08e8, 5.16e8),
+    for the paper preset's 6.7e8, 4.2e8 and 1.29e9 (measured 6.7e8, 5.1e8, 1.32e9).
     The cost per particle-step (contacts, threads) is taken equal for all points: the estimate orders the
     points, it does not time them.
     """
@@ -386,7 +390,8 @@ def point_cost(scene) -> float:
     if r.target_error > 0 and r.strain <= 0:
         averaged = min(max((TARGET_C / r.target_error) ** 2, MIN_TARGET_SAMPLES / r.samples_per_strain),
                        r.max_strain)
-    least = MIN_TRANSIENT_GRAVITY if scene.geometry.gravity > 0 else MIN_TRANSIENT
+    least = r.window_strain * (TRANSIENT_GRAVITY.get(scene.geometry.walls, MIN_TRANSIENT_GRAVITY)
+                               if scene.geometry.gravity > 0 else MIN_TRANSIENT)   # windows of run.window_strain
     strain = max(r.transient_strain, least) + averaged
     return scene.n_flowing * (T_PREPARE + strain / rate) / scene.dt
 
@@ -395,6 +400,72 @@ def start_order(tasks: list[Point]) -> list[Point]:
     """The order in which the points (or replicas) start: costliest first (:func:`point_cost`), so that
     no long point starts last while the other workers idle; equal costs by I."""
     return sorted(tasks, key=lambda t: (-point_cost(t.scene), t.I))
+
+
+def plan_order(tasks: list[Point], workers: int, extra_last: bool = False,
+               points_done_cost: float = 0.0) -> list[Point]:
+    """The order in which a sweep hands its tasks (points, replicas, extra runs) to ``workers`` workers.
+
+    Without ``extra_last``: :func:`start_order` of all of them. With it (``run_sweep(extra_last=True)``:
+    the caller has work of ``points_done_cost`` particle-steps to do once every point is done, the
+    pipeline's fit and solves), the points costliest first with the ``k`` costliest extra runs merged
+    among them by cost and the other extra runs after them, costliest first, for the ``k`` (0 to all
+    extra runs) whose estimated end (:func:`estimated_span`) is earliest, the smallest such ``k`` on a
+    tie: the long extra runs then start early enough not to end last on one worker while the other
+    idles, and the short ones end the sweep after the points, while the caller's work runs."""
+    if not extra_last:
+        return start_order(tasks)
+    points = start_order([t for t in tasks if not t.extra])
+    extra = start_order([t for t in tasks if t.extra])
+    best = None
+    for k in range(len(extra) + 1):
+        merged = sorted(points + extra[:k], key=lambda t: (-point_cost(t.scene), t.extra, t.I))
+        order = merged + extra[k:]
+        span = estimated_span(order, workers, points_done_cost)
+        if best is None or span < best[0] * (1 - 1e-9):
+            best = (span, order)
+    return best[1]
+
+
+def estimated_span(order: list[Point], workers: int, points_done_cost: float = 0.0) -> float:
+    """The particle-steps from the start to the end of the last task and of the caller's work when
+    ``workers`` workers, one core each, take the tasks in ``order`` as they free (:func:`point_cost`
+    each) and the caller's ``points_done_cost`` of work starts once every point is done, in its own
+    process: while it runs, the ``k`` busy processes share the ``workers`` cores, each at ``min(1,
+    workers / k)`` of a core (``granrheo pipeline``'s fit and solves beside two workers on two cores)."""
+    workers = max(int(workers), 1)
+    queue = list(order)
+    left = {}                      # running task index -> particle-steps left
+    n_points = sum(not t.extra for t in order)
+    points_left = n_points
+    hook = None                    # the caller's work left, once it has started
+    t, k_next = 0.0, 0
+    while True:
+        while queue and len(left) < workers:
+            task = queue.pop(0)
+            left[k_next] = (task, point_cost(task.scene))
+            k_next += 1
+        busy = len(left) + (1 if hook else 0)
+        if busy == 0:
+            return t
+        rate = min(1.0, workers / busy)
+        dt = min([c for _, c in left.values()] + ([hook] if hook else [])) / rate
+        t += dt
+        if hook:
+            hook -= dt * rate
+            if hook <= 1e-9 * max(points_done_cost, 1.0):
+                hook = 0.0
+        for i in list(left):
+            task, c = left[i]
+            c -= dt * rate
+            if c <= 1e-9 * max(point_cost(task.scene), 1.0):
+                del left[i]
+                if not task.extra:
+                    points_left -= 1
+                    if points_left == 0 and points_done_cost > 0:
+                        hook = float(points_done_cost)
+            else:
+                left[i] = (task, c)
 
 
 def sort_key(point: Point, plan: list[Point]):
@@ -1012,7 +1083,7 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
               quiet: bool = True, sets=(), progress: bool | None = None, replicas: int | None = None,
               handover_min_n: int | None = HANDOVER_MIN_N, extra: dict | None = None,
               neighbour_start: bool = False, on_points_done=None, on_extra_done=None,
-              extra_last: bool = False) -> SweepResult:
+              extra_last: bool = False, points_done_cost: float = 0.0) -> SweepResult:
     """Run ``scene`` at every point (see the module docstring); returns a :class:`SweepResult`.
 
     ``scene`` is a scene file, a parsed scene table (dict) or a Scene;
@@ -1052,9 +1123,10 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
     rewritten, identically, at the end); ``on_extra_done(name, outcome)`` after each extra run's outcome
     (``.extra[name]``). Both run in the calling process between two polls of the pool, so the workers
     go on meanwhile; neither is called for a sweep stopped by a signal. ``.finish_s`` is when the
-    sweep collected an outcome, which a hook that runs long may delay. ``extra_last=True``: the extra
-    runs start after every point has started (each group costliest first), so that the points end
-    before the last extra runs and ``on_points_done`` has their time to work in.
+    sweep collected an outcome, which a hook that runs long may delay. ``extra_last=True``: the points
+    end before the last extra runs, so that ``on_points_done`` has their time to work in; the costliest
+    extra runs may start among the points where that ends the sweep earlier (:func:`plan_order`, with
+    ``points_done_cost`` the particle-steps that ``on_points_done``'s work is worth; 0: none).
     """
     out = _check_out(out, workers)
     plan = plan_sweep(scene, points, out, sets, replicas)
@@ -1067,7 +1139,8 @@ def run_sweep(scene, points: list[dict], out, workers: int | None = None, dask: 
               **({"replicas": replicas} if replicas is not None else {}),
               "points": [{"point": p.canon, "folder": p.name, "scene": p.scene_dict} for p in plan]}
     res = _run_plan(out, plan, replicas, workers, dask, quiet, progress, header, handover_min_n, extra_tasks,
-                    neighbour_start and replicas is None and not dask, (on_points_done, on_extra_done), extra_last)
+                    neighbour_start and replicas is None and not dask, (on_points_done, on_extra_done), extra_last,
+                    points_done_cost)
     if res.interrupted:
         how = ("the running ones were killed: they continue from their last periodic checkpoint" if res.forced
                else "the running ones wrote a checkpoint")
@@ -1135,12 +1208,13 @@ def _check_out(out, workers) -> Path:
 
 def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, progress, header,
               handover_min_n: int | None = HANDOVER_MIN_N, extra_tasks=(), neighbour_start=False,
-              hooks=(None, None), extra_last: bool = False) -> SweepResult:
+              hooks=(None, None), extra_last: bool = False, points_done_cost: float = 0.0) -> SweepResult:
     """Run the tasks of a plan (its points, or their replicas) and collect the summaries.
 
     ``header`` (the sweep_points.json object) makes this a sweep: sweep_points.json, sweep.json and
     failures.json are written. Without it (one replicated run) only the point's summary.json is.
-    ``hooks``: ``(on_points_done, on_extra_done)`` and ``extra_last`` those of :func:`run_sweep`.
+    ``hooks``: ``(on_points_done, on_extra_done)``, ``extra_last`` and ``points_done_cost`` those of
+    :func:`run_sweep`.
     """
     if progress is None:
         progress = not quiet and sys.stderr.isatty()
@@ -1162,8 +1236,8 @@ def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, prog
             if header is not None:
                 write_json(out / "sweep_points.json", header)
             todo = [t for t in [*tasks, *extra_tasks] if t.status != "done"]
-            todo = (start_order([t for t in todo if not t.extra]) + start_order([t for t in todo if t.extra])
-                    if extra_last else start_order(todo))
+            n_workers = min(workers or os.cpu_count() or 1, len(todo)) if todo else 1
+            todo = plan_order(todo, len(todo) if dask else n_workers, extra_last, points_done_cost)
             res.skipped = [t.name for t in tasks if t.status == "done"]
             finished = {t.name: t.summary for t in tasks if t.status == "done"}
             res.extra = {t.name: t.summary for t in extra_tasks if t.status == "done"}
@@ -1192,7 +1266,7 @@ def _run_plan(out: Path, plan: list[Point], replicas, workers, dask, quiet, prog
                 on_points_done()
 
             if todo and stop["sig"] is None:
-                runner = _DaskRunner(dask) if dask else _PoolRunner(min(workers or os.cpu_count() or 1, len(todo)))
+                runner = _DaskRunner(dask) if dask else _PoolRunner(n_workers)
                 try:
                     _drive(runner, todo, [*tasks, *extra_tasks], finished, failures, res, progress, stop,
                            handover_min_n, neighbour_start, points_done if on_points_done else None,
