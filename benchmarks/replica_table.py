@@ -96,6 +96,22 @@ def p_honest(ratio: float, K: int) -> float:
     return float(min(1.0, 2.0 * min(chi2.cdf(q, K - 1), chi2.sf(q, K - 1))))
 
 
+#: a ratio with p (honest) below this is called beyond chance (0.25 of 25 quantities expected for honest errors)
+P_BEYOND = 0.01
+
+
+def seed_ranges(seeds: list[int]) -> str:
+    """``1-8, 11, 13-14``: sorted seeds with runs of consecutive ones joined."""
+    parts, start = [], None
+    for i, s in enumerate(seeds):
+        if start is None:
+            start = s
+        if i + 1 == len(seeds) or seeds[i + 1] != s + 1:
+            parts.append(str(start) if s == start else f"{start}-{s}")
+            start = None
+    return ", ".join(parts)
+
+
 def inside_fraction(K: int, lo: float = 0.7, hi: float = 1.4) -> float:
     """The fraction of honest error bars whose ratio over K runs lands inside ``[lo, hi]``."""
     from scipy.stats import chi2
@@ -103,16 +119,29 @@ def inside_fraction(K: int, lo: float = 0.7, hi: float = 1.4) -> float:
     return float(chi2.cdf((K - 1) * hi * hi, K - 1) - chi2.cdf((K - 1) * lo * lo, K - 1))
 
 
-def table(after: dict, before: dict | None, before_label: str = "before") -> str:
+def ratio(runs: list[dict], key: str) -> float:
+    """Between-run sd (ddof 1) of ``key`` over the mean reported error of ``runs``."""
+    return float(np.std([r[key][0] for r in runs], ddof=1) / np.mean([r[key][1] for r in runs]))
+
+
+def table(after: dict, before: dict | None, before_label: str = "before", first: int | None = None) -> str:
+    """The markdown table of ``sd / error`` per quantity; ``first`` adds the ratio (and its p) of the
+    ``first`` runs of lowest seed, the same estimator on a subset, to show what more runs decide."""
     runs = after["runs"]
     K = len(runs)
+    if first is not None and not 2 <= first < K:
+        raise SystemExit(f"--first {first}: must be at least 2 and below the {K} runs")
+    sub = sorted(runs, key=lambda r: (r["seed"] is None, r["seed"]))[:first] if first else None
     head = ["quantity", "mean", "between-run sd"]
     if before:
         head += [f"mean error, {before_label}", f"sd / error, {before_label}"]
-    head += ["mean error", "sd / error", "p (honest)", "flagged unreliable"]
+    head += ["mean error", f"sd / error, {K} runs" if sub else "sd / error", "p (honest)"]
+    if sub:
+        head += [f"sd / error, {first} runs", f"p, {first} runs"]
+    head += ["flagged unreliable"]
     lines = ["| " + " | ".join(head) + " |", "| " + " | ".join("---" for _ in head) + " |"]
-    inside = total = 0
-    time_only = []
+    inside = total = sub_inside = 0
+    time_only, beyond = [], []
     for k in KEYS:
         vals = [r[k][0] for r in runs]
         if any(v is None or not math.isfinite(v) for v in vals):
@@ -125,19 +154,30 @@ def table(after: dict, before: dict | None, before_label: str = "before") -> str
         ea = float(np.mean([r[k][1] for r in runs]))
         ok = 0.7 <= sd / ea <= 1.4
         inside, total = inside + ok, total + 1
-        row += [f"{ea:.3g}", f"{sd / ea:.2f}" if ok else f"**{sd / ea:.2f}**", f"{p_honest(sd / ea, K):.2g}",
-                f"{sum(not r[k][2] for r in runs)}/{K}"]
+        p = p_honest(sd / ea, K)
+        if p < P_BEYOND:
+            beyond.append(f"{k} ({sd / ea:.2f})")
+        row += [f"{ea:.3g}", f"{sd / ea:.2f}" if ok else f"**{sd / ea:.2f}**", f"{p:.2g}"]
+        if sub:
+            rs = ratio(sub, k)
+            sub_inside += 0.7 <= rs <= 1.4
+            row += [f"{rs:.2f}" if 0.7 <= rs <= 1.4 else f"**{rs:.2f}**", f"{p_honest(rs, first):.2g}"]
+        row.append(f"{sum(not r[k][2] for r in runs)}/{K}")
         lines.append("| " + " | ".join(row) + " |")
         te = [r.get("time_err", {}).get(k) for r in runs]
         if all(e is not None for e in te):
             time_only.append(f"{k} {sd / float(np.mean(te)):.2f}")
     seeds = sorted(r["seed"] for r in runs if r["seed"] is not None)
     lines.append("")
-    lines.append(f"{K} runs (seeds {', '.join(map(str, seeds))}); the sd of {K} runs is uncertain by "
+    lines.append(f"{K} runs (seeds {seed_ranges(seeds)}); the sd of {K} runs is uncertain by "
                  f"1/sqrt(2 x {K - 1}) = {1 / math.sqrt(2 * (K - 1)):.0%}; bold: outside 0.7-1.4; "
                  f"inside: {inside} of {total} (honest errors land inside with probability "
                  f"{inside_fraction(K):.0%} for {K} runs: {inside_fraction(K) * total:.0f} of {total} expected). "
-                 "p (honest): the two-sided probability of a ratio this far from 1 for honest errors. "
+                 + (f"The {first} runs of lowest seed: inside {sub_inside} of {total} ({inside_fraction(first):.0%}: "
+                    f"{inside_fraction(first) * total:.0f} expected). " if sub else "")
+                 + "p (honest): the two-sided probability of a ratio this far from 1 for honest errors; "
+                 f"beyond chance (p < {P_BEYOND}, {P_BEYOND * total:.2g} of {total} expected): "
+                 f"{', '.join(beyond) if beyond else 'none'}. "
                  + (f"sd / time-average error alone (the error without the preparation spread, `X_time_err`): "
                     f"{', '.join(time_only)}. " if time_only else "")
                  + f"granrheo {after['version']}.")
@@ -194,6 +234,7 @@ def main(argv=None) -> None:
     t.add_argument("--before-label", default="before", help="column label of the --before estimator")
     t.add_argument("--cache", default="runs/replica_table", help="folder of the per-run JSON")
     t.add_argument("--no-doc", action="store_true", help="print only")
+    t.add_argument("--first", type=int, help="add the ratio over the FIRST runs of lowest seed")
     t.add_argument("folders", nargs="+")
     fp = sub.add_parser("fits")
     fp.add_argument("sweep_dir")
@@ -208,7 +249,7 @@ def main(argv=None) -> None:
     cache.mkdir(parents=True, exist_ok=True)
     after = _run_summarize(os.environ.get("PYTHONPATH"), a.folders, cache / f"{a.name}_after.json")
     before = _run_summarize(a.before, a.folders, cache / f"{a.name}_before.json") if a.before else None
-    text = table(after, before, a.before_label)
+    text = table(after, before, a.before_label, a.first)
     print(text)
     if not a.no_doc:
         write_doc(a.name, text)
