@@ -184,9 +184,10 @@ def table(after: dict, before: dict | None, before_label: str = "before", first:
     return "\n".join(lines)
 
 
-def write_doc(name: str, text: str, doc: Path = DOC) -> None:
+def write_doc(name: str, text: str, doc: Path = DOC, tag: str = "replicas") -> None:
+    """Put ``text`` between the ``<!-- TAG:NAME -->`` markers of ``doc`` (appended when it has none)."""
     src = doc.read_text()
-    a, b = f"<!-- replicas:{name} -->", f"<!-- /replicas:{name} -->"
+    a, b = f"<!-- {tag}:{name} -->", f"<!-- /{tag}:{name} -->"
     block = f"{a}\n{text}\n{b}"
     if a in src:
         src = re.sub(re.escape(a) + r".*?" + re.escape(b), lambda _: block, src, flags=re.S)
@@ -213,13 +214,21 @@ def refit(sweep_dir: str) -> str:
     res = {"before": fit_sweep(old), "after": fit_sweep(new)}
     lines = ["| fit | points | chi2/dof, before | p, before | chi2/dof | p | model error |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
-    for name, f in res["after"].fits.items():
-        b = res["before"].fits.get(name)
-        before = f"{b.reduced_chi2:.2f} | {b.p_value:.2g}" if b is not None else " | "
-        unit = " (relative)" if f.form == "power_law" else ""
-        lines.append(f"| {name} | {f.n} | {before} | {f.reduced_chi2:.2f} | {f.p_value:.2g} | "
-                     f"{f.model_error:.3g}{unit if f.model_error > 0 else ''} |")
-    return "\n".join(lines)
+    return "\n".join(lines + fit_rows(res["after"].fits, res["before"].fits))
+
+
+def fit_rows(fits: dict, before: dict | None = None) -> list[str]:
+    """Markdown rows ``fit | points | [chi2/dof, p before |] chi2/dof | p | model error`` of ParamFits."""
+    rows = []
+    for name, f in fits.items():
+        b = before.get(name) if before is not None else None
+        cells = [name, str(f.n)]
+        if before is not None:
+            cells += [f"{b.reduced_chi2:.2f}", f"{b.p_value:.2g}"] if b is not None else ["", ""]
+        unit = " (relative)" if f.form == "power_law" and f.model_error > 0 else ""
+        cells += [f"{f.reduced_chi2:.2f}", f"{f.p_value:.2g}", f"{f.model_error:.3g}{unit}"]
+        rows.append("| " + " | ".join(cells) + " |")
+    return rows
 
 
 def main(argv=None) -> None:
