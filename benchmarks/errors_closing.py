@@ -64,7 +64,7 @@ def balance_table(sweep_dir: str) -> str:
             f"{b.get('P_gap', math.nan):+.4f} ({sig[1]:+.2f})", "yes" if b.get("closes") else "**no**",
             "yes" if s.get("steady") else "**no**"]) + " |")
     version = points[0][1].get("granrheo_version") or points[0][1].get("version") or "?"
-    lines += ["", f"{len(points)} points of {sweep_dir}; the balance closes at {len(points) - n_open} of them "
+    lines += ["", f"{len(points)} points; the balance closes at {len(points) - n_open} of them "
               f"(within {points[0][1]['balance'].get('sigmas', 3):g} joint sigma); the largest gap is "
               f"{worst:.2f} joint sigma. granrheo {version}."]
     return "\n".join(lines)
@@ -78,7 +78,7 @@ def fits_table(sweep_dir: str) -> str:
     res = fit_sweep(load_sweep(sweep_dir))
     head = "| fit | points | chi2/dof | p | model error |\n| --- | --- | --- | --- | --- |"
     return "\n".join([head, *fit_rows(res.fits), "",
-                      f"Fitted by granrheo {__version__} to the steady points of {sweep_dir}."])
+                      f"Fitted by granrheo {__version__} to the steady points (the linear laws to their dense range)."])
 
 
 def main(argv=None) -> None:
