@@ -282,3 +282,25 @@ def test_relative_fluctuation_of_known_processes():
     delta = v.std(ddof=1) / np.mean([_dE_over_E_delta(r).err for r in x])
     assert 0.7 < new < 1.16
     assert delta > 1.25 * new
+
+
+def test_an_anticorrelated_series_keeps_its_smaller_error():
+    """MA(1) ``x_t = e_t - theta e_{t-1}`` (tau_int = (1 - theta)^2 / (2 (1 + theta^2)): 0.264 for theta =
+    0.25, 0.1 for theta = 0.5), 400 samples, 300 draws: with ``tau_min=None`` the mean squared error bar
+    over the exact variance of the mean, ``((1 - theta)^2 N + 2 theta) / N^2``, measured 0.97-1.00 (theta
+    0.25) and 0.99-1.01 (theta 0.5) over seeds 21-23, and the draws' means scatter by 1.01-1.05 of the
+    mean error; the default floor 1/2 gives 1.88 and 4.95. Bounds 0.8-1.2: the mean of 300 squared error
+    bars scatters by about 4 % (tau_err / tau about 0.6 at the resolution floor, over sqrt(300)): 4
+    standard deviations plus the measured bias."""
+    rng = np.random.default_rng(21)
+    n, m = 400, 300
+    for theta, tau in ((0.25, 0.264), (0.5, 0.1)):
+        assert (1 - theta) ** 2 / (2 * (1 + theta**2)) == pytest.approx(tau, abs=1e-3)
+        e = rng.standard_normal((m, n + 1))
+        x = e[:, 1:] - theta * e[:, :-1]
+        v = ((1 - theta) ** 2 * n + 2 * theta) / n**2
+        free = np.array([estimate(r, tau_min=None).err for r in x])
+        floored = np.array([estimate(r).err for r in x])
+        assert 0.8 < np.mean(free**2) / v < 1.2, theta
+        assert np.mean(floored**2) / v > 1.7, theta
+        assert np.all(free > 0)

@@ -16,7 +16,8 @@ Integrated autocorrelation time (``estimate``)
     of itself; this is corrected as in Wolff's ``UWerr`` (Comput. Phys.
     Commun. 156, 143 (2004), eq. 49). ``tau_int`` is floored at ``1/2``: an
     error bar is never smaller than the uncorrelated one (no credit for
-    anticorrelation).
+    anticorrelation), except for a series anticorrelated by construction
+    (``estimate(..., tau_min=None)``: floored at the windowed sum's resolution).
 
     Its own uncertainty (Madras and Sokal, eq. 2.21): ``var(tau_int) ~=
     2 (2W + 1) / N tau_int^2``, i.e. about ``sqrt(24 tau_int / N)`` relative
@@ -137,7 +138,8 @@ def _sokal_window(g: np.ndarray, c: float) -> tuple[int, bool]:
     return (int(w[hit[0]]), True) if hit.size else (int(w[-1]), False)
 
 
-def estimate(x, c: float = SOKAL_C, min_taus: float = MIN_TAUS, min_window: int = 0) -> Estimate:
+def estimate(x, c: float = SOKAL_C, min_taus: float = MIN_TAUS, min_window: int = 0,
+             tau_min: float | None = 0.5) -> Estimate:
     """Mean, standard error and integrated autocorrelation time of a correlated series.
 
     Non-finite samples are dropped. The window is Sokal's, or ``min_window``
@@ -146,6 +148,16 @@ def estimate(x, c: float = SOKAL_C, min_taus: float = MIN_TAUS, min_window: int 
     ``min_window`` is longer than its own, gets the larger of that estimate
     and the block-curve fit's (:func:`block_fit`), which extrapolates one slow
     mode with the exact bias of the subtracted mean. See the module docstring.
+
+    ``tau_min`` floors tau_int: 1/2 by default, so that an error bar is never
+    below the uncorrelated one. ``None`` lets an anticorrelated series (negative
+    autocorrelation within the window, tau_int < 1/2) keep its smaller error, down
+    to the windowed sum's one-sigma resolution ``0.5 sqrt(2 (2W + 1) / N)``
+    (Madras and Sokal's ``tau_err`` at tau_int = 1/2): for a series that is
+    anticorrelated by construction, such as the difference between a snapshot and
+    the mean over the interval around it (an MA(1) ``e_t - theta e_{t-1}`` has
+    tau_int = (1 - theta)^2 / (2 (1 + theta^2))), where the default floor
+    overstates the error by ``sqrt(1 / (2 tau_int))``.
     """
     x = np.asarray(x, dtype=float)
     x = x[np.isfinite(x)]
@@ -163,7 +175,8 @@ def estimate(x, c: float = SOKAL_C, min_taus: float = MIN_TAUS, min_window: int 
     cf = g[0] + 2.0 * g[1:W + 1].sum()                  # sum_{|t| <= W} C(t)
     cfw = cf * (1.0 + (2 * W + 1) / n)                  # mean-subtraction bias corrected (Wolff)
     g0 = g[0] + cf / n
-    tau = max(0.5 * cfw / g0, 0.5)
+    floor = 0.5 * math.sqrt(2.0 * (2 * W + 1) / n) if tau_min is None else tau_min
+    tau = max(0.5 * cfw / g0, floor)
     ok = bool(closed and n >= min_taus * tau)
     # a short series, or a window longer than the series' own (set by a slow input): the windowed sum
     # has lost the part of the correlation that the subtracted mean absorbs; the block-curve fit keeps it

@@ -103,7 +103,7 @@ def test_quantities_that_move_with_a_short_shear_rate_are_flagged():
 def test_central_normal_stress_next_to_the_controlled_wall():
     """sigma_yy = P_w + a snapshot residual (white, sd 0.02) and sigma_xx = sigma_yy + an unpinned normal
     stress difference (AR(1), phi = 0.5, innovations 0.01), on the controlled walls above (no stored
-    momentum): the means over 300 realisations scatter by 0.87-0.96 (sigma_yy) and 0.92-1.05 (sigma_xx)
+    momentum): the means over 300 realisations scatter by 0.89-0.99 (sigma_yy) and 0.93-1.05 (sigma_xx)
     of pinned_estimate's error (seeds 9-11), but by 0.37-0.55 of the series' own autocorrelation error,
     which misses the feedback. Bounds 0.75-1.2 (the sd of 300 means: 4 %, plus the seeds' spread) and
     below 0.65."""
@@ -131,3 +131,28 @@ def test_central_normal_stress_next_to_the_controlled_wall():
         sd = x.mean(axis=1).std()
         assert 0.75 < sd / np.mean(errs[key]) < 1.2, key
         assert sd / np.mean(own[key]) < 0.65, key
+
+
+def test_an_anticorrelated_snapshot_residual_is_not_floored():
+    """sigma_yy = P_w + a snapshot residual that is anticorrelated as a snapshot against an interval mean is
+    (MA(1) ``0.03 (e_k - 0.3 e_{k-1})``: lag-1 autocorrelation -0.28, tau_int 0.225, as on the reference
+    cell: -0.25 and 0.08-0.29), on the controlled walls above: the means over 300 realisations scatter by
+    0.94-1.01 of pinned_estimate's error (seeds 12-14), where the residual's error floored at the
+    uncorrelated one gives 0.66-0.71. Bounds 0.8-1.2 (the sd of 300 means: 4 %, 4 standard deviations
+    around the measured values) and below 0.8, between the two."""
+    from granrheo.dem.summary import pinned_estimate
+
+    rng = np.random.default_rng(12)
+    H, Pw, dt, L, gp = controlled_wall(rng, 300)
+    m, n = Pw.shape
+    e = rng.standard_normal((m, n + 1))
+    syy = Pw + 0.03 * (e[:, 1:] - 0.3 * e[:, :-1])
+    t = np.arange(n) * dt
+    errs, floored = [], []
+    for r in range(m):
+        wall = SimpleNamespace(err=float(np.sqrt(2 * H[r].var()) * gp / (L * n * dt)))
+        errs.append(pinned_estimate(syy[r], syy[r], Pw[r], np.zeros(n), t, L, wall).err)
+        floored.append(math.hypot(wall.err, estimate(syy[r] - Pw[r]).err))
+    sd = syy.mean(axis=1).std()
+    assert 0.8 < sd / np.mean(errs) < 1.2
+    assert sd / np.mean(floored) < 0.8

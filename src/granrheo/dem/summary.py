@@ -301,7 +301,10 @@ def pinned_estimate(x, syy, Pw, My, t, L: float, wall: Estimate) -> Estimate:
     (:func:`stored_momentum`) splits ``sigma_yy,k = P_w,k + Delta K_y,k / (L dt_k) + r_k``: the wall's
     pressure (whose mean the control pins: ``wall``, :func:`wall_pressure_estimate`), the change of the
     stored momentum (whose sum is ``(K_y(end) - K_y(start)) / L``: error ``storage_term``'s rms) and the
-    residual ``r_k`` of a snapshot against an interval mean, which decorrelates within a few samples.
+    residual ``r_k`` of a snapshot against an interval mean, which decorrelates within a few samples and
+    is anticorrelated by construction (consecutive residuals share the interval between them: lag-1
+    autocorrelation -0.25 and tau_int 0.08-0.29 on the reference cell at I = 0.1), so its error is not
+    floored at the uncorrelated one (``estimate(..., tau_min=None)``).
     ``x = sigma_yy + (x - sigma_yy)`` adds the normal-stress difference, which no wall pins. The error is
     ``sqrt(wall.err^2 + storage_rms^2 + err(r + x - sigma_yy)^2)``, the last from the series
     (``granrheo.stats.estimate``): the slow negative tail that the feedback gives the autocorrelation of
@@ -315,7 +318,7 @@ def pinned_estimate(x, syy, Pw, My, t, L: float, wall: Estimate) -> Estimate:
     x, syy, Pw, My, t = x[-n:], syy[-n:], Pw[-n:], My[-n:], t[-n:]
     dt = np.diff(t, prepend=2 * t[0] - t[1])
     dMy = np.diff(My, prepend=My[0])
-    rest = estimate(syy - Pw - dMy / (L * dt) + (x - syy))
+    rest = estimate(syy - Pw - dMy / (L * dt) + (x - syy), tau_min=None)   # anticorrelated: see the docstring
     T = float(t[-1] - t[0] + dt[0])
     _, rms = storage_term(My, L, T)
     err = math.sqrt(wall.err ** 2 + (rms if math.isfinite(rms) else 0.0) ** 2 + rest.err ** 2)
