@@ -156,3 +156,38 @@ def test_an_anticorrelated_snapshot_residual_is_not_floored():
     sd = syy.mean(axis=1).std()
     assert 0.8 < sd / np.mean(errs) < 1.2
     assert sd / np.mean(floored) < 0.8
+
+
+def test_shear_stress_next_to_the_controlled_wall_is_friction_times_pressure():
+    """S = mu P with a white friction (0.36 + 0.01 xi) and the central pressure of the controlled walls above
+    (P_w, the anticorrelated snapshot residual and half the AR(1) normal-stress difference): over 300
+    realisations the means of S scatter by 0.88-1.01 of product_estimate's error (mu_eff's error and the
+    pinned P error in quadrature; seeds 15-17), but by 0.50-0.59 of the S series' own autocorrelation
+    error, which carries the pressure's fast fluctuations without their pinning. Bounds 0.75-1.2 (the sd
+    of 300 means: 4 %, 4 standard deviations around the measured values) and below 0.7."""
+    from granrheo.dem.summary import pinned_estimate, product_estimate
+    from granrheo.stats import derived
+
+    rng = np.random.default_rng(15)
+    H, Pw, dt, L, gp = controlled_wall(rng, 300)
+    m, n = Pw.shape
+    e = rng.standard_normal((m, n + 1))
+    syy = Pw + 0.03 * (e[:, 1:] - 0.3 * e[:, :-1])
+    f = np.zeros((m, n))
+    for t in range(1, n):
+        f[:, t] = 0.5 * f[:, t - 1] + 0.01 * rng.standard_normal(m)
+    P = syy + 0.5 * f
+    S = (0.36 + 0.01 * rng.standard_normal((m, n))) * P
+    t = np.arange(n) * dt
+    errs, own_errs = [], []
+    for r in range(m):
+        wall = SimpleNamespace(err=float(np.sqrt(2 * H[r].var()) * gp / (L * n * dt)))
+        own = estimate(S[r])
+        est = product_estimate(own, derived(lambda S, P: S / P, {"S": S[r], "P": P[r]}),
+                               pinned_estimate(P[r], syy[r], Pw[r], np.zeros(n), t, L, wall))
+        assert est.mean == own.mean
+        errs.append(est.err)
+        own_errs.append(own.err)
+    sd = S.mean(axis=1).std()
+    assert 0.75 < sd / np.mean(errs) < 1.2
+    assert sd / np.mean(own_errs) < 0.7

@@ -112,10 +112,13 @@ def central_averages(sim) -> dict:
         info[name] = est.info()
         series[name] = est.series
 
+    own = {}
     for name, x in (("nu", nu), ("P", P), ("S", S), ("sigma_xx", sxx), ("sigma_yy", syy),
                     ("sigma_xy", sxy)):
-        put(name, estimate(x))
-    put("mu_eff", derived(lambda S, P: S / P, {"S": S, "P": P}))
+        own[name] = estimate(x)
+        put(name, own[name])
+    mu_est = derived(lambda S, P: S / P, {"S": S, "P": P})
+    put("mu_eff", mu_est)
     put("sigma_xx_over_sigma_yy", derived(lambda a, b: a / b, {"a": sxx, "b": syy}))
     put("kinetic_pressure_fraction", derived(lambda k, P: k / P, {"k": kin_p, "P": P}))
     put("kinetic_shear_fraction", derived(lambda k, S: k / S, {"k": kin_s, "S": S}))
@@ -159,7 +162,9 @@ def central_averages(sim) -> dict:
             _, My = stored_momentum(sim)
             t = ts["t"][avg]
             for name, x in (("P", P), ("sigma_xx", sxx), ("sigma_yy", syy)):
-                put(name, pinned_estimate(x, syy, Pw, My, t, sc.geometry.L, pw))
+                own[name] = pinned_estimate(x, syy, Pw, My, t, sc.geometry.L, pw)
+                put(name, own[name])
+            put("S", product_estimate(own["S"], mu_est, own["P"]))
         if sc.has_top_wall:
             # wall shear force per length, counted positive (0 in samples where the wall touched no grain)
             fx = np.where(Pw > 0, ts["mu_wall"][avg] * Pw, 0.0)
@@ -327,6 +332,26 @@ def pinned_estimate(x, syy, Pw, My, t, L: float, wall: Estimate) -> Estimate:
     scale = (err / own.err) ** 2
     return Estimate(own.mean, float(err), float(own.tau * scale), float(own.tau_err * scale), rest.window,
                     own.n, own.ok and rest.ok, own.series)
+
+
+def product_estimate(own: Estimate, mu: Estimate, P: Estimate) -> Estimate:
+    """The central shear stress ``S = mu_eff P`` with the error of that product next to a pressure-controlled
+    wall: ``sqrt((P err_mu)^2 + (mu_eff err_P)^2)``, from mu_eff's error (its own series) and the pinned
+    error of ``P`` (:func:`pinned_estimate`).
+
+    Per sample ``S`` follows the central pressure at a nearly fixed friction (correlation 0.92 with
+    ``sigma_yy`` on the reference cell at I = 0.1), so its series carries the pressure's fast fluctuations
+    while the wall pins their long-time mean; the autocorrelation of ``S`` cannot see that pinning (its
+    error comes out 1.85x the between-seed spread of 24 seeds, docs/accuracy.md). The friction's projected
+    series and the pressure's are nearly uncorrelated (per-sample correlation -0.06 at I = 0.1, +0.13 at
+    I = 0.01), and the cross term is left out. ``own`` is the estimate of the S series (its mean, window and
+    series are kept)."""
+    err = math.hypot(P.mean * mu.err, mu.mean * P.err)
+    if not (math.isfinite(err) and own.err > 0):
+        return own
+    scale = (err / own.err) ** 2
+    return Estimate(own.mean, float(err), float(own.tau * scale), float(own.tau_err * scale), own.window,
+                    own.n, own.ok and mu.ok and P.ok, own.series)
 
 
 def stored_momentum(sim) -> tuple[np.ndarray, np.ndarray]:
