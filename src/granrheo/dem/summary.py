@@ -307,14 +307,15 @@ def pinned_estimate(x, syy, Pw, My, t, L: float, wall: Estimate) -> Estimate:
     pressure (whose mean the control pins: ``wall``, :func:`wall_pressure_estimate`), the change of the
     stored momentum (whose sum is ``(K_y(end) - K_y(start)) / L``: error ``storage_term``'s rms) and the
     residual ``r_k`` of a snapshot against an interval mean, which decorrelates within a few samples and
-    is anticorrelated by construction (consecutive residuals share the interval between them: lag-1
-    autocorrelation -0.25 and tau_int 0.08-0.29 on the reference cell at I = 0.1), so its error is not
+    is anticorrelated by construction (the fluctuation a snapshot holds at the end of one interval is
+    still in the wall's mean over the next: lag-1 autocorrelation -0.25 and tau_int 0.08-0.29 on the reference cell at I = 0.1), so its error is not
     floored at the uncorrelated one (``estimate(..., tau_min=None)``).
     ``x = sigma_yy + (x - sigma_yy)`` adds the normal-stress difference, which no wall pins. The error is
     ``sqrt(wall.err^2 + storage_rms^2 + err(r + x - sigma_yy)^2)``, the last from the series
     (``granrheo.stats.estimate``): the slow negative tail that the feedback gives the autocorrelation of
     ``x`` is in the first two terms instead of beyond a window (on the reference cell at I = 0.1 the
-    between-seed spread of P is 1.07 of this error and 0.51 of the series' own, docs/accuracy.md)."""
+    between-seed spread of P is 1.09 of this error and 0.37 of the series' own over 24 seeds,
+    docs/accuracy.md)."""
     x, syy, Pw, My, t = (np.asarray(a, dtype=float) for a in (x, syy, Pw, My, t))
     n = min(x.size, Pw.size, My.size, t.size)
     own = estimate(x)
