@@ -191,3 +191,30 @@ def test_shear_stress_next_to_the_controlled_wall_is_friction_times_pressure():
     sd = S.mean(axis=1).std()
     assert 0.75 < sd / np.mean(errs) < 1.2
     assert sd / np.mean(own_errs) < 0.7
+
+
+def test_the_wall_damping_that_the_integration_realises(scene, repo_root):
+    """A controlled wall whose recorded pressure answers the gap's rate with 1.5 g_p (as the step's implicit
+    treatment of the wall contacts gives at I = 0.01, dem/step.py) while the scene says g_p: the
+    measured damping is 1.5 g_p to the regression's scatter (below 1e-9 here: the law holds exactly per
+    interval), and the means of P_w over 300 realisations scatter by 0.73-0.75 of the control-law error
+    with it (seeds 5-7, as with the nominal damping above), by 1.10-1.12 of it with the nominal g_p. Bounds
+    0.55-1.0 and above 1.0. Without the instantaneous gap H_raw the nominal g_p is used."""
+    from granrheo.dem.summary import effective_wall_damping
+
+    rng = np.random.default_rng(5)
+    H, Pw, dt, L, g = controlled_wall(rng, 300, gp=150.0)
+    n = Pw.shape[1]
+    gp = g / 1.5
+    sc = load_scene(repo_root / "dem" / "plane_shear.toml", [f"geometry.L={L}", f"drive.gp={gp / math.sqrt(scene.kn)}"])
+    avg = np.ones(n, bool)
+    errs, nominal = [], []
+    for r in range(Pw.shape[0]):
+        ts = {"t": np.arange(n) * dt, "H_raw": H[r], "H": H[r], "P_wall": Pw[r]}
+        assert effective_wall_damping(ts, avg, L, 1.0) == pytest.approx(g, rel=1e-9)
+        errs.append(wall_pressure_estimate(SimpleNamespace(scene=sc), Pw[r], ts, avg).err)
+        del ts["H_raw"]
+        nominal.append(wall_pressure_estimate(SimpleNamespace(scene=sc), Pw[r], ts, avg).err)
+    sd = Pw.mean(axis=1).std()
+    assert 0.55 < sd / np.mean(errs) < 1.0
+    assert sd / np.mean(nominal) > 1.0

@@ -246,6 +246,11 @@ def wall_pressure_estimate(sim, Pw, ts: dict, avg) -> Estimate:
     ``g_p Delta H / (L T)``, ``sqrt(2 var(H)) g_p / (L T)`` for a stationary gap (:func:`storage_term`,
     from the instantaneous gap ``H_raw``). The Lees-Edwards cell's height control, the inertial wall and a
     fixed gap keep the error of the series (``granrheo.stats.estimate``).
+
+    The damping in that error is the one the integrated law realises, :func:`effective_wall_damping`
+    (never below ``g_p``): the step's implicit treatment of the wall contacts' dashpots makes the recorded
+    wall pressure answer the gap's rate with 1.18 g_p at I = 0.1 and 1.53 g_p at I = 0.01 on the
+    reference cell, and the nominal g_p gave errors 1.5x too small at I = 0.01 (docs/accuracy.md).
     """
     sc = sim.scene
     est = estimate(Pw)
@@ -255,12 +260,40 @@ def wall_pressure_estimate(sim, Pw, ts: dict, avg) -> Estimate:
     t = ts["t"][avg]
     T = float(t[-1] - t[0] + (t[1] - t[0]))
     gp = sc.drive.gp * math.sqrt(sc.kn)            # g_p in units of sqrt(m k_n), m = 1
-    _, err = storage_term(gp * H, sc.geometry.L, T)
+    g = effective_wall_damping(ts, avg, sc.geometry.L, sc.drive.P)
+    g = max(g, gp) if math.isfinite(g) else gp
+    _, err = storage_term(g * H, sc.geometry.L, T)
     if not (math.isfinite(err) and est.err > 0):
         return est
     tau = est.tau * (err / est.err) ** 2           # the statistical inefficiency that this error means
     return Estimate(est.mean, float(err), float(tau), float(est.tau_err * (err / est.err) ** 2), est.window,
                     est.n, est.ok)
+
+
+def effective_wall_damping(ts: dict, avg, L: float, P: float) -> float:
+    """The damping ``g`` with which the recorded top-wall pressure answers the rate of the gap, per sampling
+    interval ``P_w,k - P = g (H_k - H_{k-1}) / (L dt_k)`` (least squares through the origin, ``H`` the
+    instantaneous gap ``H_raw`` at the samples); NaN without ``H_raw`` or a sample before the averaging.
+
+    MODEL.md's law has ``g = g_p``. The step (dem/step.py) integrates it with the wall contacts' viscosity
+    ``C`` implicitly and their stiffness ``K`` by an exponential relaxation over the step,
+    ``(g_p + C) dH/dt = phi (F_y + C dH/dt_old - P L)``, ``phi = (1 - exp(-x)) / x``, ``x = K dt / (g_p + C)``;
+    summed over the steps the ``C`` terms telescope except for ``C (1 - phi)``, so the mean pressure that
+    the wall records answers the gap's change with ``g = (g_p + C (1 - phi)) / phi`` (``C`` about 50 g_p and
+    ``K dt`` about 2 g_p at the defaults: ``g`` up to about 2 g_p, less where fewer grains touch the wall).
+    ``C`` and ``K`` change with every contact and are not recorded, so ``g`` is measured: on the reference
+    cell 1.181 ± 0.010 g_p at I = 0.1 and 1.528 ± 0.016 g_p at I = 0.01 (mean ± sd over 24 and 11 seeds)."""
+    if "H_raw" not in ts:
+        return math.nan
+    idx = np.flatnonzero(avg)
+    idx = idx[idx >= 1]
+    if idx.size < 2:
+        return math.nan
+    Hr, t = np.asarray(ts["H_raw"], dtype=float), np.asarray(ts["t"], dtype=float)
+    u = (Hr[idx] - Hr[idx - 1]) / (L * (t[idx] - t[idx - 1]))
+    y = np.asarray(ts["P_wall"], dtype=float)[idx] - P
+    den = float(np.sum(u * u))
+    return float(np.sum(u * y) / den) if den > 0 else math.nan
 
 
 #: a quantity whose block means correlate with those of the shear rate at least this much follows the
