@@ -298,8 +298,8 @@ def effective_wall_damping(ts: dict, avg, L: float, P: float) -> float:
 
 #: a quantity whose block means correlate with those of the shear rate at least this much follows the
 #: slow shear-rate mode (docs/uncertainty.md): at I = 0.01 nu, Z, M, the fluctuations and the fabric
-#: amplitudes (mean |r| 0.6-1.0 over five seeds) scatter between seeds by 1.0-1.7x their errors (eight
-#: seeds), mu_eff, S, P and mu_wall (mean |r| 0.2-0.47, at most 0.59 in one run) by 0.8-1.3x
+#: amplitudes (mean |r| 0.6-1.0 over five seeds) scatter between seeds by 1.07-1.32x their errors (16
+#: seeds), mu_eff, S, P and mu_wall (mean |r| 0.2-0.47, at most 0.59 in one run) by 1.19-1.30x
 SLOW_MODE_CORRELATION = 0.6
 
 
