@@ -103,7 +103,7 @@ def test_quantities_that_move_with_a_short_shear_rate_are_flagged():
 def test_central_normal_stress_next_to_the_controlled_wall():
     """sigma_yy = P_w + a snapshot residual (white, sd 0.02) and sigma_xx = sigma_yy + an unpinned normal
     stress difference (AR(1), phi = 0.5, innovations 0.01), on the controlled walls above (no stored
-    momentum): the means over 300 realisations scatter by 0.87-0.96 (sigma_yy) and 0.92-1.05 (sigma_xx)
+    momentum): the means over 300 realisations scatter by 0.89-0.99 (sigma_yy) and 0.93-1.05 (sigma_xx)
     of pinned_estimate's error (seeds 9-11), but by 0.37-0.55 of the series' own autocorrelation error,
     which misses the feedback. Bounds 0.75-1.2 (the sd of 300 means: 4 %, plus the seeds' spread) and
     below 0.65."""
@@ -131,3 +131,90 @@ def test_central_normal_stress_next_to_the_controlled_wall():
         sd = x.mean(axis=1).std()
         assert 0.75 < sd / np.mean(errs[key]) < 1.2, key
         assert sd / np.mean(own[key]) < 0.65, key
+
+
+def test_an_anticorrelated_snapshot_residual_is_not_floored():
+    """sigma_yy = P_w + a snapshot residual that is anticorrelated as a snapshot against an interval mean is
+    (MA(1) ``0.03 (e_k - 0.3 e_{k-1})``: lag-1 autocorrelation -0.28, tau_int 0.225, as on the reference
+    cell: -0.25 and 0.08-0.29), on the controlled walls above: the means over 300 realisations scatter by
+    0.94-1.01 of pinned_estimate's error (seeds 12-14), where the residual's error floored at the
+    uncorrelated one gives 0.66-0.71. Bounds 0.8-1.2 (the sd of 300 means: 4 %, 4 standard deviations
+    around the measured values) and below 0.8, between the two."""
+    from granrheo.dem.summary import pinned_estimate
+
+    rng = np.random.default_rng(12)
+    H, Pw, dt, L, gp = controlled_wall(rng, 300)
+    m, n = Pw.shape
+    e = rng.standard_normal((m, n + 1))
+    syy = Pw + 0.03 * (e[:, 1:] - 0.3 * e[:, :-1])
+    t = np.arange(n) * dt
+    errs, floored = [], []
+    for r in range(m):
+        wall = SimpleNamespace(err=float(np.sqrt(2 * H[r].var()) * gp / (L * n * dt)))
+        errs.append(pinned_estimate(syy[r], syy[r], Pw[r], np.zeros(n), t, L, wall).err)
+        floored.append(math.hypot(wall.err, estimate(syy[r] - Pw[r]).err))
+    sd = syy.mean(axis=1).std()
+    assert 0.8 < sd / np.mean(errs) < 1.2
+    assert sd / np.mean(floored) < 0.8
+
+
+def test_shear_stress_next_to_the_controlled_wall_is_friction_times_pressure():
+    """S = mu P with a white friction (0.36 + 0.01 xi) and the central pressure of the controlled walls above
+    (P_w, the anticorrelated snapshot residual and half the AR(1) normal-stress difference): over 300
+    realisations the means of S scatter by 0.88-1.01 of product_estimate's error (mu_eff's error and the
+    pinned P error in quadrature; seeds 15-17), but by 0.50-0.59 of the S series' own autocorrelation
+    error, which carries the pressure's fast fluctuations without their pinning. Bounds 0.75-1.2 (the sd
+    of 300 means: 4 %, 4 standard deviations around the measured values) and below 0.7."""
+    from granrheo.dem.summary import pinned_estimate, product_estimate
+    from granrheo.stats import derived
+
+    rng = np.random.default_rng(15)
+    H, Pw, dt, L, gp = controlled_wall(rng, 300)
+    m, n = Pw.shape
+    e = rng.standard_normal((m, n + 1))
+    syy = Pw + 0.03 * (e[:, 1:] - 0.3 * e[:, :-1])
+    f = np.zeros((m, n))
+    for t in range(1, n):
+        f[:, t] = 0.5 * f[:, t - 1] + 0.01 * rng.standard_normal(m)
+    P = syy + 0.5 * f
+    S = (0.36 + 0.01 * rng.standard_normal((m, n))) * P
+    t = np.arange(n) * dt
+    errs, own_errs = [], []
+    for r in range(m):
+        wall = SimpleNamespace(err=float(np.sqrt(2 * H[r].var()) * gp / (L * n * dt)))
+        own = estimate(S[r])
+        est = product_estimate(own, derived(lambda S, P: S / P, {"S": S[r], "P": P[r]}),
+                               pinned_estimate(P[r], syy[r], Pw[r], np.zeros(n), t, L, wall))
+        assert est.mean == own.mean
+        errs.append(est.err)
+        own_errs.append(own.err)
+    sd = S.mean(axis=1).std()
+    assert 0.75 < sd / np.mean(errs) < 1.2
+    assert sd / np.mean(own_errs) < 0.7
+
+
+def test_the_wall_damping_that_the_integration_realises(scene, repo_root):
+    """A controlled wall whose recorded pressure answers the gap's rate with 1.5 g_p (as the step's implicit
+    treatment of the wall contacts gives at I = 0.01, dem/step.py) while the scene says g_p: the
+    measured damping is 1.5 g_p to the regression's scatter (below 1e-9 here: the law holds exactly per
+    interval), and the means of P_w over 300 realisations scatter by 0.73-0.75 of the control-law error
+    with it (seeds 5-7, as with the nominal damping above), by 1.10-1.12 of it with the nominal g_p. Bounds
+    0.55-1.0 and above 1.0. Without the instantaneous gap H_raw the nominal g_p is used."""
+    from granrheo.dem.summary import effective_wall_damping
+
+    rng = np.random.default_rng(5)
+    H, Pw, dt, L, g = controlled_wall(rng, 300, gp=150.0)
+    n = Pw.shape[1]
+    gp = g / 1.5
+    sc = load_scene(repo_root / "dem" / "plane_shear.toml", [f"geometry.L={L}", f"drive.gp={gp / math.sqrt(scene.kn)}"])
+    avg = np.ones(n, bool)
+    errs, nominal = [], []
+    for r in range(Pw.shape[0]):
+        ts = {"t": np.arange(n) * dt, "H_raw": H[r], "H": H[r], "P_wall": Pw[r]}
+        assert effective_wall_damping(ts, avg, L, 1.0) == pytest.approx(g, rel=1e-9)
+        errs.append(wall_pressure_estimate(SimpleNamespace(scene=sc), Pw[r], ts, avg).err)
+        del ts["H_raw"]
+        nominal.append(wall_pressure_estimate(SimpleNamespace(scene=sc), Pw[r], ts, avg).err)
+    sd = Pw.mean(axis=1).std()
+    assert 0.55 < sd / np.mean(errs) < 1.0
+    assert sd / np.mean(nominal) > 1.0

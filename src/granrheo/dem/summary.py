@@ -112,10 +112,13 @@ def central_averages(sim) -> dict:
         info[name] = est.info()
         series[name] = est.series
 
+    own = {}
     for name, x in (("nu", nu), ("P", P), ("S", S), ("sigma_xx", sxx), ("sigma_yy", syy),
                     ("sigma_xy", sxy)):
-        put(name, estimate(x))
-    put("mu_eff", derived(lambda S, P: S / P, {"S": S, "P": P}))
+        own[name] = estimate(x)
+        put(name, own[name])
+    mu_est = derived(lambda S, P: S / P, {"S": S, "P": P})
+    put("mu_eff", mu_est)
     put("sigma_xx_over_sigma_yy", derived(lambda a, b: a / b, {"a": sxx, "b": syy}))
     put("kinetic_pressure_fraction", derived(lambda k, P: k / P, {"k": kin_p, "P": P}))
     put("kinetic_shear_fraction", derived(lambda k, S: k / S, {"k": kin_s, "S": S}))
@@ -159,7 +162,9 @@ def central_averages(sim) -> dict:
             _, My = stored_momentum(sim)
             t = ts["t"][avg]
             for name, x in (("P", P), ("sigma_xx", sxx), ("sigma_yy", syy)):
-                put(name, pinned_estimate(x, syy, Pw, My, t, sc.geometry.L, pw))
+                own[name] = pinned_estimate(x, syy, Pw, My, t, sc.geometry.L, pw)
+                put(name, own[name])
+            put("S", product_estimate(own["S"], mu_est, own["P"]))
         if sc.has_top_wall:
             # wall shear force per length, counted positive (0 in samples where the wall touched no grain)
             fx = np.where(Pw > 0, ts["mu_wall"][avg] * Pw, 0.0)
@@ -241,6 +246,11 @@ def wall_pressure_estimate(sim, Pw, ts: dict, avg) -> Estimate:
     ``g_p Delta H / (L T)``, ``sqrt(2 var(H)) g_p / (L T)`` for a stationary gap (:func:`storage_term`,
     from the instantaneous gap ``H_raw``). The Lees-Edwards cell's height control, the inertial wall and a
     fixed gap keep the error of the series (``granrheo.stats.estimate``).
+
+    The damping in that error is the one the integrated law realises, :func:`effective_wall_damping`
+    (never below ``g_p``): the step's implicit treatment of the wall contacts' dashpots makes the recorded
+    wall pressure answer the gap's rate with 1.18 g_p at I = 0.1 and 1.53 g_p at I = 0.01 on the
+    reference cell, and the nominal g_p gave errors 1.5x too small at I = 0.01 (docs/accuracy.md).
     """
     sc = sim.scene
     est = estimate(Pw)
@@ -250,7 +260,9 @@ def wall_pressure_estimate(sim, Pw, ts: dict, avg) -> Estimate:
     t = ts["t"][avg]
     T = float(t[-1] - t[0] + (t[1] - t[0]))
     gp = sc.drive.gp * math.sqrt(sc.kn)            # g_p in units of sqrt(m k_n), m = 1
-    _, err = storage_term(gp * H, sc.geometry.L, T)
+    g = effective_wall_damping(ts, avg, sc.geometry.L, sc.drive.P)
+    g = max(g, gp) if math.isfinite(g) else gp
+    _, err = storage_term(g * H, sc.geometry.L, T)
     if not (math.isfinite(err) and est.err > 0):
         return est
     tau = est.tau * (err / est.err) ** 2           # the statistical inefficiency that this error means
@@ -258,10 +270,36 @@ def wall_pressure_estimate(sim, Pw, ts: dict, avg) -> Estimate:
                     est.n, est.ok)
 
 
+def effective_wall_damping(ts: dict, avg, L: float, P: float) -> float:
+    """The damping ``g`` with which the recorded top-wall pressure answers the rate of the gap, per sampling
+    interval ``P_w,k - P = g (H_k - H_{k-1}) / (L dt_k)`` (least squares through the origin, ``H`` the
+    instantaneous gap ``H_raw`` at the samples); NaN without ``H_raw`` or a sample before the averaging.
+
+    MODEL.md's law has ``g = g_p``. The step (dem/step.py) integrates it with the wall contacts' viscosity
+    ``C`` implicitly and their stiffness ``K`` by an exponential relaxation over the step,
+    ``(g_p + C) dH/dt = phi (F_y + C dH/dt_old - P L)``, ``phi = (1 - exp(-x)) / x``, ``x = K dt / (g_p + C)``;
+    summed over the steps the ``C`` terms telescope except for ``C (1 - phi)``, so the mean pressure that
+    the wall records answers the gap's change with ``g = (g_p + C (1 - phi)) / phi`` (``C`` about 50 g_p and
+    ``K dt`` about 2 g_p at the defaults: ``g`` up to about 2 g_p, less where fewer grains touch the wall).
+    ``C`` and ``K`` change with every contact and are not recorded, so ``g`` is measured: on the reference
+    cell 1.181 ± 0.010 g_p at I = 0.1 and 1.528 ± 0.016 g_p at I = 0.01 (mean ± sd over 24 and 11 seeds)."""
+    if "H_raw" not in ts:
+        return math.nan
+    idx = np.flatnonzero(avg)
+    idx = idx[idx >= 1]
+    if idx.size < 2:
+        return math.nan
+    Hr, t = np.asarray(ts["H_raw"], dtype=float), np.asarray(ts["t"], dtype=float)
+    u = (Hr[idx] - Hr[idx - 1]) / (L * (t[idx] - t[idx - 1]))
+    y = np.asarray(ts["P_wall"], dtype=float)[idx] - P
+    den = float(np.sum(u * u))
+    return float(np.sum(u * y) / den) if den > 0 else math.nan
+
+
 #: a quantity whose block means correlate with those of the shear rate at least this much follows the
 #: slow shear-rate mode (docs/uncertainty.md): at I = 0.01 nu, Z, M, the fluctuations and the fabric
-#: amplitudes (mean |r| 0.6-1.0 over five seeds) scatter between seeds by 1.0-1.7x their errors (eight
-#: seeds), mu_eff, S, P and mu_wall (mean |r| 0.2-0.47, at most 0.59 in one run) by 0.8-1.3x
+#: amplitudes (mean |r| 0.6-1.0 over five seeds) scatter between seeds by 1.07-1.32x their errors (16
+#: seeds), mu_eff, S, P and mu_wall (mean |r| 0.2-0.47, at most 0.59 in one run) by 1.19-1.30x
 SLOW_MODE_CORRELATION = 0.6
 
 
@@ -301,12 +339,16 @@ def pinned_estimate(x, syy, Pw, My, t, L: float, wall: Estimate) -> Estimate:
     (:func:`stored_momentum`) splits ``sigma_yy,k = P_w,k + Delta K_y,k / (L dt_k) + r_k``: the wall's
     pressure (whose mean the control pins: ``wall``, :func:`wall_pressure_estimate`), the change of the
     stored momentum (whose sum is ``(K_y(end) - K_y(start)) / L``: error ``storage_term``'s rms) and the
-    residual ``r_k`` of a snapshot against an interval mean, which decorrelates within a few samples.
+    residual ``r_k`` of a snapshot against an interval mean, which decorrelates within a few samples and
+    is anticorrelated by construction (the fluctuation a snapshot holds at the end of one interval is
+    still in the wall's mean over the next: lag-1 autocorrelation -0.25 and tau_int 0.08-0.29 on the reference cell at I = 0.1), so its error is not
+    floored at the uncorrelated one (``estimate(..., tau_min=None)``).
     ``x = sigma_yy + (x - sigma_yy)`` adds the normal-stress difference, which no wall pins. The error is
     ``sqrt(wall.err^2 + storage_rms^2 + err(r + x - sigma_yy)^2)``, the last from the series
     (``granrheo.stats.estimate``): the slow negative tail that the feedback gives the autocorrelation of
     ``x`` is in the first two terms instead of beyond a window (on the reference cell at I = 0.1 the
-    between-seed spread of P is 1.07 of this error and 0.51 of the series' own, docs/accuracy.md)."""
+    between-seed spread of P is 1.09 of this error and 0.37 of the series' own over 24 seeds,
+    docs/accuracy.md)."""
     x, syy, Pw, My, t = (np.asarray(a, dtype=float) for a in (x, syy, Pw, My, t))
     n = min(x.size, Pw.size, My.size, t.size)
     own = estimate(x)
@@ -315,7 +357,7 @@ def pinned_estimate(x, syy, Pw, My, t, L: float, wall: Estimate) -> Estimate:
     x, syy, Pw, My, t = x[-n:], syy[-n:], Pw[-n:], My[-n:], t[-n:]
     dt = np.diff(t, prepend=2 * t[0] - t[1])
     dMy = np.diff(My, prepend=My[0])
-    rest = estimate(syy - Pw - dMy / (L * dt) + (x - syy))
+    rest = estimate(syy - Pw - dMy / (L * dt) + (x - syy), tau_min=None)   # anticorrelated: see the docstring
     T = float(t[-1] - t[0] + dt[0])
     _, rms = storage_term(My, L, T)
     err = math.sqrt(wall.err ** 2 + (rms if math.isfinite(rms) else 0.0) ** 2 + rest.err ** 2)
@@ -324,6 +366,26 @@ def pinned_estimate(x, syy, Pw, My, t, L: float, wall: Estimate) -> Estimate:
     scale = (err / own.err) ** 2
     return Estimate(own.mean, float(err), float(own.tau * scale), float(own.tau_err * scale), rest.window,
                     own.n, own.ok and rest.ok, own.series)
+
+
+def product_estimate(own: Estimate, mu: Estimate, P: Estimate) -> Estimate:
+    """The central shear stress ``S = mu_eff P`` with the error of that product next to a pressure-controlled
+    wall: ``sqrt((P err_mu)^2 + (mu_eff err_P)^2)``, from mu_eff's error (its own series) and the pinned
+    error of ``P`` (:func:`pinned_estimate`).
+
+    Per sample ``S`` follows the central pressure at a nearly fixed friction (correlation 0.92 with
+    ``sigma_yy`` on the reference cell at I = 0.1), so its series carries the pressure's fast fluctuations
+    while the wall pins their long-time mean; the autocorrelation of ``S`` cannot see that pinning (its
+    error comes out 1.85x the between-seed spread of 24 seeds, docs/accuracy.md). The friction's projected
+    series and the pressure's are nearly uncorrelated (per-sample correlation -0.06 at I = 0.1, +0.13 at
+    I = 0.01), and the cross term is left out. ``own`` is the estimate of the S series (its mean, window and
+    series are kept)."""
+    err = math.hypot(P.mean * mu.err, mu.mean * P.err)
+    if not (math.isfinite(err) and own.err > 0):
+        return own
+    scale = (err / own.err) ** 2
+    return Estimate(own.mean, float(err), float(own.tau * scale), float(own.tau_err * scale), own.window,
+                    own.n, own.ok and mu.ok and P.ok, own.series)
 
 
 def stored_momentum(sim) -> tuple[np.ndarray, np.ndarray]:
