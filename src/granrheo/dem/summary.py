@@ -50,7 +50,11 @@ def rate_from_profile(mvx, m, yc, ya, yb):
     sel = (yc > ya) & (yc < yb) & (m > 0)
     if sel.sum() < 3:
         return math.nan
-    return float(np.polyfit(yc[sel], mvx[sel] / m[sel], 1, w=np.sqrt(m[sel]))[0])
+    # the closed form of np.polyfit(y, u, 1, w=sqrt(m)): weights m on the squared residuals (the
+    # summary's delta method calls this twice per profile bin: 17 us a call against polyfit's 51)
+    w, y, u = m[sel], yc[sel], mvx[sel] / m[sel]
+    dy = y - (w * y).sum() / w.sum()
+    return float((w * dy * u).sum() / (w * dy * dy).sum())
 
 
 def time_series(sim) -> dict:
