@@ -386,7 +386,7 @@ def predict_and_compare(dem_run, law, out, wall_zone: float = 3.0, quiet: bool =
     case, _ = continuum_case_for(dem_run, law)
     cdir = out / "continuum"
     # no profile.png of the continuum runs: comparison.png draws their profiles against the DEM's (the
-    # figure was a third of a comparison's cost)
+    # figure would cost a third of a comparison)
     solve_case(case, law, (), cdir, quiet=quiet, figure=False)  # its solution.json records law_path
     nl_dir = None
     if model == "nonlocal":

@@ -59,7 +59,7 @@ def _save(fig: Figure, folder: Path, name: str) -> list[Path]:
     """The figure as PNG (150 dpi) and PDF. The layout is computed once, for the PNG, and kept for the
     PDF (``set_layout_engine("none")`` after the first save): the constrained layout positions the axes
     in figure coordinates from the text sizes in points, the same at both resolutions, and computing it
-    was half of the figures' cost."""
+    once more for the PDF would add half of a figure's cost."""
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
     for ext in ("png", "pdf"):
