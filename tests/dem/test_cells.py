@@ -74,37 +74,42 @@ def test_periodic_wrap():
 
 
 def test_the_two_force_loops_agree(repo_root):
-    """The flat two-pass force loop (large systems) and the loop over owners (small ones) give the same
-    forces, torques, tangential histories and wall sums on a dense sheared packing, to rounding."""
+    """The blocked, vectorised force loop (``step._block_forces_cell``, large systems) and the loop over owners
+    (small ones) give the same forces, torques, tangential histories and wall sums on a dense sheared
+    packing, to rounding: the law is the same formula per pair, the sums are taken in another order."""
     from numba import njit
 
     s = prepared(repo_root, "dem/plane_shear.toml",
                  ["geometry.L=12", "geometry.n=120", "drive.I=0.1", "measure.exclude=1"])
     s.advance(500)
     p = s.prm
+    w = np.empty(K.N_ROWS * K.BLOCK)
 
     @njit
-    def forces(flat, pos, vp, wp, rad, zeta_k, start, nbr, own, ck, delta, force, torque, kn, kt, mu, dt, L,
+    def forces(block, pos, vp, wp, rad, zeta_k, start, nbr, own, ck, w, delta, force, torque, kn, kt, mu, dt, L,
                n, top0):
-        if flat:
-            ky, cy, h, _ = K._flat_forces(True, False, False, 0, n, pos, vp, wp, rad, zeta_k, start, nbr, own, ck,
-                                          delta, force, torque, kn, kt, mu, dt, L, 1.0 / L, top0, 0, ck, force)
+        if block:
+            ky, cy, h, _ = K._block_forces(True, False, False, 0, n, pos, vp, wp, rad, zeta_k, start, nbr, own, ck,
+                                           w, delta, force, torque, kn, kt, mu, dt, L, 1.0 / L, top0, 0, ck, force)
             return ky, cy, h
         return K._owner_loop_forces(True, False, 0, n, pos, vp, wp, rad, zeta_k, start, nbr, delta, force,
-                                    torque, kn, kt, mu, dt, L, 1.0 / L, top0)
+                                    torque, kn, kt, mu, dt, L, 1.0 / L, top0)[:3]
 
     out = []
-    for flat in (True, False):
+    for block in (True, False):
         delta, force, torque = s.delta.copy(), np.zeros_like(s.force), np.zeros_like(s.torque)
-        sums = forces(flat, s.pos, s.vp, s.wp, s.rad, s.zeta_k, s.start, s.nbr, s.own, s.ck, delta, force,
+        sums = forces(block, s.pos, s.vp, s.wp, s.rad, s.zeta_k, s.start, s.nbr, s.own, s.ck, w, delta, force,
                       torque, p[K.P_KN], p[K.P_KT], p[K.P_MU], p[K.P_DT], p[K.P_L], s.n, s.n + s.nb)
         out.append((force, torque, delta, np.array(sums)))
     (f1, t1, d1, w1), (f2, t2, d2, w2) = out
     scale = np.abs(f1).max()
     assert scale > 0 and np.abs(t1).max() > 0 and np.count_nonzero(d1) > 50
+    assert s.npairs > 2 * K.BLOCK  # more than one block
     np.testing.assert_allclose(f1, f2, rtol=0, atol=1e-12 * scale)
     np.testing.assert_allclose(t1, t2, rtol=0, atol=1e-12 * np.abs(t1).max())
-    np.testing.assert_array_equal(d1, d2)  # the history update is the same formula per pair
+    # the same formula per pair; the overlap rounds as |l| does (fused or not), the history with it
+    np.testing.assert_allclose(d1, d2, rtol=0, atol=1e-12 * np.abs(d1).max())
+    np.testing.assert_array_equal(d1 == 0, d2 == 0)
     np.testing.assert_allclose(w1, w2, rtol=1e-12)
 
 

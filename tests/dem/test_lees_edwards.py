@@ -334,29 +334,31 @@ def test_observer_counts_every_grain_and_contact_once(steady):
 
 
 def test_the_two_force_loops_agree_across_the_boundary(steady):
-    """The flat two-pass force loop (n >= step.FLAT_MIN) and the loop over owners give the same forces,
-    torques, histories and stress sums in the Lees-Edwards cell (its test cells are smaller than FLAT_MIN,
-    so only this test runs the flat loop with images), to rounding."""
+    """The blocked force loop (n >= step.FLAT_MIN) and the loop over owners give the same forces, torques,
+    histories and stress sums in the Lees-Edwards cell (its test cells are smaller than FLAT_MIN, so only this
+    test runs the blocked loop with images), to rounding."""
     from numba import njit
 
     s = System.from_state(steady[0].sys.state_arrays())
     p = s.prm
     le = (s.sc[K.S_YW], 1.0 / s.sc[K.S_YW], s.sc[K.S_XW], s.sc[K.S_V])
+    w = np.empty(K.N_ROWS * K.BLOCK)
 
     @njit
-    def forces(flat, pos, vp, wp, rad, zeta_k, start, nbr, own, ck, delta, force, torque, kn, kt, mu, dt, L, le, n):
-        if flat:
-            ky, cy, h, _ = K._flat_forces_cell(True, False, K.WALL_LE_P, False, 0, n, pos, vp, wp, rad, zeta_k, start,
-                                               nbr, own, ck, delta, force, torque, kn, kt, mu, dt, L, 1.0 / L, le, n,
-                                               0, ck, force)
+    def forces(block, pos, vp, wp, rad, zeta_k, start, nbr, own, ck, w, delta, force, torque, kn, kt, mu, dt, L, le,
+               n):
+        if block:
+            ky, cy, h, _ = K._block_forces_cell(True, False, K.WALL_LE_P, False, 0, n, pos, vp, wp, rad, zeta_k,
+                                                start, nbr, own, ck, w, delta, force, torque, kn, kt, mu, dt, L,
+                                                1.0 / L, le, n, 0, ck, force)
             return ky, cy, h
-        return K._owner_loop_forces_cell(True, False, K.WALL_LE_P, 0, n, pos, vp, wp, rad, zeta_k, start, nbr, delta,
-                                         force, torque, kn, kt, mu, dt, L, 1.0 / L, le, n)
+        return K._owner_loop_forces_cell(True, False, K.WALL_LE_P, False, 0, n, pos, vp, wp, rad, zeta_k, start, nbr,
+                                         delta, force, torque, kn, kt, mu, dt, L, 1.0 / L, le, n, 0, ck, force)[:3]
 
     out = []
-    for flat in (True, False):
+    for block in (True, False):
         delta, force, torque = s.delta.copy(), np.zeros_like(s.force), np.zeros_like(s.torque)
-        sums = forces(flat, s.pos, s.vp, s.wp, s.rad, s.zeta_k, s.start, s.nbr, s.own, s.ck, delta, force, torque,
+        sums = forces(block, s.pos, s.vp, s.wp, s.rad, s.zeta_k, s.start, s.nbr, s.own, s.ck, w, delta, force, torque,
                       p[K.P_KN], p[K.P_KT], p[K.P_MU], p[K.P_DT], p[K.P_L], le, s.n)
         out.append((force, torque, delta, np.array(sums)))
     (f1, t1, d1, w1), (f2, t2, d2, w2) = out
@@ -364,7 +366,8 @@ def test_the_two_force_loops_agree_across_the_boundary(steady):
     assert scale > 0 and np.count_nonzero(d1) > 50 and w1[0] > 0 and w1[1] > 0
     np.testing.assert_allclose(f1, f2, rtol=0, atol=1e-12 * scale)
     np.testing.assert_allclose(t1, t2, rtol=0, atol=1e-12 * np.abs(t1).max())
-    np.testing.assert_array_equal(d1, d2)
+    np.testing.assert_allclose(d1, d2, rtol=0, atol=1e-12 * np.abs(d1).max())  # the overlap's rounding
+    np.testing.assert_array_equal(d1 == 0, d2 == 0)
     np.testing.assert_allclose(w1, w2, rtol=1e-12)
     assert abs(f1[: s.n].sum(axis=0)).max() < 1e-10 * scale  # Newton's third law, images included
 

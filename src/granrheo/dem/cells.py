@@ -27,8 +27,10 @@ from ._jit import cold, hot, inline
 @inline
 def min_image(dx, L, inv_L):
     """Periodic minimum image along x of a separation ``dx`` (box length ``L``, ``inv_L = 1 / L``):
-    the one used for every pair, by the lists, the step and the observers."""
-    return dx - L * round(dx * inv_L)
+    the one used for every pair, by the lists, the step and the observers. ``np.rint`` rounds half to even,
+    as ``round`` does, but stays a float (``round`` converts to an integer and back: two instructions on the
+    path to every pair's separation)."""
+    return dx - L * np.rint(dx * inv_L)
 
 
 @inline

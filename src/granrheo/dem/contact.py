@@ -98,19 +98,18 @@ def sliding(tf, mu, nc):
 
 
 @inline
-def pair_law(FRICTION, LAW, UPDATE, k, j, nx, ny, h, c, vxi, vyi, wri, vel, omega, rad, zeta, delta, kn, kt, mu, dt):
-    """The force exerted by i on j of the pair with history ``delta[k]``, from the unit normal
-    ``(nx, ny)``, the overlap ``h`` and mask ``c``, the velocity ``(vxi, vyi)`` of i and that of j
-    (``vel[j]``), the rims' speeds ``wri = R_i omega_i`` and ``R_j omega_j`` and the damping coefficient
-    ``zeta``.
+def law(FRICTION, LAW, UPDATE, nx, ny, h, c, dvx, dvy, wri, wrj, zeta, d, kn, kt, mu, dt):
+    """The contact law on plain numbers: the force exerted by i on j from the unit normal ``(nx, ny)``,
+    the overlap ``h`` and mask ``c``, the relative velocity ``(dvx, dvy) = v_i - v_j``, the rims' speeds
+    ``wri = R_i omega_i`` and ``wrj = R_j omega_j``, the damping coefficient ``zeta`` and the tangential
+    history ``d``. No array is read or written (the step's vector pass, ``step._pair_block``, applies it to
+    contiguous arrays of pairs).
 
-    ``UPDATE``: advance the history over ``dt`` and store it in ``delta[k]`` (the time step);
-    otherwise ``T = k_t delta[k]`` of the stored history (an observer: ``wri``, ``omega``, ``dt``
-    unused, ``delta`` unchanged). ``LAW``: the normal-force switches (``law_code``). Returns
-    ``(fx, fy, N, N_c, T)``, ``N_c`` the normal force of the Coulomb cap (``coulomb_normal``).
+    ``UPDATE``: the history advanced over ``dt``; otherwise ``T = k_t d`` of the given history (an observer:
+    ``wri``, ``wrj``, ``dt`` unused). ``LAW``: the normal-force switches (``law_code``). Returns
+    ``(fx, fy, N, N_c, T, d)``, ``N_c`` the normal force of the Coulomb cap (``coulomb_normal``) and ``d``
+    the history after the step.
     """
-    dvx = vxi - vel[j, 0]
-    dvy = vyi - vel[j, 1]
     hdot = nx * dvx + ny * dvy
     nf, ne = normal_force(h, hdot, kn, zeta, c, LAW & CLIP)
     nc = coulomb_normal(LAW, nf, ne)
@@ -120,13 +119,29 @@ def pair_law(FRICTION, LAW, UPDATE, k, j, nx, ny, h, c, vxi, vyi, wri, vel, omeg
     if FRICTION:
         if UPDATE:
             # V_T = t.(v_i - v_j) + R_i w_i + R_j w_j
-            vt = -ny * dvx + nx * dvy + wri + rad[j] * omega[j]
-            d, tf = tangential_update(delta[k], vt, dt, kt, mu, nc, c)
-            delta[k] = d
+            vt = -ny * dvx + nx * dvy + wri + wrj
+            d, tf = tangential_update(d, vt, dt, kt, mu, nc, c)
         else:
-            tf = kt * delta[k]
+            tf = kt * d
         fx -= tf * ny
         fy += tf * nx
+    return fx, fy, nf, nc, tf, d
+
+
+@inline
+def pair_law(FRICTION, LAW, UPDATE, k, j, nx, ny, h, c, vxi, vyi, wri, vel, omega, rad, zeta, delta, kn, kt, mu, dt):
+    """``law`` for the pair with history ``delta[k]`` and partner ``j``, from the velocity ``(vxi, vyi)`` of
+    i and that of j (``vel[j]``), ``wri = R_i omega_i`` and ``R_j omega[j]``.
+
+    ``UPDATE``: advance the history over ``dt`` and store it in ``delta[k]`` (the time step);
+    otherwise ``T = k_t delta[k]`` of the stored history (an observer: ``wri``, ``omega``, ``dt``
+    unused, ``delta`` unchanged). Returns ``(fx, fy, N, N_c, T)``.
+    """
+    wrj = rad[j] * omega[j] if UPDATE else 0.0
+    fx, fy, nf, nc, tf, d = law(FRICTION, LAW, UPDATE, nx, ny, h, c, vxi - vel[j, 0], vyi - vel[j, 1], wri, wrj,
+                                zeta, delta[k], kn, kt, mu, dt)
+    if FRICTION and UPDATE:
+        delta[k] = d
     return fx, fy, nf, nc, tf
 
 
@@ -144,6 +159,10 @@ def pair_force(FRICTION, LAW, k, j, dx, dy, d2, rs, vxi, vyi, wri, vel, omega, r
     h = rs - dist
     c = contact_mask(h)  # 0 when the pair does not touch (or rounding gives dist = rs)
     zeta = zeta_k[k]
-    fx, fy, nf, nc, tf = pair_law(FRICTION, LAW, True, k, j, nx, ny, h, c, vxi, vyi, wri, vel, omega, rad, zeta,
-                                  delta, kn, kt, mu, dt)
+    # ``pair_law`` with the history advanced, written out: one level of numba's IR inlining less in the step
+    wrj = rad[j] * omega[j] if FRICTION else 0.0
+    fx, fy, nf, nc, tf, d = law(FRICTION, LAW, True, nx, ny, h, c, vxi - vel[j, 0], vyi - vel[j, 1], wri, wrj, zeta,
+                                delta[k], kn, kt, mu, dt)
+    if FRICTION:
+        delta[k] = d
     return fx, fy, tf, h, c, ny, zeta

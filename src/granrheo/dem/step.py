@@ -32,8 +32,8 @@ and the Verlet sweeps (``_verlet``).
   attractive force, the Coulomb cap on the total normal force);
 * ``THREADED``: ``run.threads > 1``, the force loop and the Verlet sweeps on threads (numba's parallel
   mode, ``forces_threaded``, ``verlet_pass_threaded``; a one-thread step does not compile them);
-* ``FLAT``: the flat two-pass force loop (``_flat_forces_cell``, from ``FLAT_MIN`` flowing grains on, and
-  always on threads) instead of the loop over owners (``_owner_loop_forces_cell``).
+* ``FLAT``: the blocked force loop with the contact law vectorised (``_block_forces_cell``, from ``FLAT_MIN``
+  flowing grains on) instead of the loop over owners (``_owner_loop_forces_cell``).
 
 Particle layout: flowing grains ``[0, n)``, then bottom-wall grains
 ``[n, n + nb)``, then top-wall grains ``[n + nb, N)``. Wall grains have
@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import literally, prange
 from numba.extending import overload
 
@@ -64,7 +65,7 @@ from numba import njit
 from ._jit import FASTMATH, exact, exact_parallel, hot, hot_parallel, inline
 from .cells import (affine_profile, build_half_list, build_half_list_le, carry_history, into_box, le_image,
                     le_profile, min_image)
-from .contact import damping_coefficient, pair_force
+from .contact import contact_mask, damping_coefficient, law, pair_force
 
 # integrators and wall modes (compile-time flags)
 VERLET = 0
@@ -100,12 +101,12 @@ BAD_NUMBER = 2     # NaN or Inf in the state
 OVERLAP = 3        # an overlap beyond run.max_overlap
 LIST_OVERFLOW = 4  # the list overflowed (a bug or an exploding state)
 
-#: from this many flowing grains on, the flat two-pass force loop (``_flat_forces_cell``) instead of the loop
-#: over owners (``_owner_loop_forces_cell``): the compile-time flag ``FLAT`` (``System._flags``). Measured on
-#: this machine, whole time step, steady shear (ns per particle-step, loop / flat): n = 1000 33.6 / 40.1, 2000
-#: 37.5 / 39.7, 3000 41.8 / 41.4, 5000 52.4 / 38.8. Our explanation (no hardware counters on that VM): the
-#: branches of the loop over owners are predicted well while the predictor can learn their pattern, which
-#: repeats from step to step; beyond a few thousand grains it cannot.
+#: from this many flowing grains on, the blocked force loop with the vectorised law (``_block_forces_cell``)
+#: instead of the loop over owners (``_owner_loop_forces_cell``): the compile-time flag ``FLAT``
+#: (``System._flags``). On the same saved steady states (whole step, docs/dem.md "Measured") the loop over
+#: owners is 1.17x faster at n = 1000 and the blocked loop 1.2x faster than a scalar one at n = 5000. The branches of the loop over
+#: owners are predicted well while the predictor can learn their pattern, which repeats from step to step;
+#: beyond a few thousand grains it cannot (no hardware counters on that VM to confirm it).
 FLAT_MIN = 3000
 
 # Gear order-3 corrector coefficients (Allen & Tildesley, Computer Simulation of Liquids, app. E)
@@ -122,23 +123,24 @@ def _le_pair(dx, dy, vxi, L, inv_L, le):
 
 
 @inline
-def _height_terms(WALL, c, ny, dy, fy, zeta, j, top0):
+def _height_terms(WALL, c, ny, dy, fy, zeta, top):
     """A pair's share of what the height control needs: in the Lees-Edwards cell the affine stiffness
-    ``c (n_y dy)^2`` and the virial ``dy f_y``; with a top wall, for a pair with a wall grain ``j``, the
-    normal stiffness ``c n_y^2`` and the damping ``zeta c n_y^2`` it puts on the wall."""
+    ``c (n_y dy)^2`` and the virial ``dy f_y``; with a top wall, for a pair with a top-wall grain (``top``
+    1, else 0), the normal stiffness ``c n_y^2`` and the damping ``zeta c n_y^2`` it puts on the wall."""
     if WALL_LE <= WALL <= WALL_LE_P:
         return c * (ny * dy) ** 2, dy * fy
-    wy = c * ny * ny * (j >= top0)
+    wy = c * ny * ny * top
     return wy, zeta * wy
 
 
 @inline
-def _owner_forces(FRICTION, LAW, WALL, i, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque,
-                  kn, kt, mu, dt, L, inv_L, le, top0):
+def _owner_forces(FRICTION, LAW, WALL, SPILL, i, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque,
+                  kn, kt, mu, dt, L, inv_L, le, top0, lim, sj, sf, ns):
     """The pairs owned by grain ``i`` (half list): adds their forces and torques to the partners ``j > i``
     and returns those on ``i``, ``(fx, fy, torque, y stiffness and y damping of the top-wall contacts,
-    max overlap)``; in the Lees-Edwards cell (``le = (Ly, 1/Ly, offset, V)``) the two sums are
-    ``k_n sum (n_y l_y)^2`` and ``sum l_y F_y`` over all contacts instead (``_le_pair``)."""
+    max overlap, spilled forces)``; in the Lees-Edwards cell (``le = (Ly, 1/Ly, offset, V)``) the two sums
+    are ``k_n sum (n_y l_y)^2`` and ``sum l_y F_y`` over all contacts instead (``_le_pair``). ``SPILL``:
+    the forces on partners ``j >= lim`` go to ``sj[ns:], sf[ns:]`` instead (``_block_forces_cell``)."""
     kyw = 0.0
     cyw = 0.0
     hmax = 0.0
@@ -172,101 +174,11 @@ def _owner_forces(FRICTION, LAW, WALL, i, pos, vel, omega, rad, zeta_k, start, n
         hmax = max(hmax, h)
         if FRICTION:
             ti -= ri * tf
-            torque[j] -= rad[j] * tf
         fxi -= fx
         fyi -= fy
-        force[j, 0] += fx
-        force[j, 1] += fy
-        dk, dc = _height_terms(WALL, c, ny, dy, fy, zeta, j, top0)
-        kyw += dk
-        cyw += dc
-    return fxi, fyi, ti, kn * kyw, cyw, hmax
-
-
-@inline
-def _owner_loop_forces_cell(FRICTION, LAW, WALL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
-                 force, torque, kn, kt, mu, dt, L, inv_L, le, top0):
-    """The force loop (``_forces``) as a loop over owners, with an early exit for the listed pairs that do not touch."""
-    kyw = 0.0
-    cyw = 0.0
-    hmax = 0.0
-    for i in range(i0, i1):
-        fxi, fyi, ti, ky, cy, h = _owner_forces(FRICTION, LAW, WALL, i, pos, vel, omega, rad, zeta_k, start, nbr,
-                                                delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0)
-        kyw += ky
-        cyw += cy
-        hmax = max(hmax, h)
-        force[i, 0] += fxi
-        force[i, 1] += fyi
-        if FRICTION:
-            torque[i] += ti
-    return kyw, cyw, hmax
-
-
-@inline
-def _flat_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-                 force, torque, kn, kt, mu, dt, L, inv_L, le, top0, lim, sj, sf):
-    """Half-list force loop over the pairs owned by grains ``[i0, i1)``. Returns (y stiffness and y
-    damping of the top-wall contacts, max overlap, number of spilled forces).
-
-    With ``SPILL``, forces and torques on partners ``j >= lim`` are not added but spilled into ``sj`` (partner) and
-    ``sf`` (fx, fy, torque), to be added afterwards in a fixed order: in the threaded step each thread
-    owns the grains below the next thread's first owner. Without (one thread) that code is not there.
-
-    Two flat, branch-free passes over the list (``own[k]`` is the owner of pair ``k``): the first
-    finds the listed pairs that touch (about half of them) and compacts their indices into ``ck``,
-    resetting the history of the others; the second applies the contact law to those only. A single
-    loop over owners with an early exit for the pairs that do not touch mispredicted that branch and
-    the end of each owner's short pair loop about once per grain each.
-    """
-    # ---- which listed pairs touch
-    k0 = start[i0]
-    m = 0
-    for k in range(k0, start[i1]):
-        i = own[k]
-        j = nbr[k]
-        if WALL_LE <= WALL <= WALL_LE_P:
-            dx, dy, _ = _le_pair(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], 0.0, L, inv_L, le)
-        else:
-            dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
-            dy = pos[j, 1] - pos[i, 1]
-        rs = rad[i] + rad[j]
-        touch = dx * dx + dy * dy < rs * rs
-        ck[m] = k
-        m += touch
-        if FRICTION:
-            delta[k] *= touch  # the history of an open contact is reset
-    # ---- the contact law on the touching pairs
-    kyw = 0.0
-    cyw = 0.0
-    hmax = 0.0
-    ns = 0
-    for q in range(m):
-        k = ck[q]
-        i = own[k]
-        j = nbr[k]
-        vxe = vel[i, 0]
-        if WALL_LE <= WALL <= WALL_LE_P:
-            dx, dy, vxe = _le_pair(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], vxe, L, inv_L, le)
-        else:
-            dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
-            dy = pos[j, 1] - pos[i, 1]
-        ri = rad[i]
-        rs = ri + rad[j]
-        wri = 0.0
-        if FRICTION:
-            wri = ri * omega[i]
-        fx, fy, tf, h, c, ny, zeta = pair_force(FRICTION, LAW, k, j, dx, dy, dx * dx + dy * dy, rs, vxe,
-                                              vel[i, 1], wri, vel, omega, rad, zeta_k, delta, kn, kt, mu, dt)
-        hmax = max(hmax, h)
-        if FRICTION:
-            rj = rad[j]
-            torque[i] -= ri * tf
-            if not SPILL or j < lim:
-                torque[j] -= rj * tf
-        force[i, 0] -= fx
-        force[i, 1] -= fy
         if not SPILL or j < lim:
+            if FRICTION:
+                torque[j] -= rad[j] * tf
             force[j, 0] += fx
             force[j, 1] += fy
         else:
@@ -275,11 +187,174 @@ def _flat_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad, 
             sf[ns, 1] = fy
             sf[ns, 2] = 0.0
             if FRICTION:
-                sf[ns, 2] = -rj * tf
+                sf[ns, 2] = -rad[j] * tf
             ns += 1
-        dk, dc = _height_terms(WALL, c, ny, dy, fy, zeta, j, top0)
+        dk, dc = _height_terms(WALL, c, ny, dy, fy, zeta, j >= top0)
         kyw += dk
         cyw += dc
+    return fxi, fyi, ti, kn * kyw, cyw, hmax, ns
+
+
+@inline
+def _owner_loop_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta,
+                            force, torque, kn, kt, mu, dt, L, inv_L, le, top0, lim, sj, sf):
+    """The force loop (``_forces``) as a loop over owners, with an early exit for the listed pairs that do not
+    touch; returns what ``_block_forces_cell`` returns (``SPILL``: as there)."""
+    kyw = 0.0
+    cyw = 0.0
+    hmax = 0.0
+    ns = 0
+    for i in range(i0, i1):
+        fxi, fyi, ti, ky, cy, h, ns = _owner_forces(FRICTION, LAW, WALL, SPILL, i, pos, vel, omega, rad, zeta_k,
+                                                    start, nbr, delta, force, torque, kn, kt, mu, dt, L, inv_L, le,
+                                                    top0, lim, sj, sf, ns)
+        kyw += ky
+        cyw += cy
+        hmax = max(hmax, h)
+        force[i, 0] += fxi
+        force[i, 1] += fyi
+        if FRICTION:
+            torque[i] += ti
+    return kyw, cyw, hmax, ns
+
+
+#: listed pairs per block of the vectorised force loop (``_block_forces_cell``): the block's touching pairs,
+#: at most this many, are gathered into the rows of a scratch array that stays in the L1 cache
+#: (``N_ROWS`` rows, 12 KiB)
+BLOCK = 128
+# rows of that scratch ``w`` (row ``r`` is ``w[r * BLOCK: (r + 1) * BLOCK]``): what the law needs, each
+# row overwritten in place by a result (``_pair_block``): dx -> fx, dy -> fy, R_i + R_j -> overlap, dv_x ->
+# the y stiffness term, dv_y -> the y damping term, R_i -> R_i T, R_j -> R_j T, history -> history after the step
+R_DX, R_DY, R_RS, R_DVX, R_DVY, R_WRI, R_WRJ, R_ZETA, R_DEL, R_RI, R_RJ, R_TOP = range(12)
+N_ROWS = 12
+
+
+@inline
+def _pair_block(FRICTION, LAW, WALL, m, w, kn, kt, mu, dt):
+    """The contact law (``contact.law``) on the ``m`` gathered pairs of a block, row by row of ``w``: a loop
+    without gathers, scatters or branches, which LLVM vectorises (4 pairs per AVX2 instruction). Each
+    pair's arithmetic is that of ``contact.pair_force``, in the same order."""
+    B = BLOCK
+    for q in range(m):
+        dx = w[R_DX * B + q]
+        dy = w[R_DY * B + q]
+        dist = math.sqrt(dx * dx + dy * dy)
+        inv_d = 1.0 / dist
+        nx = dx * inv_d
+        ny = dy * inv_d
+        h = w[R_RS * B + q] - dist
+        c = contact_mask(h)
+        zeta = w[R_ZETA * B + q]
+        fx, fy, nf, nc, tf, d = law(FRICTION, LAW, True, nx, ny, h, c, w[R_DVX * B + q], w[R_DVY * B + q],
+                                    w[R_WRI * B + q], w[R_WRJ * B + q], zeta, w[R_DEL * B + q], kn, kt, mu, dt)
+        top = 0.0
+        if not WALL_LE <= WALL <= WALL_LE_P:
+            top = w[R_TOP * B + q]
+        dk, dc = _height_terms(WALL, c, ny, dy, fy, zeta, top)
+        w[R_DX * B + q] = fx
+        w[R_DY * B + q] = fy
+        w[R_RS * B + q] = h
+        w[R_DVX * B + q] = dk
+        w[R_DVY * B + q] = dc
+        if FRICTION:
+            w[R_DEL * B + q] = d
+            w[R_RI * B + q] = w[R_RI * B + q] * tf
+            w[R_RJ * B + q] = w[R_RJ * B + q] * tf
+
+
+@inline
+def _block_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, w,
+                       delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, lim, sj, sf):
+    """Half-list force loop over the pairs owned by grains ``[i0, i1)``, in blocks of ``BLOCK`` listed pairs
+    (``own[k]`` is the owner of pair ``k``); ``ck`` int32 and ``w`` float (``N_ROWS * BLOCK``) scratch.
+    Returns (y stiffness and y damping of the top-wall contacts, max overlap, number of spilled forces).
+
+    Per block, four passes: the listed pairs that touch (about 40 %) are found and compacted (their index
+    into ``ck``, their separation and ``R_i + R_j`` into rows of ``w``; the history of the others reset); the
+    velocities, rims' speeds, damping and history of those are gathered into further rows; the law is
+    applied to the rows by a vectorised loop (``_pair_block``); the forces and torques are scattered. The
+    sums are taken pair by pair in list order, as a scalar loop over the touching pairs takes them.
+
+    With ``SPILL``, forces and torques on partners ``j >= lim`` are not added but spilled into ``sj``
+    (partner) and ``sf`` (fx, fy, torque), to be added afterwards in a fixed order: in the threaded step each
+    thread owns the grains below the next thread's first owner. Without (one thread) that code is not there.
+    """
+    B = BLOCK
+    kyw = 0.0
+    cyw = 0.0
+    hmax = 0.0
+    ns = 0
+    for b0 in range(start[i0], start[i1], B):
+        # ---- which listed pairs touch
+        m = 0
+        for k in range(b0, min(b0 + B, start[i1])):
+            i = own[k]
+            j = nbr[k]
+            if WALL_LE <= WALL <= WALL_LE_P:
+                dx, dy, vxe = _le_pair(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], vel[i, 0], L, inv_L, le)
+                w[R_DVX * B + m] = vxe
+            else:
+                dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
+                dy = pos[j, 1] - pos[i, 1]
+            rs = rad[i] + rad[j]
+            touch = dx * dx + dy * dy < rs * rs
+            ck[m] = k
+            w[R_DX * B + m] = dx
+            w[R_DY * B + m] = dy
+            w[R_RS * B + m] = rs
+            if FRICTION:  # the history of every listed pair is reset, and that of the touching ones restored
+                w[R_DEL * B + m] = delta[k]
+                delta[k] = 0.0
+            m += touch
+        # ---- what the law needs of the touching pairs
+        for q in range(m):
+            k = ck[q]
+            i = own[k]
+            j = nbr[k]
+            if WALL_LE <= WALL <= WALL_LE_P:
+                w[R_DVX * B + q] = w[R_DVX * B + q] - vel[j, 0]
+            else:
+                w[R_DVX * B + q] = vel[i, 0] - vel[j, 0]
+                w[R_TOP * B + q] = 1.0 if j >= top0 else 0.0
+            w[R_DVY * B + q] = vel[i, 1] - vel[j, 1]
+            w[R_ZETA * B + q] = zeta_k[k]
+            if FRICTION:
+                ri = rad[i]
+                rj = rad[j]
+                w[R_RI * B + q] = ri
+                w[R_RJ * B + q] = rj
+                w[R_WRI * B + q] = ri * omega[i]
+                w[R_WRJ * B + q] = rj * omega[j]
+        # ---- the law, vectorised
+        _pair_block(FRICTION, LAW, WALL, m, w, kn, kt, mu, dt)
+        # ---- forces, torques, history and sums
+        for q in range(m):
+            k = ck[q]
+            i = own[k]
+            j = nbr[k]
+            fx = w[R_DX * B + q]
+            fy = w[R_DY * B + q]
+            hmax = max(hmax, w[R_RS * B + q])
+            kyw += w[R_DVX * B + q]
+            cyw += w[R_DVY * B + q]
+            if FRICTION:
+                delta[k] = w[R_DEL * B + q]
+                torque[i] -= w[R_RI * B + q]
+                if not SPILL or j < lim:
+                    torque[j] -= w[R_RJ * B + q]
+            force[i, 0] -= fx
+            force[i, 1] -= fy
+            if not SPILL or j < lim:
+                force[j, 0] += fx
+                force[j, 1] += fy
+            else:
+                sj[ns] = j
+                sf[ns, 0] = fx
+                sf[ns, 1] = fy
+                sf[ns, 2] = 0.0
+                if FRICTION:
+                    sf[ns, 2] = -w[R_RJ * B + q]
+                ns += 1
     return kn * kyw, cyw, hmax, ns
 
 
@@ -290,23 +365,23 @@ _NO_LE = (0.0, 0.0, 0.0, 0.0)
 def _owner_loop_forces(FRICTION, LAW, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque, kn,
                        kt, mu, dt, L, inv_L, top0):
     """``_owner_loop_forces_cell`` of a walled (or wall-free, not Lees-Edwards) cell."""
-    return _owner_loop_forces_cell(FRICTION, LAW, WALL_PRESSURE, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr,
-                                   delta, force, torque, kn, kt, mu, dt, L, inv_L, _NO_LE, top0)
+    return _owner_loop_forces_cell(FRICTION, LAW, WALL_PRESSURE, False, i0, i1, pos, vel, omega, rad, zeta_k, start,
+                                   nbr, delta, force, torque, kn, kt, mu, dt, L, inv_L, _NO_LE, top0, 0, nbr, force)
 
 
 @inline
-def _flat_forces(FRICTION, LAW, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta, force,
-                 torque, kn, kt, mu, dt, L, inv_L, top0, lim, sj, sf):
-    """``_flat_forces_cell`` of a walled (or wall-free, not Lees-Edwards) cell."""
-    return _flat_forces_cell(FRICTION, LAW, WALL_PRESSURE, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr,
-                             own, ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, _NO_LE, top0, lim, sj, sf)
+def _block_forces(FRICTION, LAW, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, w, delta, force,
+                  torque, kn, kt, mu, dt, L, inv_L, top0, lim, sj, sf):
+    """``_block_forces_cell`` of a walled (or wall-free, not Lees-Edwards) cell."""
+    return _block_forces_cell(FRICTION, LAW, WALL_PRESSURE, SPILL, i0, i1, pos, vel, omega, rad, zeta_k, start, nbr,
+                              own, ck, w, delta, force, torque, kn, kt, mu, dt, L, inv_L, _NO_LE, top0, lim, sj, sf)
 
 
 @hot_parallel
-def forces_threaded(FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+def forces_threaded(FRICTION, LAW, WALL, FLAT, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, w, delta,
                     force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
-    """The flat force loop on ``T`` threads (``run.threads``), one contiguous range of owners each, with
-    about equal numbers of listed pairs.
+    """The force loop on ``T`` threads (``run.threads``), one contiguous range of owners each, with about equal
+    numbers of listed pairs: ``_block_forces_cell`` with ``FLAT``, else ``_owner_loop_forces_cell``.
 
     Thread ``t`` adds forces directly to the grains below the next thread's first owner (its owners
     and most partners: no other thread writes there) and spills those on later grains (the partners
@@ -318,6 +393,7 @@ def forces_threaded(FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, 
     FRICTION = literally(FRICTION)
     LAW = literally(LAW)
     WALL = literally(WALL)
+    FLAT = literally(FLAT)
     npair = start[n]
     bounds[0] = 0
     bounds[T] = n
@@ -334,9 +410,16 @@ def forces_threaded(FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, 
         bounds[t] = max(lo, bounds[t - 1])
     for t in prange(T):
         lim = bounds[t + 1] if t < T - 1 else N + 1
-        ky, cy, h, ns = _flat_forces_cell(FRICTION, LAW, WALL, True, bounds[t], bounds[t + 1], pos, vel, omega, rad,
-                                     zeta_k, start, nbr, own, ck[start[bounds[t]]:], delta, force, torque, kn, kt, mu,
-                                     dt, L, inv_L, le, top0, lim, sj[t], sf[t])
+        nw = N_ROWS * BLOCK
+        if FLAT:
+            ky, cy, h, ns = _block_forces_cell(FRICTION, LAW, WALL, True, bounds[t], bounds[t + 1], pos, vel, omega,
+                                               rad, zeta_k, start, nbr, own, ck[start[bounds[t]]:],
+                                               w[t * nw:(t + 1) * nw], delta, force, torque, kn, kt, mu, dt, L, inv_L,
+                                               le, top0, lim, sj[t], sf[t])
+        else:
+            ky, cy, h, ns = _owner_loop_forces_cell(FRICTION, LAW, WALL, True, bounds[t], bounds[t + 1], pos, vel,
+                                                    omega, rad, zeta_k, start, nbr, delta, force, torque, kn, kt, mu,
+                                                    dt, L, inv_L, le, top0, lim, sj[t], sf[t])
         red[4 * t] = ky
         red[4 * t + 1] = cy
         red[4 * t + 2] = h
@@ -388,118 +471,113 @@ def _le_geometry(sc):
 
 
 @njit(inline="always", fastmath=False, error_model="numpy", boundscheck=False, cache=True)
-def _verlet_grain(FRICTION, GRAVITY, WALL, KICK, DRIFT, i, pos, vel, acc, theta, omega, alpha, vp, wp, force, torque,
-                  inv_m, inv_I, ref, ua, tsb, gx, gy, dt, hdt, L, inv_L, le):
-    """``verlet_pass`` for grain ``i``: returns its squared displacement (0 without ``DRIFT``).
-
-    Lees-Edwards cell (``le = (Ly, 1/Ly, offset at the new positions, V)``): a grain that leaves through
-    the top re-enters at the bottom at ``x - offset`` with ``v_x - V`` (and conversely), so that its velocity
-    relative to the imposed flow ``U(y) = gamma_dot y`` is unchanged; its displacement since the build
-    is taken on the unwrapped trajectory (the reference ``ky`` periods up, at ``x + ky offset``)."""
-    a2 = 0.0
-    vx = vel[i, 0]
-    vy = vel[i, 1]
-    if KICK:
-        ax = force[i, 0] * inv_m[i]
-        ay = force[i, 1] * inv_m[i]
-        if GRAVITY:
-            ax += gx
-            ay += gy
-        if not DRIFT:  # only read again at the start of the next chunk
-            acc[i, 0] = ax
-            acc[i, 1] = ay
-        vx += hdt * ax
-        vy += hdt * ay
-    else:
-        ax = acc[i, 0]
-        ay = acc[i, 1]
-    if DRIFT:
-        force[i, 0] = 0.0
-        force[i, 1] = 0.0
-        vx += hdt * ax
-        vy += hdt * ay
-        x = pos[i, 0] + vx * dt
-        x = into_box(x, L, inv_L)
-        y = pos[i, 1] + vy * dt
-        if WALL_LE <= WALL <= WALL_LE_P:
-            w = math.floor(y * le[1])  # 1: left through the top, -1: through the bottom
-            if w != 0:
-                y -= w * le[0]
-                x = into_box(x - w * le[2], L, inv_L)
-                vx -= w * le[3]
-            ddx, ddy, _ = le_image(x - ref[i, 0], y - ref[i, 1], L, inv_L, le[0], le[1], le[2])
-            ddx -= tsb * ua[i]
-        else:
-            ddx = min_image(x - ref[i, 0], L, inv_L) - tsb * ua[i]
-            ddy = y - ref[i, 1]
-        pos[i, 0] = x
-        pos[i, 1] = y
-        a2 = ddx * ddx + ddy * ddy
-        vp[i, 0] = vx + hdt * ax
-        vp[i, 1] = vy + hdt * ay
-    vel[i, 0] = vx
-    vel[i, 1] = vy
-    if FRICTION:
-        w = omega[i]
-        if KICK:
-            al = torque[i] * inv_I[i]
-            if not DRIFT:
-                alpha[i] = al
-            w += hdt * al
-        else:
-            al = alpha[i]
-        if DRIFT:
-            torque[i] = 0.0
-            w += hdt * al
-            theta[i] += w * dt
-            wp[i] = w + hdt * al
-        omega[i] = w
-    return a2
-
-
-@inline
-def verlet_pass(FRICTION, GRAVITY, WALL, KICK, DRIFT, n, pos, vel, acc, theta, omega, alpha, vp, wp, force,
-                torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le):
-    """One sweep of velocity Verlet over the flowing grains; returns the largest squared
-    displacement since the list build relative to the affine drift ``tsb * ua`` (``ua`` the velocity
-    profile at the build, ``tsb`` the time since it; see ``_list_expired``), 0 without ``DRIFT``.
+def _verlet_range(FRICTION, GRAVITY, WALL, KICK, DRIFT, i0, i1, pos, vel, acc, theta, omega, alpha, vp, wp, force,
+                  torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le):
+    """One sweep of velocity Verlet over the grains ``[i0, i1)``; returns the largest squared displacement
+    since the list build relative to the affine drift ``tsb * ua`` (``ua`` the velocity profile at the
+    build, ``tsb`` the time since it; see ``_list_expired``), 0 without ``DRIFT``.
 
     ``KICK``: the closing half kick of the step that ends (accelerations from the new forces).
     ``DRIFT``: the opening half kick and the drift of the next step, its predicted full-step
     velocities ``vp, wp``, and its forces zeroed for the next force loop. In the middle of a chunk
     both are done in one sweep through memory; at a chunk's ends apart, so that a chunk ends with
-    synchronised velocities and accelerations. Inlined into ``_verlet``, compiled ``exact``: the fused and
-    the separate sweeps round the same, so a run does not depend on where its chunks (checkpoints) end.
-    """
+    synchronised velocities and accelerations. ``KICK`` and ``DRIFT`` are run-time values (one compiled
+    sweep serves the three call sites of the step, ``_verlet``); the branches they decide are the same for
+    every grain. The loop is here, not in the caller: an inlined helper called per grain with these arrays
+    would assign them to new variables at each call, and numba's reference counts of those (atomic
+    increments and decrements, which its pruning removes only where no run-time branch separates them)
+    made the sweep 10 times slower.
+
+    Lees-Edwards cell (``le = (Ly, 1/Ly, offset at the new positions, V)``): a grain that leaves through
+    the top re-enters at the bottom at ``x - offset`` with ``v_x - V`` (and conversely), so that its velocity
+    relative to the imposed flow ``U(y) = gamma_dot y`` is unchanged; its displacement since the build
+    is taken on the unwrapped trajectory (the reference ``ky`` periods up, at ``x + ky offset``)."""
     hdt = 0.5 * dt
     inv_L = 1.0 / L
     a2max = 0.0
-    for i in range(n):
-        a2max = max(a2max, _verlet_grain(FRICTION, GRAVITY, WALL, KICK, DRIFT, i, pos, vel, acc, theta, omega,
-                                         alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt,
-                                         hdt, L, inv_L, le))
+    for i in range(i0, i1):
+        vx = vel[i, 0]
+        vy = vel[i, 1]
+        if KICK:
+            ax = force[i, 0] * inv_m[i]
+            ay = force[i, 1] * inv_m[i]
+            if GRAVITY:
+                ax += gx
+                ay += gy
+            if not DRIFT:  # only read again at the start of the next chunk
+                acc[i, 0] = ax
+                acc[i, 1] = ay
+            vx += hdt * ax
+            vy += hdt * ay
+        else:
+            ax = acc[i, 0]
+            ay = acc[i, 1]
+        if DRIFT:
+            force[i, 0] = 0.0
+            force[i, 1] = 0.0
+            vx += hdt * ax
+            vy += hdt * ay
+            x = pos[i, 0] + vx * dt
+            x = into_box(x, L, inv_L)
+            y = pos[i, 1] + vy * dt
+            if WALL_LE <= WALL <= WALL_LE_P:
+                w = math.floor(y * le[1])  # 1: left through the top, -1: through the bottom
+                if w != 0:
+                    y -= w * le[0]
+                    x = into_box(x - w * le[2], L, inv_L)
+                    vx -= w * le[3]
+                ddx, ddy, _ = le_image(x - ref[i, 0], y - ref[i, 1], L, inv_L, le[0], le[1], le[2])
+                ddx -= tsb * ua[i]
+            else:
+                ddx = min_image(x - ref[i, 0], L, inv_L) - tsb * ua[i]
+                ddy = y - ref[i, 1]
+            pos[i, 0] = x
+            pos[i, 1] = y
+            a2max = max(a2max, ddx * ddx + ddy * ddy)
+            vp[i, 0] = vx + hdt * ax
+            vp[i, 1] = vy + hdt * ay
+        vel[i, 0] = vx
+        vel[i, 1] = vy
+        if FRICTION:
+            w = omega[i]
+            if KICK:
+                al = torque[i] * inv_I[i]
+                if not DRIFT:
+                    alpha[i] = al
+                w += hdt * al
+            else:
+                al = alpha[i]
+            if DRIFT:
+                torque[i] = 0.0
+                w += hdt * al
+                theta[i] += w * dt
+                wp[i] = w + hdt * al
+            omega[i] = w
     return a2max
+
+
+@inline
+def verlet_pass(FRICTION, GRAVITY, WALL, KICK, DRIFT, n, pos, vel, acc, theta, omega, alpha, vp, wp, force,
+                torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le):
+    """``_verlet_range`` over all flowing grains (one thread). Compiled ``exact`` (``_verlet``): the fused and
+    the separate sweeps round the same, so a run does not depend on where its chunks (checkpoints) end."""
+    return _verlet_range(FRICTION, GRAVITY, WALL, KICK, DRIFT, 0, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                         force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le)
 
 
 @exact_parallel
 def verlet_pass_threaded(FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
                          force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
     """``verlet_pass`` in ``T`` contiguous chunks of grains, one per thread (the same arithmetic per
-    grain: the result does not depend on ``T``). ``red`` is float scratch of length ``>= T``."""
+    grain: the result does not depend on ``T``). ``red`` is float scratch of length ``>= T``; ``KICK`` and
+    ``DRIFT`` run-time values."""
     FRICTION = literally(FRICTION)
     GRAVITY = literally(GRAVITY)
     WALL = literally(WALL)
-    KICK = literally(KICK)
-    DRIFT = literally(DRIFT)
-    hdt = 0.5 * dt
-    inv_L = 1.0 / L
     for t in prange(T):
-        a2max = 0.0
-        for i in range(t * n // T, (t + 1) * n // T):
-            a2max = max(a2max, _verlet_grain(FRICTION, GRAVITY, WALL, KICK, DRIFT, i, pos, vel, acc, theta, omega,
-                                             alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy,
-                                             dt, hdt, L, inv_L, le))
-        red[t] = a2max
+        red[t] = _verlet_range(FRICTION, GRAVITY, WALL, KICK, DRIFT, t * n // T, (t + 1) * n // T, pos, vel, acc,
+                               theta, omega, alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L,
+                               le)
     a2max = 0.0
     for t in range(T):
         a2max = max(a2max, red[t])
@@ -603,15 +681,15 @@ def _literals(*tys):
     return tuple(t.literal_value for t in tys)
 
 
-def _forces(threaded, friction, law, wall, flat, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
+def _forces(threaded, friction, law, wall, flat, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, w, delta,
             force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
-    """The force loop of the time step: ``forces_threaded``, ``_flat_forces_cell`` or
+    """The force loop of the time step: ``forces_threaded``, ``_block_forces_cell`` or
     ``_owner_loop_forces_cell``; returns (y stiffness and y damping of the top-wall contacts, max overlap;
     Lees-Edwards: see ``_owner_forces``)."""
 
 
 @overload(_forces, prefer_literal=True, jit_options=dict(fastmath=FASTMATH, error_model="numpy", boundscheck=False))
-def _forces_impl(threaded, friction, law, wall, flat, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck,
+def _forces_impl(threaded, friction, law, wall, flat, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, w,
                  delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
     # the flags are constants of the closure: numba removes the branches they decide before it types the
     # loop (a branch on a literal argument is typed, and its callees compiled, before LLVM removes it)
@@ -620,18 +698,20 @@ def _forces_impl(threaded, friction, law, wall, flat, T, n, N, pos, vel, omega, 
         return None
     THREADED, FRICTION, LAW, WALL, FLAT = flags
 
-    def impl(threaded, friction, law, wall, flat, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, delta,
-             force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
+    def impl(threaded, friction, law, wall, flat, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck, w,
+             delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red):
         if THREADED:
-            return forces_threaded(FRICTION, LAW, WALL, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own, ck,
-                                   delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red)
+            return forces_threaded(FRICTION, LAW, WALL, FLAT, T, n, N, pos, vel, omega, rad, zeta_k, start, nbr, own,
+                                   ck, w, delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, bounds, sj, sf, red)
         if FLAT:
-            ky, cy, h, _ = _flat_forces_cell(FRICTION, LAW, WALL, False, 0, n, pos, vel, omega, rad, zeta_k, start,
-                                             nbr, own, ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, 0,
-                                             ck, force)
+            ky, cy, h, _ = _block_forces_cell(FRICTION, LAW, WALL, False, 0, n, pos, vel, omega, rad, zeta_k, start,
+                                              nbr, own, ck, w, delta, force, torque, kn, kt, mu, dt, L, inv_L, le,
+                                              top0, 0, ck, force)
             return ky, cy, h
-        return _owner_loop_forces_cell(FRICTION, LAW, WALL, 0, n, pos, vel, omega, rad, zeta_k, start, nbr, delta,
-                                       force, torque, kn, kt, mu, dt, L, inv_L, le, top0)
+        ky, cy, h, _ = _owner_loop_forces_cell(FRICTION, LAW, WALL, False, 0, n, pos, vel, omega, rad, zeta_k, start,
+                                               nbr, delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, 0, nbr,
+                                               force)
+        return ky, cy, h
     return impl
 
 
@@ -643,18 +723,33 @@ def _verlet(threaded, friction, gravity, wall, kick, drift, T, n, pos, vel, acc,
 @overload(_verlet, prefer_literal=True, jit_options=dict(fastmath=False, error_model="numpy", boundscheck=False))
 def _verlet_impl(threaded, friction, gravity, wall, kick, drift, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
                  force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
-    flags = _literals(threaded, friction, gravity, wall, kick, drift)
+    # the sweep of every step (kick and drift literal True) is compiled with both as constants; the two at a
+    # chunk's ends, run once per chunk, pass them as run-time booleans and share one compiled sweep
+    flags = _literals(threaded, friction, gravity, wall)
     if flags is None:
         return None
-    THREADED, FRICTION, GRAVITY, WALL, KICK, DRIFT = flags
+    THREADED, FRICTION, GRAVITY, WALL = flags
+    kd = _literals(kick, drift)
+    if kd is not None and kd != (True, True):
+        raise TypeError("_verlet: kick and drift are literal True (the fused sweep) or run-time booleans")
+    if kd is not None:
+        def impl(threaded, friction, gravity, wall, kick, drift, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                 force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
+            if THREADED:
+                return verlet_pass_threaded(FRICTION, GRAVITY, WALL, True, True, T, n, pos, vel, acc, theta, omega,
+                                            alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L,
+                                            le, red)
+            return verlet_pass(FRICTION, GRAVITY, WALL, True, True, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+                               force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le)
+        return impl
 
     def impl(threaded, friction, gravity, wall, kick, drift, T, n, pos, vel, acc, theta, omega, alpha, vp, wp,
              force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le, red):
         if THREADED:
-            return verlet_pass_threaded(FRICTION, GRAVITY, WALL, KICK, DRIFT, T, n, pos, vel, acc, theta, omega,
+            return verlet_pass_threaded(FRICTION, GRAVITY, WALL, kick, drift, T, n, pos, vel, acc, theta, omega,
                                         alpha, vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le,
                                         red)
-        return verlet_pass(FRICTION, GRAVITY, WALL, KICK, DRIFT, n, pos, vel, acc, theta, omega, alpha, vp, wp,
+        return verlet_pass(FRICTION, GRAVITY, WALL, kick, drift, n, pos, vel, acc, theta, omega, alpha, vp, wp,
                            force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L, le)
     return impl
 
@@ -717,6 +812,14 @@ def _chunk_impl(integrator, friction, gravity, wall, law, threaded, flat, nsteps
              alpha_dot, vp, wp, force, torque, rad, inv_m, inv_I, wall_x0, ref, ua, start, nbr, own, ck, delta, zeta_k,
              tmp_start, tmp_nbr, tmp_delta, cell_of, order, pbounds, psj, psf, pred, prm, sc, ic):
         T = pbounds.shape[0] - 1  # threads (THREADED)
+        # kick and drift of the sweeps at a chunk's ends, as run-time booleans (``bool`` of a constant is not a
+        # numba literal): the two share one compiled sweep (``_verlet``)
+        YES = bool(1)
+        NO = bool(0)
+        if FLAT or THREADED:
+            w = np.empty(T * N_ROWS * BLOCK)  # the blocked force loop's scratch, one per thread
+        else:
+            w = prm  # not used by the loop over owners
 
         n = ic[I_N]
         nb = ic[I_NB]
@@ -744,8 +847,8 @@ def _chunk_impl(integrator, friction, gravity, wall, law, threaded, flat, nsteps
             le = (0.0, 0.0, 0.0, 0.0)
             if WALL_LE <= WALL <= WALL_LE_P:
                 le = _le_geometry(sc)
-            _forces(THREADED, FRICTION, LAW, WALL, FLAT, T, n, N, pos, vp, wp, rad, zeta_k, start, nbr, own, ck, delta,
-                    force, torque, kn, kt, mu, dt, L, inv_L, le, top0, pbounds, psj, psf, pred)
+            _forces(THREADED, FRICTION, LAW, WALL, FLAT, T, n, N, pos, vp, wp, rad, zeta_k, start, nbr, own, ck, w,
+                    delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0, pbounds, psj, psf, pred)
             return OK
 
         # positions are at step index ic[I_STEP] + 1 once a step's drift is done; the list was built at
@@ -753,7 +856,7 @@ def _chunk_impl(integrator, friction, gravity, wall, law, threaded, flat, nsteps
         a2max = 0.0
         if INTEGRATOR == VERLET and nsteps > 0:  # the first drift of the chunk, from synchronised velocities
             tsb = (ic[I_STEP] + 1 - ic[I_SB]) * dt
-            a2max = _verlet(THREADED, FRICTION, GRAVITY, WALL, False, True, T, n, pos, vel, acc, theta, omega, alpha,
+            a2max = _verlet(THREADED, FRICTION, GRAVITY, WALL, NO, YES, T, n, pos, vel, acc, theta, omega, alpha,
                             vp, wp, force, torque, inv_m, inv_I, ref, ua, tsb, gx, gy, dt, L,
                             _le_drift(WALL, sc, dt, L, inv_L), pred)
         for _step in range(nsteps):
@@ -867,7 +970,7 @@ def _chunk_impl(integrator, friction, gravity, wall, law, threaded, flat, nsteps
             if WALL_LE <= WALL <= WALL_LE_P:
                 le = _le_geometry(sc)
             kwall, cwall, hmax = _forces(THREADED, FRICTION, LAW, WALL, FLAT, T, n, N, pos, vp, wp, rad, zeta_k,
-                                         start, nbr, own, ck, delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0,
+                                         start, nbr, own, ck, w, delta, force, torque, kn, kt, mu, dt, L, inv_L, le, top0,
                                          pbounds, psj, psf, pred)
             sc[S_HMAX] = max(sc[S_HMAX], hmax)
 
@@ -903,7 +1006,7 @@ def _chunk_impl(integrator, friction, gravity, wall, law, threaded, flat, nsteps
             if INTEGRATOR == VERLET:
                 # the closing half kick, and (unless the chunk ends here) the next step's drift
                 if _step == nsteps - 1 or status != OK:
-                    _verlet(THREADED, FRICTION, GRAVITY, WALL, True, False, T, n, pos, vel, acc, theta, omega, alpha,
+                    _verlet(THREADED, FRICTION, GRAVITY, WALL, YES, NO, T, n, pos, vel, acc, theta, omega, alpha,
                             vp, wp, force, torque, inv_m, inv_I, ref, ua, 0.0, gx, gy, dt, L, (0.0, 0.0, 0.0, 0.0),
                             pred)
                 else:

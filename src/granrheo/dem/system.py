@@ -245,7 +245,7 @@ class System:
         """The compile-time switches of ``step.run_chunk``."""
         f = self.features
         threaded = int(f.threads) > 1
-        return (f.integrator, f.friction, f.gravity, f.wall, f.law, threaded, threaded or self.n >= K.FLAT_MIN)
+        return (f.integrator, f.friction, f.gravity, f.wall, f.law, threaded, self.n >= K.FLAT_MIN)
 
     def _kernel_args(self) -> tuple:
         """The arrays of ``step.run_chunk`` after ``nsteps`` (looked up at each call: ``_alloc_list``
