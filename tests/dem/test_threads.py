@@ -29,9 +29,15 @@ def sheared_state(repo_root):
     return s
 
 
+@pytest.mark.parametrize("blocked", [False, True])
 @pytest.mark.parametrize("threads", [2, 3])
-def test_threaded_forces_equal_one_thread(sheared_state, threads):
+def test_threaded_forces_equal_one_thread(sheared_state, threads, blocked, monkeypatch):
+    """Below ``step.FLAT_MIN`` flowing grains the threads run the loop over owners; ``blocked``: the blocked
+    force loop of larger systems, here with ``FLAT_MIN`` lowered to 0 (one thread and threads alike)."""
+    if blocked:
+        monkeypatch.setattr(K, "FLAT_MIN", 0)
     one, many = sheared_state.variant(threads=1), sheared_state.variant(threads=threads)
+    assert one._flags()[-1] == many._flags()[-1] == blocked
     assert many.features.threads == threads
     one.advance(1)
     many.advance(1)
