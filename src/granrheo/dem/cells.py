@@ -35,8 +35,9 @@ def min_image(dx, L, inv_L):
 
 @inline
 def into_box(x, L, inv_L):
-    """A position along x wrapped into the periodic box ``[0, L)``."""
-    return x - L * math.floor(x * inv_L)
+    """A position along x wrapped into the periodic box ``[0, L)``. ``np.floor`` stays a float (numba's
+    ``math.floor`` returns an integer: a conversion there and back, as ``round`` in ``min_image``)."""
+    return x - L * np.floor(x * inv_L)
 
 
 @inline
