@@ -109,6 +109,10 @@ LIST_OVERFLOW = 4  # the list overflowed (a bug or an exploding state)
 #: beyond a few thousand grains it cannot (no hardware counters on that VM to confirm it).
 FLAT_MIN = 3000
 
+#: list indices are never negative; masked with this, LLVM knows it, and numba's wraparound of negative indices
+#: (a compare and a select per array access) drops out of the force loops
+NONNEG = (1 << 63) - 1
+
 # Gear order-3 corrector coefficients (Allen & Tildesley, Computer Simulation of Liquids, app. E)
 G0, G1, G3 = 1.0 / 6.0, 5.0 / 6.0, 1.0 / 3.0
 
@@ -155,8 +159,8 @@ def _owner_forces(FRICTION, LAW, WALL, SPILL, i, pos, vel, omega, rad, zeta_k, s
     wri = 0.0
     if FRICTION:
         wri = ri * omega[i]
-    for k in range(start[i], start[i + 1]):
-        j = nbr[k]
+    for k in range(start[i] & NONNEG, start[i + 1]):
+        j = nbr[k] & NONNEG
         vxe = vxi
         if WALL_LE <= WALL <= WALL_LE_P:
             dx, dy, vxe = _le_pair(pos[j, 0] - xi, pos[j, 1] - yi, vxi, L, inv_L, le)
@@ -284,12 +288,12 @@ def _block_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad,
     cyw = 0.0
     hmax = 0.0
     ns = 0
-    for b0 in range(start[i0], start[i1], B):
+    for b0 in range(start[i0] & NONNEG, start[i1], B):
         # ---- which listed pairs touch
         m = 0
         for k in range(b0, min(b0 + B, start[i1])):
-            i = own[k]
-            j = nbr[k]
+            i = own[k] & NONNEG
+            j = nbr[k] & NONNEG
             if WALL_LE <= WALL <= WALL_LE_P:
                 dx, dy, vxe = _le_pair(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], vel[i, 0], L, inv_L, le)
                 w[R_DVX * B + m] = vxe
@@ -308,9 +312,9 @@ def _block_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad,
             m += touch
         # ---- what the law needs of the touching pairs
         for q in range(m):
-            k = ck[q]
-            i = own[k]
-            j = nbr[k]
+            k = ck[q] & NONNEG
+            i = own[k] & NONNEG
+            j = nbr[k] & NONNEG
             if WALL_LE <= WALL <= WALL_LE_P:
                 w[R_DVX * B + q] = w[R_DVX * B + q] - vel[j, 0]
             else:
@@ -329,9 +333,9 @@ def _block_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad,
         _pair_block(FRICTION, LAW, WALL, m, w, kn, kt, mu, dt)
         # ---- forces, torques, history and sums
         for q in range(m):
-            k = ck[q]
-            i = own[k]
-            j = nbr[k]
+            k = ck[q] & NONNEG
+            i = own[k] & NONNEG
+            j = nbr[k] & NONNEG
             fx = w[R_DX * B + q]
             fy = w[R_DY * B + q]
             hmax = max(hmax, w[R_RS * B + q])
