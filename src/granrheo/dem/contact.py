@@ -1,9 +1,10 @@
 """The contact law of MODEL.md: small scalar kernels (one formula each) and the pair law built on them.
 
 All functions are inlined into their callers (numba IR inlining: they are compiled with the caller's
-float options). The time step (``granrheo.dem.step``) applies the law through ``pair_force``, which
-also advances the tangential history; the observers (``granrheo.dem.observers``) evaluate the same
-``pair_law`` on a stored state without advancing it. The kernels are branch-free (``min``/``max``
+float options). ``law`` is the law on plain numbers; the time step (``granrheo.dem.step``) applies it
+through ``pair_force`` (the loop over owners), which also advances the tangential history, and on
+contiguous rows of gathered pairs (``step._pair_block``, vectorised); the observers
+(``granrheo.dem.observers``) evaluate it through ``pair_law`` on a stored state without advancing it. The kernels are branch-free (``min``/``max``
 and masks, so LLVM emits selects); the feature switches (``FRICTION``, ``LAW``, ``UPDATE``) are
 compile-time constants in the step and plain values in the observers.
 
