@@ -27,14 +27,17 @@ from ._jit import cold, hot, inline
 @inline
 def min_image(dx, L, inv_L):
     """Periodic minimum image along x of a separation ``dx`` (box length ``L``, ``inv_L = 1 / L``):
-    the one used for every pair, by the lists, the step and the observers."""
-    return dx - L * round(dx * inv_L)
+    the one used for every pair, by the lists, the step and the observers. ``np.rint`` rounds half to even,
+    as ``round`` does, but stays a float (``round`` converts to an integer and back: two instructions on the
+    path to every pair's separation)."""
+    return dx - L * np.rint(dx * inv_L)
 
 
 @inline
 def into_box(x, L, inv_L):
-    """A position along x wrapped into the periodic box ``[0, L)``."""
-    return x - L * math.floor(x * inv_L)
+    """A position along x wrapped into the periodic box ``[0, L)``. ``np.floor`` stays a float (numba's
+    ``math.floor`` returns an integer: a conversion there and back, as ``round`` in ``min_image``)."""
+    return x - L * np.floor(x * inv_L)
 
 
 @inline
