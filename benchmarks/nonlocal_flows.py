@@ -6,7 +6,8 @@
 
 ``run``: for each angle of ``ANGLES`` the layer depth is raised through ``N_GRID`` (n grains on L = 20 d:
 h ~ n / L d) until a layer flows; one more run at the geometric mean of the deepest stopped and the
-shallowest flowing n halves the bracket; ``FLOW_RULE_FACTORS`` deeper flowing layers give the flow rule.
+shallowest flowing n halves the bracket; ``FLOW_RULE_FACTORS`` deeper flowing layers give the flow rule;
+where every layer of the grid stopped, one of ``DEEP_N`` grains (about 39 d) is run.
 A layer below h_stop decelerates from its deposition and comes to rest (``stopped: true`` in summary.json,
 granrheo.dem.simulation.Simulation._has_stopped). h_stop is the geometric mean of the bracket, its error
 half the bracket's log-width (in h). Every run is cached in OUT/<angle>/n<n>/ (a rerun skips finished
@@ -36,6 +37,9 @@ ANGLES = (20.0, 18.0, 17.5, 17.0, 16.5, 16.0, 15.5, 15.0)
 N_GRID = (80, 110, 150, 210, 290, 400)
 FLOW_RULE_FACTORS = (1.5,)
 N_MAX = 420
+#: an angle at which every layer of N_GRID stopped gets one layer of DEEP_N grains (about 39 d), which
+#: bounds h_stop from below at twice the grid's depth (a layer that stops costs 1-2 minutes)
+DEEP_N = 800
 
 
 def _run_one(out: Path, angle: float, n: int) -> dict:
@@ -89,6 +93,10 @@ def scan(out: Path) -> list[dict]:
                 break
         stopped = [n for n, r in seen.items() if r["stopped"]]
         flowing = [n for n, r in seen.items() if not r["stopped"]]
+        if not flowing:
+            r = _run_one(out, angle, DEEP_N)
+            seen[DEEP_N] = r
+            _print(r)
         if stopped and flowing:
             lo, hi = max(stopped), min(flowing)
             mid = int(round(math.sqrt(lo * hi)))
