@@ -277,7 +277,8 @@ def wall_pressure_estimate(sim, Pw, ts: dict, avg) -> Estimate:
 def effective_wall_damping(ts: dict, avg, L: float, P: float) -> float:
     """The damping ``g`` with which the recorded top-wall pressure answers the rate of the gap, per sampling
     interval ``P_w,k - P = g (H_k - H_{k-1}) / (L dt_k)`` (least squares through the origin, ``H`` the
-    instantaneous gap ``H_raw`` at the samples); NaN without ``H_raw`` or a sample before the averaging.
+    instantaneous gap ``H_raw`` at the samples), over the intervals between consecutive averaging samples;
+    NaN without ``H_raw`` or with fewer than two such intervals.
 
     MODEL.md's law has ``g = g_p``. The step (dem/step.py) integrates it with the wall contacts' viscosity
     ``C`` implicitly and their stiffness ``K`` by an exponential relaxation over the step,
@@ -289,8 +290,10 @@ def effective_wall_damping(ts: dict, avg, L: float, P: float) -> float:
     cell 1.181 ± 0.010 g_p at I = 0.1 and 1.528 ± 0.016 g_p at I = 0.01 (mean ± sd over 24 and 11 seeds)."""
     if "H_raw" not in ts:
         return math.nan
+    avg = np.asarray(avg, dtype=bool)
     idx = np.flatnonzero(avg)
     idx = idx[idx >= 1]
+    idx = idx[avg[idx - 1]]   # both ends in the averaging (the run's and a re-measure's intervals are the same)
     if idx.size < 2:
         return math.nan
     Hr, t = np.asarray(ts["H_raw"], dtype=float), np.asarray(ts["t"], dtype=float)
