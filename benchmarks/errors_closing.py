@@ -1,4 +1,4 @@
-"""Issue 13's closing numbers for finished sweeps (docs/accuracy.md, "Momentum balance at every point" and
+"""The momentum balance and the goodness of fit of finished sweeps (docs/accuracy.md, "Momentum balance at every point" and
 "Goodness of fit with these errors").
 
     # the momentum balance of every point: central S and sigma_yy against the top wall, in joint sigmas

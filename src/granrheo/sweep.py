@@ -369,7 +369,7 @@ def point_cost(scene) -> float:
     transient lasts ``TRANSIENT_GRAVITY`` windows; the Lees-Edwards cell imposes its rate exactly).
     On the reference cell (n = 1000) this gives 4.27e5, 2.68e5 and 2.15e5 steps at I = 0.1, 0.2, 0.3
     (measured, seed 1-2: 4.21e5, 2.95e5, 2.57e5-3.10e5; the transient is longer at high I) and 3.19e7 at
-    I = 1e-3 (38.9e6 in issue 18's run); for the quick preset's gravity flows 2.4e8, 2.5e8 and 4.8e8
+    I = 1e-3 (measured 3.15e7 in the paper preset, 2026-12-17); for the quick preset's gravity flows 2.4e8, 2.5e8 and 4.8e8
     particle-steps (inclined plane, shear with gravity, vertical chute; measured 1.97e8, 2.08e8, 5.16e8),
     for the paper preset's 6.7e8, 4.2e8 and 1.29e9 (measured 6.7e8, 5.1e8, 1.32e9).
     The cost per particle-step (contacts, threads) is taken equal for all points: the estimate orders the
