@@ -138,6 +138,26 @@ def _height_terms(WALL, c, ny, dy, fy, zeta, top):
 
 
 @inline
+def _to_partner(FRICTION, SPILL, j, lim, fx, fy, tj, force, torque, sj, sf, ns):
+    """A pair's force ``(fx, fy)`` and torque ``-tj`` on its partner ``j``: added to ``force, torque``, or with
+    ``SPILL`` for ``j >= lim`` spilled into ``sj[ns], sf[ns]`` (see ``_block_forces_cell``); returns the new
+    number of spilled forces. ``tj`` is read only with ``FRICTION``."""
+    if not SPILL or j < lim:
+        if FRICTION:
+            torque[j] -= tj
+        force[j, 0] += fx
+        force[j, 1] += fy
+        return ns
+    sj[ns] = j
+    sf[ns, 0] = fx
+    sf[ns, 1] = fy
+    sf[ns, 2] = 0.0
+    if FRICTION:
+        sf[ns, 2] = -tj
+    return ns + 1
+
+
+@inline
 def _owner_forces(FRICTION, LAW, WALL, SPILL, i, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque,
                   kn, kt, mu, dt, L, inv_L, le, top0, lim, sj, sf, ns):
     """The pairs owned by grain ``i`` (half list): adds their forces and torques to the partners ``j > i``
@@ -180,19 +200,7 @@ def _owner_forces(FRICTION, LAW, WALL, SPILL, i, pos, vel, omega, rad, zeta_k, s
             ti -= ri * tf
         fxi -= fx
         fyi -= fy
-        if not SPILL or j < lim:
-            if FRICTION:
-                torque[j] -= rad[j] * tf
-            force[j, 0] += fx
-            force[j, 1] += fy
-        else:
-            sj[ns] = j
-            sf[ns, 0] = fx
-            sf[ns, 1] = fy
-            sf[ns, 2] = 0.0
-            if FRICTION:
-                sf[ns, 2] = -rad[j] * tf
-            ns += 1
+        ns = _to_partner(FRICTION, SPILL, j, lim, fx, fy, rad[j] * tf, force, torque, sj, sf, ns)
         dk, dc = _height_terms(WALL, c, ny, dy, fy, zeta, j >= top0)
         kyw += dk
         cyw += dc
@@ -344,21 +352,9 @@ def _block_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad,
             if FRICTION:
                 delta[k] = w[R_DEL * B + q]
                 torque[i] -= w[R_RI * B + q]
-                if not SPILL or j < lim:
-                    torque[j] -= w[R_RJ * B + q]
             force[i, 0] -= fx
             force[i, 1] -= fy
-            if not SPILL or j < lim:
-                force[j, 0] += fx
-                force[j, 1] += fy
-            else:
-                sj[ns] = j
-                sf[ns, 0] = fx
-                sf[ns, 1] = fy
-                sf[ns, 2] = 0.0
-                if FRICTION:
-                    sf[ns, 2] = -w[R_RJ * B + q]
-                ns += 1
+            ns = _to_partner(FRICTION, SPILL, j, lim, fx, fy, w[R_RJ * B + q], force, torque, sj, sf, ns)
     return kn * kyw, cyw, hmax, ns
 
 
