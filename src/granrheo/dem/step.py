@@ -312,19 +312,24 @@ def _block_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad,
     cyw = 0.0
     hmax = 0.0
     ns = 0
-    ff = force.reshape(force.size)  # a flat view (``_owner_forces``)
+    # flat views (``_owner_forces``)
+    pf = pos.reshape(pos.size)
+    vf = vel.reshape(vel.size)
+    ff = force.reshape(force.size)
     for b0 in range(start[i0] & NONNEG, start[i1], B):
         # ---- which listed pairs touch
         m = 0
         for k in range(b0, min(b0 + B, start[i1])):
-            i = own[k] & NONNEG
-            j = nbr[k] & NONNEG
+            k = k & NONNEG
+            m = m & GRAIN
+            i = own[k] & GRAIN
+            j = nbr[k] & GRAIN
             if WALL_LE <= WALL <= WALL_LE_P:
-                dx, dy, vxe = _le_pair(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], vel[i, 0], L, inv_L, le)
+                dx, dy, vxe = _le_pair(pf[2 * j] - pf[2 * i], pf[2 * j + 1] - pf[2 * i + 1], vf[2 * i], L, inv_L, le)
                 w[R_DVX * B + m] = vxe
             else:
-                dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
-                dy = pos[j, 1] - pos[i, 1]
+                dx = min_image(pf[2 * j] - pf[2 * i], L, inv_L)
+                dy = pf[2 * j + 1] - pf[2 * i + 1]
             rs = rad[i] + rad[j]
             touch = dx * dx + dy * dy < rs * rs
             ck[m] = k
@@ -338,14 +343,14 @@ def _block_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad,
         # ---- what the law needs of the touching pairs
         for q in range(m):
             k = ck[q] & NONNEG
-            i = own[k] & NONNEG
-            j = nbr[k] & NONNEG
+            i = own[k] & GRAIN
+            j = nbr[k] & GRAIN
             if WALL_LE <= WALL <= WALL_LE_P:
-                w[R_DVX * B + q] = w[R_DVX * B + q] - vel[j, 0]
+                w[R_DVX * B + q] = w[R_DVX * B + q] - vf[2 * j]
             else:
-                w[R_DVX * B + q] = vel[i, 0] - vel[j, 0]
+                w[R_DVX * B + q] = vf[2 * i] - vf[2 * j]
                 w[R_TOP * B + q] = 1.0 if j >= top0 else 0.0
-            w[R_DVY * B + q] = vel[i, 1] - vel[j, 1]
+            w[R_DVY * B + q] = vf[2 * i + 1] - vf[2 * j + 1]
             w[R_ZETA * B + q] = zeta_k[k]
             if FRICTION:
                 ri = rad[i]
