@@ -155,7 +155,7 @@ def pair_force(FRICTION, LAW, k, j, dx, dy, d2, rs, vxi, vyi, wri, vf, omega, ra
     advances the tangential history ``delta[k]``. Returns the force on ``j`` ``(fx, fy)``, the
     tangential force ``tf``, the overlap ``h``, the contact mask ``c``, ``n_y`` and ``zeta``."""
     dist = math.sqrt(d2)
-    inv_d = 1.0 / dist
+    inv_d = dist * (1.0 / d2)  # 1/|l|: the division runs beside the square root, not after it
     nx = dx * inv_d
     ny = dy * inv_d
     h = rs - dist

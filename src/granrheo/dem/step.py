@@ -266,8 +266,9 @@ def _pair_block(FRICTION, LAW, WALL, m, w, kn, kt, mu, dt):
     for q in range(m):
         dx = w[R_DX * B + q]
         dy = w[R_DY * B + q]
-        dist = math.sqrt(dx * dx + dy * dy)
-        inv_d = 1.0 / dist
+        d2 = dx * dx + dy * dy
+        dist = math.sqrt(d2)
+        inv_d = dist * (1.0 / d2)  # 1/|l|: the division runs beside the square root, not after it
         nx = dx * inv_d
         ny = dy * inv_d
         h = w[R_RS * B + q] - dist
