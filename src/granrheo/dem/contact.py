@@ -147,11 +147,10 @@ def pair_law(FRICTION, LAW, UPDATE, k, j, nx, ny, h, c, vxi, vyi, wri, vel, omeg
 
 
 @inline
-def pair_force(FRICTION, LAW, k, j, dx, dy, d2, rs, vxi, vyi, wri, vf, omega, rad, zeta_k, delta, kn, kt, mu,
+def pair_force(FRICTION, LAW, k, j, dx, dy, d2, rs, vxi, vyi, wri, vel, omega, rad, zeta_k, delta, kn, kt, mu,
                dt):
     """``pair_law`` for the time step: the listed pair ``k`` (partner ``j``, separation ``(dx, dy)``,
-    ``d2 = |.|^2``, ``rs = R_i + R_j``), with the owner's velocity ``(vxi, vyi)`` and ``wri = R_i omega_i``, the
-    velocities as a flat view ``vf`` (``(2 N,)``: grain ``j`` at ``2 j, 2 j + 1``, ``0 <= j < 2^31``);
+    ``d2 = |.|^2``, ``rs = R_i + R_j``), with the owner's velocity ``(vxi, vyi)`` and ``wri = R_i omega_i``;
     advances the tangential history ``delta[k]``. Returns the force on ``j`` ``(fx, fy)``, the
     tangential force ``tf``, the overlap ``h``, the contact mask ``c``, ``n_y`` and ``zeta``."""
     dist = math.sqrt(d2)
@@ -163,8 +162,8 @@ def pair_force(FRICTION, LAW, k, j, dx, dy, d2, rs, vxi, vyi, wri, vf, omega, ra
     zeta = zeta_k[k]
     # ``pair_law`` with the history advanced, written out: one level of numba's IR inlining less in the step
     wrj = rad[j] * omega[j] if FRICTION else 0.0
-    fx, fy, nf, nc, tf, d = law(FRICTION, LAW, True, nx, ny, h, c, vxi - vf[2 * j], vyi - vf[2 * j + 1], wri, wrj,
-                                zeta, delta[k], kn, kt, mu, dt)
+    fx, fy, nf, nc, tf, d = law(FRICTION, LAW, True, nx, ny, h, c, vxi - vel[j, 0], vyi - vel[j, 1], wri, wrj, zeta,
+                                delta[k], kn, kt, mu, dt)
     if FRICTION:
         delta[k] = d
     return fx, fy, tf, h, c, ny, zeta

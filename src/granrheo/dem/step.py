@@ -103,18 +103,17 @@ LIST_OVERFLOW = 4  # the list overflowed (a bug or an exploding state)
 
 #: from this many flowing grains on, the blocked force loop with the vectorised law (``_block_forces_cell``)
 #: instead of the loop over owners (``_owner_loop_forces_cell``): the compile-time flag ``FLAT``
-#: (``System._flags``). On the same saved steady states (whole step, docs/dem.md "Measured") the loop over
-#: owners is 1.17x faster at n = 1000 and the blocked loop 1.2x faster than a scalar one at n = 5000. The branches of the loop over
-#: owners are predicted well while the predictor can learn their pattern, which repeats from step to step;
-#: beyond a few thousand grains it cannot (no hardware counters on that VM to confirm it).
+#: (``System._flags``). On the same saved steady states (whole step, docs/dem.md "Fourth round") the two loops cost
+#: about the same at n = 1000 (the blocked loop 1.01x the time of the other); at n = 5000 the blocked loop is faster. The
+#: branches of the loop over owners are predicted well while the predictor can learn their pattern, which repeats
+#: from step to step; beyond a few thousand grains it cannot (no hardware counters on that VM to confirm it).
 FLAT_MIN = 3000
 
-#: list indices are never negative; masked with this, LLVM knows it, and numba's wraparound of negative indices
-#: (a compare and a select per array access) drops out of the force loops
+#: list and grain indices are never negative; masked with this, LLVM knows it, and numba's wraparound of negative
+#: indices (a compare and a select per array access, and the registers they hold) drops out of the force loops.
+#: Every index the loops take from an array or a loop over a range (whose start LLVM cannot prove non-negative)
+#: is masked.
 NONNEG = (1 << 63) - 1
-#: grain indices fit in 31 bits (the list's partners are int32): masked with this, ``2 j`` is known non-negative
-#: too, the index of grain ``j`` in a flat view ``(2 N,)`` of an ``(N, 2)`` array (``_owner_forces``)
-GRAIN = (1 << 31) - 1
 
 # Gear order-3 corrector coefficients (Allen & Tildesley, Computer Simulation of Liquids, app. E)
 G0, G1, G3 = 1.0 / 6.0, 5.0 / 6.0, 1.0 / 3.0
@@ -141,16 +140,15 @@ def _height_terms(WALL, c, ny, dy, fy, zeta, top):
 
 
 @inline
-def _to_partner(FRICTION, SPILL, j, lim, fx, fy, tj, ff, torque, sj, sf, ns):
-    """A pair's force ``(fx, fy)`` and torque ``-tj`` on its partner ``j`` (``0 <= j < 2^31``): added to ``ff``
-    (the forces as a flat view, ``(2 N,)``) and ``torque``, or with ``SPILL`` for ``j >= lim`` spilled into
-    ``sj[ns], sf[ns]`` (see ``_block_forces_cell``); returns the new number of spilled forces. ``tj`` is read
-    only with ``FRICTION``."""
+def _to_partner(FRICTION, SPILL, j, lim, fx, fy, tj, force, torque, sj, sf, ns):
+    """A pair's force ``(fx, fy)`` and torque ``-tj`` on its partner ``j``: added to ``force, torque``, or with
+    ``SPILL`` for ``j >= lim`` spilled into ``sj[ns], sf[ns]`` (see ``_block_forces_cell``); returns the new
+    number of spilled forces. ``tj`` is read only with ``FRICTION``."""
     if not SPILL or j < lim:
         if FRICTION:
             torque[j] -= tj
-        ff[2 * j] += fx
-        ff[2 * j + 1] += fy
+        force[j, 0] += fx
+        force[j, 1] += fy
         return ns
     sj[ns] = j
     sf[ns, 0] = fx
@@ -162,24 +160,20 @@ def _to_partner(FRICTION, SPILL, j, lim, fx, fy, tj, ff, torque, sj, sf, ns):
 
 
 @inline
-def _owner_forces(FRICTION, LAW, WALL, SPILL, i, pf, vf, omega, rad, zeta_k, start, nbr, delta, ff, torque,
+def _owner_forces(FRICTION, LAW, WALL, SPILL, i, pos, vel, omega, rad, zeta_k, start, nbr, delta, force, torque,
                   kn, kt, mu, dt, L, inv_L, le, top0, lim, sj, sf, ns):
     """The pairs owned by grain ``i`` (half list): adds their forces and torques to the partners ``j > i``
     and returns those on ``i``, ``(fx, fy, torque, y stiffness and y damping of the top-wall contacts,
     max overlap, spilled forces)``; in the Lees-Edwards cell (``le = (Ly, 1/Ly, offset, V)``) the two sums
     are ``k_n sum (n_y l_y)^2`` and ``sum l_y F_y`` over all contacts instead (``_le_pair``). ``SPILL``:
-    the forces on partners ``j >= lim`` go to ``sj[ns:], sf[ns:]`` instead (``_block_forces_cell``).
-
-    ``pf, vf, ff`` are flat views ``(2 N,)`` of the positions, velocities and forces (grain ``j`` at ``2 j,
-    2 j + 1``): an index of a 2D array is multiplied by its row stride, a run-time value numba keeps in
-    the array's structure, one more register and an integer multiplication per access."""
+    the forces on partners ``j >= lim`` go to ``sj[ns:], sf[ns:]`` instead (``_block_forces_cell``)."""
     kyw = 0.0
     cyw = 0.0
     hmax = 0.0
-    xi = pf[2 * i]
-    yi = pf[2 * i + 1]
-    vxi = vf[2 * i]
-    vyi = vf[2 * i + 1]
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    vxi = vel[i, 0]
+    vyi = vel[i, 1]
     ri = rad[i]
     fxi = 0.0
     fyi = 0.0
@@ -188,28 +182,28 @@ def _owner_forces(FRICTION, LAW, WALL, SPILL, i, pf, vf, omega, rad, zeta_k, sta
     if FRICTION:
         wri = ri * omega[i]
     for k in range(start[i] & NONNEG, start[i + 1]):
-        k = k & NONNEG  # LLVM does not infer k >= 0 from the range's start (numba's wraparound, see NONNEG)
-        j = nbr[k] & GRAIN
+        k = k & NONNEG  # LLVM does not infer k >= 0 from a range's start (numba's wraparound, see NONNEG)
+        j = nbr[k] & NONNEG
         vxe = vxi
         if WALL_LE <= WALL <= WALL_LE_P:
-            dx, dy, vxe = _le_pair(pf[2 * j] - xi, pf[2 * j + 1] - yi, vxi, L, inv_L, le)
+            dx, dy, vxe = _le_pair(pos[j, 0] - xi, pos[j, 1] - yi, vxi, L, inv_L, le)
         else:
-            dx = min_image(pf[2 * j] - xi, L, inv_L)
-            dy = pf[2 * j + 1] - yi
+            dx = min_image(pos[j, 0] - xi, L, inv_L)
+            dy = pos[j, 1] - yi
         d2 = dx * dx + dy * dy
         rs = ri + rad[j]
         if d2 >= rs * rs:  # listed but not touching (about half the list): no force
             if FRICTION:
                 delta[k] = 0.0
             continue
-        fx, fy, tf, h, c, ny, zeta = pair_force(FRICTION, LAW, k, j, dx, dy, d2, rs, vxe, vyi, wri, vf, omega,
+        fx, fy, tf, h, c, ny, zeta = pair_force(FRICTION, LAW, k, j, dx, dy, d2, rs, vxe, vyi, wri, vel, omega,
                                               rad, zeta_k, delta, kn, kt, mu, dt)
         hmax = max(hmax, h)
         if FRICTION:
             ti -= ri * tf
         fxi -= fx
         fyi -= fy
-        ns = _to_partner(FRICTION, SPILL, j, lim, fx, fy, rad[j] * tf, ff, torque, sj, sf, ns)
+        ns = _to_partner(FRICTION, SPILL, j, lim, fx, fy, rad[j] * tf, force, torque, sj, sf, ns)
         # with a wall only the top-wall contacts add (the others' terms are +0.0): on a branch, predicted well,
         # their arithmetic and accumulators are off the path of the other contacts
         if WALL_LE <= WALL <= WALL_LE_P or j >= top0:
@@ -228,19 +222,16 @@ def _owner_loop_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega,
     cyw = 0.0
     hmax = 0.0
     ns = 0
-    pf = pos.reshape(pos.size)
-    vf = vel.reshape(vel.size)
-    ff = force.reshape(force.size)
     for i in range(i0, i1):
-        i = i & GRAIN
-        fxi, fyi, ti, ky, cy, h, ns = _owner_forces(FRICTION, LAW, WALL, SPILL, i, pf, vf, omega, rad, zeta_k,
-                                                    start, nbr, delta, ff, torque, kn, kt, mu, dt, L, inv_L, le,
+        i = i & NONNEG
+        fxi, fyi, ti, ky, cy, h, ns = _owner_forces(FRICTION, LAW, WALL, SPILL, i, pos, vel, omega, rad, zeta_k,
+                                                    start, nbr, delta, force, torque, kn, kt, mu, dt, L, inv_L, le,
                                                     top0, lim, sj, sf, ns)
         kyw += ky
         cyw += cy
         hmax = max(hmax, h)
-        ff[2 * i] += fxi
-        ff[2 * i + 1] += fyi
+        force[i, 0] += fxi
+        force[i, 1] += fyi
         if FRICTION:
             torque[i] += ti
     return kyw, cyw, hmax, ns
@@ -313,24 +304,20 @@ def _block_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad,
     cyw = 0.0
     hmax = 0.0
     ns = 0
-    # flat views (``_owner_forces``)
-    pf = pos.reshape(pos.size)
-    vf = vel.reshape(vel.size)
-    ff = force.reshape(force.size)
     for b0 in range(start[i0] & NONNEG, start[i1], B):
         # ---- which listed pairs touch
         m = 0
         for k in range(b0, min(b0 + B, start[i1])):
             k = k & NONNEG
-            m = m & GRAIN
-            i = own[k] & GRAIN
-            j = nbr[k] & GRAIN
+            m = m & NONNEG
+            i = own[k] & NONNEG
+            j = nbr[k] & NONNEG
             if WALL_LE <= WALL <= WALL_LE_P:
-                dx, dy, vxe = _le_pair(pf[2 * j] - pf[2 * i], pf[2 * j + 1] - pf[2 * i + 1], vf[2 * i], L, inv_L, le)
+                dx, dy, vxe = _le_pair(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], vel[i, 0], L, inv_L, le)
                 w[R_DVX * B + m] = vxe
             else:
-                dx = min_image(pf[2 * j] - pf[2 * i], L, inv_L)
-                dy = pf[2 * j + 1] - pf[2 * i + 1]
+                dx = min_image(pos[j, 0] - pos[i, 0], L, inv_L)
+                dy = pos[j, 1] - pos[i, 1]
             rs = rad[i] + rad[j]
             touch = dx * dx + dy * dy < rs * rs
             ck[m] = k
@@ -344,14 +331,14 @@ def _block_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad,
         # ---- what the law needs of the touching pairs
         for q in range(m):
             k = ck[q] & NONNEG
-            i = own[k] & GRAIN
-            j = nbr[k] & GRAIN
+            i = own[k] & NONNEG
+            j = nbr[k] & NONNEG
             if WALL_LE <= WALL <= WALL_LE_P:
-                w[R_DVX * B + q] = w[R_DVX * B + q] - vf[2 * j]
+                w[R_DVX * B + q] = w[R_DVX * B + q] - vel[j, 0]
             else:
-                w[R_DVX * B + q] = vf[2 * i] - vf[2 * j]
+                w[R_DVX * B + q] = vel[i, 0] - vel[j, 0]
                 w[R_TOP * B + q] = 1.0 if j >= top0 else 0.0
-            w[R_DVY * B + q] = vf[2 * i + 1] - vf[2 * j + 1]
+            w[R_DVY * B + q] = vel[i, 1] - vel[j, 1]
             w[R_ZETA * B + q] = zeta_k[k]
             if FRICTION:
                 ri = rad[i]
@@ -365,8 +352,8 @@ def _block_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad,
         # ---- forces, torques, history and sums
         for q in range(m):
             k = ck[q] & NONNEG
-            i = own[k] & GRAIN
-            j = nbr[k] & GRAIN
+            i = own[k] & NONNEG
+            j = nbr[k] & NONNEG
             fx = w[R_DX * B + q]
             fy = w[R_DY * B + q]
             hmax = max(hmax, w[R_RS * B + q])
@@ -375,9 +362,9 @@ def _block_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad,
             if FRICTION:
                 delta[k] = w[R_DEL * B + q]
                 torque[i] -= w[R_RI * B + q]
-            ff[2 * i] -= fx
-            ff[2 * i + 1] -= fy
-            ns = _to_partner(FRICTION, SPILL, j, lim, fx, fy, w[R_RJ * B + q], ff, torque, sj, sf, ns)
+            force[i, 0] -= fx
+            force[i, 1] -= fy
+            ns = _to_partner(FRICTION, SPILL, j, lim, fx, fy, w[R_RJ * B + q], force, torque, sj, sf, ns)
     return kn * kyw, cyw, hmax, ns
 
 
