@@ -180,7 +180,6 @@ def main():
     res["rebuild"] = tuple(v * nreb for v in reb)
 
     # chunk overhead: a compiled call with nsteps = 0, plus the two end sweeps
-    st = s.state_arrays()
     sim_rate = abs(s.sc[K.S_V]) / max(s.y_top, 1.0)
     nsps = args.chunk or max(1, int(round(1.0 / (40.0 * sim_rate * dt))))
     kernel, flags = s._kernel(), s._flags()
@@ -194,7 +193,6 @@ def main():
                 max(args.calls // 10, 5), args.repeats)
     res["observe"] = tuple(v / nsps for v in obs)
 
-    s2 = System.from_state(st)  # noqa: F841 (the state is unchanged by the part timings above)
     ns = 1e9 / n
     parts = ("forces", "verlet", "walls", "rebuild", "chunk", "observe")
     print(f"profile n={n} pairs_per_grain={s.npairs / n:.3f} rebuild_every={1 / max(nreb, 1e-12):.0f} "

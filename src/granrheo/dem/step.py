@@ -104,9 +104,10 @@ LIST_OVERFLOW = 4  # the list overflowed (a bug or an exploding state)
 #: from this many flowing grains on, the blocked force loop with the vectorised law (``_block_forces_cell``)
 #: instead of the loop over owners (``_owner_loop_forces_cell``): the compile-time flag ``FLAT``
 #: (``System._flags``). On the same saved steady states (whole step, docs/dem.md "Fourth round") the two loops cost
-#: about the same at n = 1000 (the blocked loop 1.01x the time of the other); at n = 5000 the blocked loop is faster. The
-#: branches of the loop over owners are predicted well while the predictor can learn their pattern, which repeats
-#: from step to step; beyond a few thousand grains it cannot (no hardware counters on that VM to confirm it).
+#: about the same at n = 1000 (the blocked loop 1.01x the time of the other); at n = 5000 the blocked loop is
+#: faster. The branches of the loop over owners are predicted well while the predictor can learn their pattern,
+#: which repeats from step to step; beyond a few thousand grains it cannot (no hardware counters on that VM to
+#: confirm it).
 FLAT_MIN = 3000
 
 #: list and grain indices are never negative; masked with this, LLVM knows it, and numba's wraparound of negative
