@@ -103,14 +103,17 @@ LIST_OVERFLOW = 4  # the list overflowed (a bug or an exploding state)
 
 #: from this many flowing grains on, the blocked force loop with the vectorised law (``_block_forces_cell``)
 #: instead of the loop over owners (``_owner_loop_forces_cell``): the compile-time flag ``FLAT``
-#: (``System._flags``). On the same saved steady states (whole step, docs/dem.md "Measured") the loop over
-#: owners is 1.17x faster at n = 1000 and the blocked loop 1.2x faster than a scalar one at n = 5000. The branches of the loop over
-#: owners are predicted well while the predictor can learn their pattern, which repeats from step to step;
-#: beyond a few thousand grains it cannot (no hardware counters on that VM to confirm it).
+#: (``System._flags``). On the same saved steady states (whole step, docs/dem.md "Fourth round") the two loops cost
+#: about the same at n = 1000 (the blocked loop 1.01x the time of the other); at n = 5000 the blocked loop is
+#: faster. The branches of the loop over owners are predicted well while the predictor can learn their pattern,
+#: which repeats from step to step; beyond a few thousand grains it cannot (no hardware counters on that VM to
+#: confirm it).
 FLAT_MIN = 3000
 
-#: list indices are never negative; masked with this, LLVM knows it, and numba's wraparound of negative indices
-#: (a compare and a select per array access) drops out of the force loops
+#: list and grain indices are never negative; masked with this, LLVM knows it, and numba's wraparound of negative
+#: indices (a compare and a select per array access, and the registers they hold) drops out of the force loops.
+#: Every index the loops take from an array or a loop over a range (whose start LLVM cannot prove non-negative)
+#: is masked.
 NONNEG = (1 << 63) - 1
 
 # Gear order-3 corrector coefficients (Allen & Tildesley, Computer Simulation of Liquids, app. E)
@@ -180,6 +183,7 @@ def _owner_forces(FRICTION, LAW, WALL, SPILL, i, pos, vel, omega, rad, zeta_k, s
     if FRICTION:
         wri = ri * omega[i]
     for k in range(start[i] & NONNEG, start[i + 1]):
+        k = k & NONNEG  # LLVM does not infer k >= 0 from a range's start (numba's wraparound, see NONNEG)
         j = nbr[k] & NONNEG
         vxe = vxi
         if WALL_LE <= WALL <= WALL_LE_P:
@@ -201,9 +205,12 @@ def _owner_forces(FRICTION, LAW, WALL, SPILL, i, pos, vel, omega, rad, zeta_k, s
         fxi -= fx
         fyi -= fy
         ns = _to_partner(FRICTION, SPILL, j, lim, fx, fy, rad[j] * tf, force, torque, sj, sf, ns)
-        dk, dc = _height_terms(WALL, c, ny, dy, fy, zeta, j >= top0)
-        kyw += dk
-        cyw += dc
+        # with a wall only the top-wall contacts add (the others' terms are +0.0): on a branch, predicted well,
+        # their arithmetic and accumulators are off the path of the other contacts
+        if WALL_LE <= WALL <= WALL_LE_P or j >= top0:
+            dk, dc = _height_terms(WALL, c, ny, dy, fy, zeta, 1.0)
+            kyw += dk
+            cyw += dc
     return fxi, fyi, ti, kn * kyw, cyw, hmax, ns
 
 
@@ -217,6 +224,7 @@ def _owner_loop_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega,
     hmax = 0.0
     ns = 0
     for i in range(i0, i1):
+        i = i & NONNEG
         fxi, fyi, ti, ky, cy, h, ns = _owner_forces(FRICTION, LAW, WALL, SPILL, i, pos, vel, omega, rad, zeta_k,
                                                     start, nbr, delta, force, torque, kn, kt, mu, dt, L, inv_L, le,
                                                     top0, lim, sj, sf, ns)
@@ -250,8 +258,9 @@ def _pair_block(FRICTION, LAW, WALL, m, w, kn, kt, mu, dt):
     for q in range(m):
         dx = w[R_DX * B + q]
         dy = w[R_DY * B + q]
-        dist = math.sqrt(dx * dx + dy * dy)
-        inv_d = 1.0 / dist
+        d2 = dx * dx + dy * dy
+        dist = math.sqrt(d2)
+        inv_d = dist * (1.0 / d2)  # 1/|l|: the division runs beside the square root, not after it
         nx = dx * inv_d
         ny = dy * inv_d
         h = w[R_RS * B + q] - dist
@@ -300,6 +309,8 @@ def _block_forces_cell(FRICTION, LAW, WALL, SPILL, i0, i1, pos, vel, omega, rad,
         # ---- which listed pairs touch
         m = 0
         for k in range(b0, min(b0 + B, start[i1])):
+            k = k & NONNEG
+            m = m & NONNEG
             i = own[k] & NONNEG
             j = nbr[k] & NONNEG
             if WALL_LE <= WALL <= WALL_LE_P:
