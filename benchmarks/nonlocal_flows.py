@@ -1,22 +1,35 @@
 #!/usr/bin/env python3
 """The DEM's stopping depth h_stop(theta) and Pouliquen's flow rule on thin inclines (dem/thin_incline.toml).
 
-    python benchmarks/nonlocal_flows.py run [--out runs/nonlocal/hstop]      # the DEM scan (~25 CPU-min)
+    python benchmarks/nonlocal_flows.py run [--start law|prepared] [--out runs/nonlocal/hstop] [--angles 16,17]
     python benchmarks/nonlocal_flows.py report [--out ...] [--law LAW.json]  # table + figure, seconds
 
-``run``: for each angle of ``ANGLES`` the layer depth is raised through ``N_GRID`` (n grains on L = 20 d:
-h ~ n / L d) until a layer flows; one more run at the geometric mean of the deepest stopped and the
-shallowest flowing n halves the bracket; ``FLOW_RULE_FACTORS`` deeper flowing layers give the flow rule;
-where every layer of the grid stopped, one of ``DEEP_N`` grains (about 39 d) is run.
-A layer below h_stop decelerates from its deposition and comes to rest (``stopped: true`` in summary.json,
-granrheo.dem.simulation.Simulation._has_stopped). h_stop is the geometric mean of the bracket, its error
-half the bracket's log-width (in h). Every run is cached in OUT/<angle>/n<n>/ (a rerun skips finished
-runs); each prints one line ``hstop angle=.. n=.. h=.. stopped=.. u_mean=.. cpu_s=..``.
+Two protocols (``--start``, ``run.gravity_start`` of the scene), each cached under OUT/<start>/:
 
-``report``: the table h_stop(theta) (DEM bracket; local mu(I): none; NGF with the law's ``nonlocal``
-block, bisection on the continuum incline) and the flow rule u_mean / sqrt(g h) = beta h / h_stop(theta)
-fitted to the flowing runs (beta with its standard error), into OUT/hstop.json and
-docs/figures/nonlocal_hstop.png. CPU seconds are ``time.process_time()`` of this process.
+* ``law`` (the default; h_stop proper): each layer starts as the steady flow of local mu(I) with the
+  reference law (every grain gets the law's velocity at its height and its spin,
+  ``Simulation._start_gravity_flow``) and is then left to the DEM: a layer below h_stop decelerates and
+  comes to rest, Pouliquen's h_stop(theta) (Phys. Fluids 11, 542, 1999: the depth at which a flow stops);
+* ``prepared``: each layer starts from its deposition, a loose block that falls onto the base and slides.
+  Near h_stop its outcome depends on that deposition: this brackets a depth between h_stop and h_start
+  (the hysteresis), the *deposit-start* bracket.
+
+``run``: for each angle of ``ANGLES`` (or ``--angles``) the layer depth is raised through ``N_GRID`` (n
+grains on L = 20 d: h ~ n / L d) until a layer flows; one more run at the geometric mean of the deepest
+stopped and the shallowest flowing n halves the bracket; ``FLOW_RULE_FACTORS`` deeper flowing layers give
+the flow rule; where every layer of the grid stopped, one of ``DEEP_N`` grains (about 39 d) is run.
+Each run ends in one of three outcomes (``outcome``): ``stopped`` (came to rest, ``stopped: true`` in
+summary.json, granrheo.dem.simulation.Simulation._has_stopped), ``flowing`` (reached a steady state) or
+``unresolved`` (neither within ``run.max_transient_strain``): an unresolved run is neither side of a
+bracket, and the report lists it. h_stop is the geometric mean of the bracket, its error half the bracket
+(in h). Every run is cached in OUT/<start>/a<angle>/n<n>/ (a rerun skips finished runs); each prints one
+line ``hstop start=.. angle=.. n=.. h=.. outcome=.. u_mean=.. cpu_s=..``.
+
+``report``: per protocol the table h_stop(theta) (DEM bracket; local mu(I): none; NGF with the law's
+``nonlocal`` block, bisection on the continuum incline, with its zero-flux base and with g = 0 at the
+base; the linearised ``tan theta = mu_s + (pi A / 2 h)^2``; the A each DEM h_stop implies) and the flow
+rule u_mean / sqrt(g h) = beta h / h_stop(theta) fitted to the flowing runs (beta with its standard error),
+into OUT/hstop.json and docs/figures/nonlocal_hstop.png. CPU seconds are ``time.process_time()``.
 """
 
 from __future__ import annotations
@@ -40,27 +53,142 @@ N_MAX = 420
 #: an angle at which every layer of N_GRID stopped gets one layer of DEEP_N grains (about 39 d), which
 #: bounds h_stop from below at twice the grid's depth (a layer that stops costs 1-2 minutes)
 DEEP_N = 800
+#: an angle at which the shallowest layer of N_GRID flows gets thinner layers, in this order, down to the
+#: first that stops (about 3 and 2.2 d): h_stop is then bracketed instead of bounded from above
+N_THIN = (60, 45)
+#: the start protocols (module docstring); the first is the one the report calls h_stop
+STARTS = ("flow", "law", "prepared")
+#: the angle at which the donor of a ``flow`` start flows steadily (every layer of N_GRID flows there)
+DONOR_ANGLE = 20.0
+OUTCOMES = ("stopped", "flowing", "unresolved")
 
 
-def _run_one(out: Path, angle: float, n: int) -> dict:
-    """One thin-incline run (cached): its summary plus depth h and mean velocity u_mean."""
+def outcome(row: dict) -> str:
+    """``stopped`` (came to rest), ``flowing`` (steady) or ``unresolved`` (neither: the transient reached
+    ``run.max_transient_strain`` while the layer still moved, a flow decelerating too slowly to tell).
+
+    A layer at rest through its whole averaging (``rest_speed``, the largest rms grain speed of the
+    averaging over sqrt(g h), below the simulation's ``REST_SPEED``) is stopped even when the run says
+    ``steady``: the transient's steadiness test can pass on the window in which the layer comes to rest,
+    before the rest test has its two windows at rest (``Simulation._has_stopped``); its averaging then
+    measures a packing at rest (u_mean ~ 1e-8 sqrt(g h))."""
+    from granrheo.dem.simulation import REST_SPEED
+
+    if row["stopped"] or row.get("rest_speed", math.inf) < REST_SPEED:
+        return "stopped"
+    return "flowing" if row["steady"] else "unresolved"
+
+
+def _run_one(out: Path, start: str, angle: float, n: int) -> dict:
+    """One thin-incline run of protocol ``start`` (cached): its summary plus depth h and mean velocity
+    u_mean; ``time`` counts this run from its start (a ``flow`` run: from the end of its donor)."""
     from granrheo.dem.scene import load_scene
     from granrheo.dem.simulation import Simulation
 
-    folder = out / f"a{angle:g}" / f"n{n}"
+    folder = out / start / f"a{angle:g}" / f"n{n}"
     cache = folder / "hstop_row.json"
     if cache.exists():
-        return json.loads(cache.read_text())
+        return _complete(json.loads(cache.read_text()))
+    donor = donor_run(out, n) if start == "flow" else None  # its CPU time is its own (printed)
     t0 = time.process_time()
-    sc = load_scene(SCENE, [f"geometry.n={n}", f"geometry.angle_deg={angle}", "measure.vtu=false",
-                            "measure.fabric=false"])
-    summ = Simulation(sc, folder).run()
-    row = {"angle_deg": angle, "n": n, "stopped": bool(summ["stopped"]), "steady": bool(summ["steady"]),
-           "cpu_s": time.process_time() - t0, "time": summ["time"], "run": str(folder)}
-    row.update(layer_measures(folder, sc.geometry.gravity))
-    folder.mkdir(parents=True, exist_ok=True)
+    sets = [f"geometry.n={n}", f"geometry.angle_deg={angle}", "measure.vtu=false", "measure.fabric=false"]
+    if donor is not None:
+        sim = continued_flow(load_scene(SCENE, sets), folder, donor)
+    else:
+        sim = Simulation(load_scene(SCENE, sets + [f"run.gravity_start={start}"]), folder)
+    t_start = sim.sys.time
+    summ = sim.run()
+    began = summ.get("gravity_start", {"from": "prepared"})
+    if began["from"] != start:  # the law had no start profile for this layer: not a flowing start
+        raise RuntimeError(f"{folder}: run.gravity_start = {start} but the run started from {began['from']} "
+                           f"({began.get('reason', '')})")
+    row = {"angle_deg": angle, "n": n, "start": start, "stopped": bool(summ["stopped"]),
+           "steady": bool(summ["steady"]), "notes": summ.get("notes", ""),
+           "cpu_s": time.process_time() - t0, "time": summ["time"] - t_start, "run": str(folder)}
+    row.update(layer_measures(folder, sim.scene.geometry.gravity))
+    row["rest_speed"] = rest_speed(folder, row["h"])
+    row = _complete(row)
     cache.write_text(json.dumps(row, indent=1))
     return row
+
+
+class NoDonor(RuntimeError):
+    """The layer does not flow steadily at DONOR_ANGLE: it has no ``flow`` start."""
+
+
+def donor_run(out: Path, n: int) -> Path:
+    """The steady flow of ``n`` grains at ``DONOR_ANGLE`` from its deposition (cached in
+    OUT/donor/a<angle>/n<n>/; ``run.strain = 1``: only its final state is used)."""
+    from granrheo.dem.scene import load_scene
+    from granrheo.dem.simulation import Simulation
+
+    folder = out / "donor" / f"a{DONOR_ANGLE:g}" / f"n{n}"
+    summ_path = folder / "summary.json"
+    if not summ_path.exists():
+        t0 = time.process_time()
+        sc = load_scene(SCENE, [f"geometry.n={n}", f"geometry.angle_deg={DONOR_ANGLE}", "run.strain=1",
+                                "measure.vtu=false", "measure.fabric=false"])
+        Simulation(sc, folder).run()
+        print(f"hstop donor angle={DONOR_ANGLE:g} n={n} cpu_s={time.process_time() - t0:.1f}", flush=True)
+    summ = json.loads(summ_path.read_text())
+    if summ["stopped"] or not summ["steady"]:
+        raise NoDonor(f"{folder}: the donor of a flow start did not reach a steady flow at "
+                           f"{DONOR_ANGLE:g} deg ({summ.get('notes', '')})")
+    return folder
+
+
+def continued_flow(scene, folder: Path, donor: Path):
+    """A Simulation of ``scene`` (the same layer at another ``geometry.angle_deg``) that starts its
+    transient from the last state of ``donor`` (a steady flow, ``donor_run``): positions, velocities,
+    spins and contacts kept, gravity turned to the scene's angle. This is ``Simulation.from_neighbour``
+    (which takes plane-shear donors only) for a gravity flow: it sets the same private members
+    (``_attach``, ``sys``, ``state``, ``_set_V``, ``_nominal_rate``, ``_setup_bins``) as that method does."""
+    from granrheo.dem import step as K
+    from granrheo.dem.simulation import RunState, Samples, Simulation, load_run
+    from granrheo.dem.variant import parameters
+
+    _, system, _, dstate = load_run(donor / "checkpoint.npz")
+    sim = Simulation.__new__(Simulation)
+    sim._attach(scene, folder, True, False, system, Samples(), RunState())
+    s, st = sim.sys, sim.state
+    prm = parameters(scene)
+    s.prm[K.P_GX], s.prm[K.P_GY] = prm[K.P_GX], prm[K.P_GY]
+    s.rebuild()
+    steps0 = s.steps  # this run's step count starts at zero (the donor's steps are the donor's cost)
+    s.ic[K.I_STEP] -= steps0
+    s.ic[K.I_SB] -= steps0
+    st.phase = "transient"
+    st.t_prepare_end = s.time
+    st.start = {"from": str(donor), "angle_deg": DONOR_ANGLE}
+    st.gravity_start = {"from": "flow", "donor": str(donor), "donor_angle_deg": DONOR_ANGLE}
+    sim._set_V(0.0)
+    st.gd_est = sim._nominal_rate()
+    sim._setup_bins()
+    return sim
+
+
+def _complete(row: dict) -> dict:
+    """A cached row with its protocol (rows without one started from the deposition), the rms speed of
+    its averaging (``rest_speed``, from its run folder where the row lacks it) and its outcome."""
+    row.setdefault("start", "prepared")
+    if "rest_speed" not in row and Path(row.get("run", "")).joinpath("timeseries.npz").exists():
+        row["rest_speed"] = rest_speed(Path(row["run"]), row["h"])
+    row["outcome"] = outcome(row)
+    return row
+
+
+def rest_speed(folder: Path, h: float) -> float:
+    """The largest rms grain speed ``sqrt(2 E_kin / M)`` over the averaging samples of a run, over
+    sqrt(g h) (E_kin of the flowing grains, translation and rotation; M their mass; g the scene's)."""
+    with np.load(folder / "timeseries.npz") as z:
+        E = z["E_kin"][z["phase"] == 2]
+    with np.load(folder / "profiles.npz") as z:
+        M = float(np.sum(z["rho"]) * float(z["bin_width"]))
+    summ = json.loads((folder / "summary.json").read_text())
+    if E.size == 0:
+        return math.nan
+    g = summ["scene"]["geometry"]["gravity"]
+    return float(math.sqrt(2.0 * max(float(E.max()), 0.0) / (M * summ["L"])) / math.sqrt(g * h))
 
 
 def layer_measures(folder: Path, gravity: float) -> dict:
@@ -81,78 +209,94 @@ def layer_measures(folder: Path, gravity: float) -> dict:
     return {"h": h, "nu_bulk": nu_b, "u_mean": u_mean, "Fr": u_mean / math.sqrt(gravity * h)}
 
 
-def scan(out: Path) -> list[dict]:
+def scan(out: Path, start: str = STARTS[0], angles=ANGLES) -> list[dict]:
+    """The runs of ``start`` at ``angles`` (module docstring): the grid up to the first flowing layer
+    (an unresolved layer does not end the grid), the bisection of the bracket, the flow-rule layers."""
     rows = []
-    for angle in ANGLES:
+    for angle in angles:
         seen = {}
+
+        def run(n):
+            seen[n] = _run_one(out, start, angle, n)
+            _print(seen[n])
+
         for n in N_GRID:
-            r = _run_one(out, angle, n)
-            seen[n] = r
-            _print(r)
-            if not r["stopped"]:
+            run(n)
+            if seen[n]["outcome"] == "flowing":
                 break
-        stopped = [n for n, r in seen.items() if r["stopped"]]
-        flowing = [n for n, r in seen.items() if not r["stopped"]]
+        if seen[N_GRID[0]]["outcome"] == "flowing":
+            for n in N_THIN:
+                try:
+                    run(n)
+                except NoDonor as exc:
+                    print(f"hstop skip start={start} angle={angle:g} n={n}: {exc}", flush=True)
+                    break
+                if seen[n]["outcome"] == "stopped":
+                    break
+        stopped = [n for n, r in seen.items() if r["outcome"] == "stopped"]
+        flowing = [n for n, r in seen.items() if r["outcome"] == "flowing"]
         if not flowing:
-            r = _run_one(out, angle, DEEP_N)
-            seen[DEEP_N] = r
-            _print(r)
+            run(DEEP_N)
         if stopped and flowing:
             lo, hi = max(stopped), min(flowing)
             mid = int(round(math.sqrt(lo * hi)))
             if lo < mid < hi:
-                r = _run_one(out, angle, mid)
-                seen[mid] = r
-                _print(r)
-        flowing = sorted(n for n, r in seen.items() if not r["stopped"])
+                run(mid)
+        flowing = sorted(n for n, r in seen.items() if r["outcome"] == "flowing")
         if flowing:
             for f in FLOW_RULE_FACTORS:
                 n = int(round(flowing[0] * f))
                 if n <= N_MAX and n not in seen:
-                    r = _run_one(out, angle, n)
-                    seen[n] = r
-                    _print(r)
+                    run(n)
         rows.extend(seen.values())
     return rows
 
 
 def _print(r: dict) -> None:
-    print(f"hstop angle={r['angle_deg']:g} n={r['n']} h={r['h']:.3g} stopped={r['stopped']} "
-          f"steady={r['steady']} u_mean={r['u_mean']:.3g} Fr={r['Fr']:.3g} cpu_s={r['cpu_s']:.1f}", flush=True)
+    print(f"hstop start={r['start']} angle={r['angle_deg']:g} n={r['n']} h={r['h']:.3g} outcome={r['outcome']} "
+          f"u_mean={r['u_mean']:.3g} Fr={r['Fr']:.3g} t={r['time']:.0f} cpu_s={r['cpu_s']:.1f}", flush=True)
 
 
-def load_rows(out: Path) -> list[dict]:
-    return [json.loads(p.read_text()) for p in sorted(out.glob("a*/n*/hstop_row.json"))]
+def load_rows(out: Path, start: str) -> list[dict]:
+    """The cached rows of protocol ``start`` under OUT/<start>/."""
+    return [_complete(json.loads(p.read_text())) for p in sorted((out / start).glob("a*/n*/hstop_row.json"))]
 
 
 def hstop_table(rows: list[dict]) -> dict:
-    """angle -> {h_lo, h_hi, h_stop, h_stop_err, bistable} from the deepest stopped and the shallowest
-    flowing layer. When a layer flows that is thinner than one that stopped (``bistable``: near h_stop
-    the outcome depends on the deposition, the hysteresis between h_stop and h_start), the band between
-    them is the bracket. h_stop is the geometric mean of the bracket, its error half the bracket."""
+    """angle -> {h_lo, h_hi, h_stop, h_stop_err, bistable, unresolved} from the deepest stopped and the
+    shallowest flowing layer. When a layer flows that is thinner than one that stopped (``bistable``: the
+    outcome depends on how the layer started, the hysteresis between h_stop and h_start), the band
+    between them is the bracket. h_stop is the geometric mean of the bracket, its error half the bracket.
+    ``unresolved`` lists the depths of the runs that neither stopped nor became steady: no side of the
+    bracket; ``unresolved_in_bracket`` says whether one lies inside it or beyond its open end (the
+    bracket then rests on the resolved runs only)."""
     out = {}
     for angle in sorted({r["angle_deg"] for r in rows}):
         rs = [r for r in rows if r["angle_deg"] == angle]
-        st = [r["h"] for r in rs if r["stopped"]]
-        fl = [r["h"] for r in rs if not r["stopped"]]
+        st = [r["h"] for r in rs if outcome(r) == "stopped"]
+        fl = [r["h"] for r in rs if outcome(r) == "flowing"]
+        un = sorted(r["h"] for r in rs if outcome(r) == "unresolved")
         a = max(st) if st else None
         b = min(fl) if fl else None
         row = {"h_lo": a, "h_hi": b, "h_stop": None, "h_stop_err": None,
-               "bistable": bool(st and fl and b < a)}
+               "bistable": bool(st and fl and b < a), "n_runs": len(rs), "unresolved": un}
         if a is not None and b is not None:
             lo, hi = min(a, b), max(a, b)
             row.update(h_lo=lo, h_hi=hi, h_stop=math.sqrt(lo * hi), h_stop_err=0.5 * (hi - lo))
+        lo = row["h_lo"] if row["h_lo"] is not None else -math.inf
+        hi = row["h_hi"] if row["h_hi"] is not None else math.inf
+        row["unresolved_in_bracket"] = any(lo < h < hi for h in un)
         out[angle] = row
     return out
 
 
 def flow_rule(rows: list[dict], table: dict) -> dict:
     """beta of u_mean / sqrt(g h) = beta h / h_stop(theta) (least squares through the origin over the
-    flowing runs of the angles with a measured h_stop), with its standard error."""
+    flowing runs of the angles with a measured h_stop in ``table``), with its standard error."""
     x, y = [], []
     for r in rows:
         t = table.get(r["angle_deg"])
-        if r["stopped"] or not t or not t["h_stop"]:
+        if outcome(r) != "flowing" or not t or not t["h_stop"]:
             continue
         x.append(r["h"] / t["h_stop"])
         y.append(r["Fr"])
@@ -169,14 +313,21 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("what", choices=("run", "report"))
     ap.add_argument("--out", default=str(ROOT / "runs" / "nonlocal" / "hstop"))
+    ap.add_argument("--start", choices=STARTS, default=STARTS[0],
+                    help="run: the start protocol (run.gravity_start) of the layers (default: %(default)s)")
+    ap.add_argument("--angles", help="run: comma-separated angles in deg (default: %s)" % ",".join(map(str, ANGLES)))
     ap.add_argument("--law", default=str(LAW))
     ap.add_argument("--figures", default=str(ROOT / "docs" / "figures"))
     a = ap.parse_args(argv)
     out = Path(a.out)
     t0 = time.process_time()
     if a.what == "run":
-        scan(out)
-        print(f"hstop_scan cpu_s={time.process_time() - t0:.1f}")
+        try:
+            angles = tuple(float(x) for x in a.angles.split(",")) if a.angles else ANGLES
+        except ValueError:
+            ap.error(f"--angles {a.angles!r}: comma-separated numbers (deg)")
+        scan(out, a.start, angles)
+        print(f"hstop_scan start={a.start} cpu_s={time.process_time() - t0:.1f}")
         return 0
     from nonlocal_report import report  # the report needs the nonlocal solver (benchmarks/nonlocal_report.py)
 
