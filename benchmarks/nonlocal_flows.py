@@ -1,24 +1,29 @@
 #!/usr/bin/env python3
 """The DEM's stopping depth h_stop(theta) and Pouliquen's flow rule on thin inclines (dem/thin_incline.toml).
 
-    python benchmarks/nonlocal_flows.py run [--start law|prepared] [--out runs/nonlocal/hstop] [--angles 16,17]
-    python benchmarks/nonlocal_flows.py report [--out ...] [--law LAW.json]  # table + figure, seconds
+    python benchmarks/nonlocal_flows.py run [--start flow|law|prepared] [--out runs/nonlocal/hstop] [--angles 16,17]
+    python benchmarks/nonlocal_flows.py report [--out ...] [--law LAW.json]  # tables + figure, seconds
 
-Two protocols (``--start``, ``run.gravity_start`` of the scene), each cached under OUT/<start>/:
+Three ways to start a layer (``--start``), each cached under OUT/<start>/:
 
-* ``law`` (the default; h_stop proper): each layer starts as the steady flow of local mu(I) with the
-  reference law (every grain gets the law's velocity at its height and its spin,
-  ``Simulation._start_gravity_flow``) and is then left to the DEM: a layer below h_stop decelerates and
-  comes to rest, Pouliquen's h_stop(theta) (Phys. Fluids 11, 542, 1999: the depth at which a flow stops);
-* ``prepared``: each layer starts from its deposition, a loose block that falls onto the base and slides.
-  Near h_stop its outcome depends on that deposition: this brackets a depth between h_stop and h_start
-  (the hysteresis), the *deposit-start* bracket.
+* ``flow`` (the default; Pouliquen's h_stop, Phys. Fluids 11, 542, 1999: the depth at which a flowing
+  layer comes to rest): the layer first flows steadily at ``DONOR_ANGLE`` (20 deg, from its deposition;
+  cached in OUT/donor/), then gravity is turned to the angle and the flow, positions, velocities, spins
+  and contacts kept, decelerates: it comes to rest below h_stop and settles to the slower steady flow
+  above it (``continued_flow``);
+* ``law``: the layer starts as the steady flow of local mu(I) with the reference law (``run.gravity_start
+  = "law"``: every grain gets the law's velocity at its height and its spin,
+  ``Simulation._start_gravity_flow``). For these thin layers the law's flow is two to four times slower
+  than the DEM's, so this is a weak start, not the DEM's flowing state;
+* ``prepared``: the layer starts from its deposition (``run.gravity_start = "prepared"``), a loose block
+  that falls onto the base and slides: the *deposit-start* bracket, a depth between h_stop and h_start
+  (the hysteresis of a layer that starts from rest).
 
 ``run``: for each angle of ``ANGLES`` (or ``--angles``) the layer depth is raised through ``N_GRID`` (n
 grains on L = 20 d: h ~ n / L d) until a layer flows; one more run at the geometric mean of the deepest
 stopped and the shallowest flowing n halves the bracket; ``FLOW_RULE_FACTORS`` deeper flowing layers give
-the flow rule; where every layer of the grid stopped, one of ``DEEP_N`` grains (about 39 d) is run.
-Each run ends in one of three outcomes (``outcome``): ``stopped`` (came to rest, ``stopped: true`` in
+the flow rule; where every layer of the grid stopped, one of ``DEEP_N`` grains (about 39 d) is run, and
+where its shallowest layer flowed, thinner ones (``N_THIN``) down to the first that stops. Each run ends in one of three outcomes (``outcome``): ``stopped`` (came to rest, ``stopped: true`` in
 summary.json, granrheo.dem.simulation.Simulation._has_stopped), ``flowing`` (reached a steady state) or
 ``unresolved`` (neither within ``run.max_transient_strain``): an unresolved run is neither side of a
 bracket, and the report lists it. h_stop is the geometric mean of the bracket, its error half the bracket
@@ -54,62 +59,89 @@ N_MAX = 420
 #: bounds h_stop from below at twice the grid's depth (a layer that stops costs 1-2 minutes)
 DEEP_N = 800
 #: an angle at which the shallowest layer of N_GRID flows gets thinner layers, in this order, down to the
-#: first that stops (about 3 and 2.2 d): h_stop is then bracketed instead of bounded from above
-N_THIN = (60, 45)
+#: first that stops (about 3.1 d; the scene's slabs need n >= 56 with THIN_SETS): h_stop is then
+#: bracketed instead of bounded from above
+N_THIN = (60,)
+#: the slabs of the layers thinner than N_GRID's (the scene's 0.5 d needs three within the layer: 3.5 d)
+THIN_SETS = ("measure.bin_width=0.25",)
 #: the start protocols (module docstring); the first is the one the report calls h_stop
 STARTS = ("flow", "law", "prepared")
 #: the angle at which the donor of a ``flow`` start flows steadily (every layer of N_GRID flows there)
 DONOR_ANGLE = 20.0
+#: the averaging of every run of the scan (the scene's run.strain is 5): a layer just above its stopping
+#: depth flows intermittently and may stop after 5 strain (the 4.2 d flow start at 16 deg: steady by the
+#: transient's test and flowing for 5 strain of averaging, at rest after 10); only a layer that flows to
+#: the end of CONFIRM_STRAIN counts as flowing
+CONFIRM_STRAIN = 30.0
 OUTCOMES = ("stopped", "flowing", "unresolved")
+#: the end of the averaging whose rms grain speed says whether a layer is at rest at the end (``outcome``)
+END_FRACTION = 0.1
 
 
 def outcome(row: dict) -> str:
     """``stopped`` (came to rest), ``flowing`` (steady) or ``unresolved`` (neither: the transient reached
     ``run.max_transient_strain`` while the layer still moved, a flow decelerating too slowly to tell).
 
-    A layer at rest through its whole averaging (``rest_speed``, the largest rms grain speed of the
-    averaging over sqrt(g h), below the simulation's ``REST_SPEED``) is stopped even when the run says
-    ``steady``: the transient's steadiness test can pass on the window in which the layer comes to rest,
-    before the rest test has its two windows at rest (``Simulation._has_stopped``); its averaging then
-    measures a packing at rest (u_mean ~ 1e-8 sqrt(g h))."""
+    A layer at rest at the end of its averaging (``end_speed``, the largest rms grain speed over the last
+    ``END_FRACTION`` of the averaging samples, over sqrt(g h), below the simulation's ``REST_SPEED``) is
+    stopped even when the run says ``steady``: the transient's steadiness test can pass while a
+    decelerating layer still moves, or on the window in which it comes to rest, before the rest test has
+    its two windows at rest (``Simulation._has_stopped``); such a layer then stops within its averaging
+    (a 7.6 d flow start at 15.5 deg with 5 strain of averaging: u_mean 0.03 sqrt(g h), at rest at its end).
+    A steady layer averaged over less than ``CONFIRM_STRAIN`` is unresolved (``scan`` continues it)."""
     from granrheo.dem.simulation import REST_SPEED
 
-    if row["stopped"] or row.get("rest_speed", math.inf) < REST_SPEED:
+    if row["stopped"] or row.get("end_speed", math.inf) < REST_SPEED:
         return "stopped"
-    return "flowing" if row["steady"] else "unresolved"
+    confirmed = row.get("strain_averaged", CONFIRM_STRAIN) >= CONFIRM_STRAIN - 1e-6
+    return "flowing" if row["steady"] and confirmed else "unresolved"
 
 
 def _run_one(out: Path, start: str, angle: float, n: int) -> dict:
     """One thin-incline run of protocol ``start`` (cached): its summary plus depth h and mean velocity
-    u_mean; ``time`` counts this run from its start (a ``flow`` run: from the end of its donor)."""
+    u_mean; ``time`` counts this run from its start (a ``flow`` run: from the end of its donor). A cached
+    flowing run averaged over less than ``CONFIRM_STRAIN`` is continued to it (``Simulation.resume``)."""
     from granrheo.dem.scene import load_scene
     from granrheo.dem.simulation import Simulation
 
     folder = out / start / f"a{angle:g}" / f"n{n}"
     cache = folder / "hstop_row.json"
+    scene = load_scene(SCENE, _sets(n) + [f"geometry.angle_deg={angle}", f"run.strain={CONFIRM_STRAIN:g}"]
+                       + ([] if start == "flow" else [f"run.gravity_start={start}"]))
     if cache.exists():
-        return _complete(json.loads(cache.read_text()))
+        row = _complete({**json.loads(cache.read_text()), "run": str(folder)})
+        if not (row["outcome"] == "unresolved" and row["steady"]):  # only a short steady run is continued
+            return row
+        t0 = time.process_time()
+        summ = Simulation.resume(folder, scene).run()
+        return _row(folder, start, angle, n, summ, row["t_start"], row["cpu_s"] + time.process_time() - t0)
     donor = donor_run(out, n) if start == "flow" else None  # its CPU time is its own (printed)
     t0 = time.process_time()
-    sets = [f"geometry.n={n}", f"geometry.angle_deg={angle}", "measure.vtu=false", "measure.fabric=false"]
-    if donor is not None:
-        sim = continued_flow(load_scene(SCENE, sets), folder, donor)
-    else:
-        sim = Simulation(load_scene(SCENE, sets + [f"run.gravity_start={start}"]), folder)
+    sim = continued_flow(scene, folder, donor) if donor is not None else Simulation(scene, folder)
     t_start = sim.sys.time
     summ = sim.run()
     began = summ.get("gravity_start", {"from": "prepared"})
     if began["from"] != start:  # the law had no start profile for this layer: not a flowing start
         raise RuntimeError(f"{folder}: run.gravity_start = {start} but the run started from {began['from']} "
                            f"({began.get('reason', '')})")
+    return _row(folder, start, angle, n, summ, t_start, time.process_time() - t0)
+
+
+def _row(folder: Path, start: str, angle: float, n: int, summ: dict, t_start: float, cpu_s: float) -> dict:
+    """The cached row of a finished run (hstop_row.json in its folder)."""
     row = {"angle_deg": angle, "n": n, "start": start, "stopped": bool(summ["stopped"]),
-           "steady": bool(summ["steady"]), "notes": summ.get("notes", ""),
-           "cpu_s": time.process_time() - t0, "time": summ["time"] - t_start, "run": str(folder)}
-    row.update(layer_measures(folder, sim.scene.geometry.gravity))
-    row["rest_speed"] = rest_speed(folder, row["h"])
+           "steady": bool(summ["steady"]), "notes": summ.get("notes", ""), "strain_averaged": summ["strain_averaged"],
+           "cpu_s": cpu_s, "time": summ["time"] - t_start, "t_start": t_start, "run": str(folder)}
+    row.update(layer_measures(folder, summ["scene"]["geometry"]["gravity"]))
+    row["end_speed"] = end_speed(folder, row["h"])
     row = _complete(row)
-    cache.write_text(json.dumps(row, indent=1))
+    (folder / "hstop_row.json").write_text(json.dumps(row, indent=1))
     return row
+
+
+def _sets(n: int) -> list[str]:
+    """The scene overrides of a layer of ``n`` grains (any angle, any start)."""
+    return [f"geometry.n={n}", "measure.vtu=false", "measure.fabric=false", *(THIN_SETS if n < N_GRID[0] else ())]
 
 
 class NoDonor(RuntimeError):
@@ -126,8 +158,7 @@ def donor_run(out: Path, n: int) -> Path:
     summ_path = folder / "summary.json"
     if not summ_path.exists():
         t0 = time.process_time()
-        sc = load_scene(SCENE, [f"geometry.n={n}", f"geometry.angle_deg={DONOR_ANGLE}", "run.strain=1",
-                                "measure.vtu=false", "measure.fabric=false"])
+        sc = load_scene(SCENE, _sets(n) + [f"geometry.angle_deg={DONOR_ANGLE}", "run.strain=1"])
         Simulation(sc, folder).run()
         print(f"hstop donor angle={DONOR_ANGLE:g} n={n} cpu_s={time.process_time() - t0:.1f}", flush=True)
     summ = json.loads(summ_path.read_text())
@@ -168,20 +199,27 @@ def continued_flow(scene, folder: Path, donor: Path):
 
 
 def _complete(row: dict) -> dict:
-    """A cached row with its protocol (rows without one started from the deposition), the rms speed of
-    its averaging (``rest_speed``, from its run folder where the row lacks it) and its outcome."""
+    """A cached row with its protocol (rows without one started from the deposition), its averaged
+    strain, the rms speed at the end of its averaging (``end_speed``; both from its run folder where the
+    row lacks them) and its outcome."""
     row.setdefault("start", "prepared")
-    if "rest_speed" not in row and Path(row.get("run", "")).joinpath("timeseries.npz").exists():
-        row["rest_speed"] = rest_speed(Path(row["run"]), row["h"])
+    row.setdefault("t_start", 0.0)
+    folder = Path(row.get("run", ""))
+    if "strain_averaged" not in row and (folder / "summary.json").exists():
+        row["strain_averaged"] = json.loads((folder / "summary.json").read_text())["strain_averaged"]
+    if "end_speed" not in row and (folder / "timeseries.npz").exists():
+        row["end_speed"] = end_speed(folder, row["h"])
     row["outcome"] = outcome(row)
     return row
 
 
-def rest_speed(folder: Path, h: float) -> float:
-    """The largest rms grain speed ``sqrt(2 E_kin / M)`` over the averaging samples of a run, over
-    sqrt(g h) (E_kin of the flowing grains, translation and rotation; M their mass; g the scene's)."""
+def end_speed(folder: Path, h: float) -> float:
+    """The largest rms grain speed ``sqrt(2 E_kin / M)`` over the last ``END_FRACTION`` of the averaging
+    samples of a run, over sqrt(g h) (E_kin of the flowing grains, translation and rotation; M their
+    mass; g the scene's)."""
     with np.load(folder / "timeseries.npz") as z:
         E = z["E_kin"][z["phase"] == 2]
+    E = E[int((1.0 - END_FRACTION) * E.size):]
     with np.load(folder / "profiles.npz") as z:
         M = float(np.sum(z["rho"]) * float(z["bin_width"]))
     summ = json.loads((folder / "summary.json").read_text())
@@ -249,6 +287,11 @@ def scan(out: Path, start: str = STARTS[0], angles=ANGLES) -> list[dict]:
                 if n <= N_MAX and n not in seen:
                     run(n)
         rows.extend(seen.values())
+    # the cached flowing runs the grid did not visit (e.g. of an earlier grid) are continued to CONFIRM_STRAIN
+    for r in load_rows(out, start):
+        if r["angle_deg"] in angles and r["outcome"] == "unresolved" and r["steady"]:
+            rows.append(_run_one(out, start, r["angle_deg"], r["n"]))
+            _print(rows[-1])
     return rows
 
 

@@ -1,8 +1,8 @@
 """The h_stop(theta) scan of benchmarks/nonlocal_flows.py: outcomes, brackets, implied A (issue 12, item 4).
 
 On synthetic rows (no DEM): a run is ``stopped``, ``flowing`` or ``unresolved``; an unresolved run is no
-side of a bracket; a layer at rest through its averaging is stopped even when the simulation called it
-steady; a thinner flowing layer below a stopped one makes the band between them the bracket (bistable);
+side of a bracket; a layer at rest at the end of its averaging is stopped even when the simulation called
+it steady, and a steady layer averaged over less than ``CONFIRM_STRAIN`` is unresolved; a thinner flowing layer below a stopped one makes the band between them the bracket (bistable);
 the A implied by the linearised stopping depth inverts ``linearised_hstop``; one A fits angles that agree
 and not angles that do not. The DEM side (a flowing start that stops and one that keeps flowing) is
 ``test_flow_start_stops_below_and_flows_above``.
@@ -20,22 +20,25 @@ import nonlocal_flows as nf  # noqa: E402
 import nonlocal_report as nr  # noqa: E402
 
 
-def row(angle, h, what, start="flow", rest_speed=None):
+def row(angle, h, what, start="flow", end_speed=None):
     r = {"angle_deg": angle, "n": int(20 * h), "h": h, "start": start, "stopped": what == "stopped",
          "steady": what in ("flowing", "steady at rest"), "Fr": 0.25 * h / 5.0, "cpu_s": 1.0}
     if what == "steady at rest":
-        r["rest_speed"] = 1e-6
-    elif rest_speed is not None:
-        r["rest_speed"] = rest_speed
+        r["end_speed"] = 1e-6
+    elif end_speed is not None:
+        r["end_speed"] = end_speed
     return r
 
 
 def test_outcomes():
     assert nf.outcome(row(17, 5, "stopped")) == "stopped"
-    assert nf.outcome(row(17, 5, "flowing", rest_speed=0.3)) == "flowing"
+    assert nf.outcome(row(17, 5, "flowing", end_speed=0.3)) == "flowing"
     assert nf.outcome(row(17, 5, "unresolved")) == "unresolved"
     # the transient called it steady on the window it came to rest in; its averaging is at rest
     assert nf.outcome(row(17, 5, "steady at rest")) == "stopped"
+    # steady but averaged over less than CONFIRM_STRAIN: not yet a flow that persists
+    assert nf.outcome({**row(17, 5, "flowing"), "strain_averaged": 5.0}) == "unresolved"
+    assert nf.outcome({**row(17, 5, "flowing"), "strain_averaged": nf.CONFIRM_STRAIN}) == "flowing"
 
 
 def test_bracket_and_unresolved_runs():
@@ -84,16 +87,19 @@ def test_implied_A_inverts_the_linearised_depth_and_one_A_tests_consistency():
 
 
 def test_flow_start_stops_below_and_flows_above(tmp_path):
-    """A 4 d layer (n = 80) flowing steadily at 20 deg, continued at 15 deg, comes to rest; continued at
-    17 deg it keeps flowing. Measured (granrheo 0.1.0, 2026-12-18, ``python benchmarks/nonlocal_flows.py
-    run --start flow``): the 4.2 d layer at 17 deg flows at u_mean / sqrt(g h) = 0.24, and at 15 deg every
-    layer of the scan up to 39 d stops; both are far from the rest threshold (REST_SPEED = 1e-3)."""
+    """A 4.2 d layer (n = 80) flowing steadily at 20 deg, continued at 15 deg, comes to rest; continued at
+    18 deg it keeps flowing through CONFIRM_STRAIN. Both are far from their stopping depth (granrheo 0.1.0,
+    2026-12-18, ``python benchmarks/nonlocal_flows.py run --start flow``): at 15 deg the flow starts of
+    every depth up to 39 d stop, at 18 deg a 3.2 d layer still flows; the 4.2 d one at u_mean / sqrt(g h) =
+    0.33, far above the rest threshold (REST_SPEED = 1e-3). A continuation that kept the donor's 20 deg
+    gravity would not stop at 15 deg; so the test fails when the angle is not turned."""
     r15 = nf._run_one(tmp_path, "flow", 15.0, 80)
-    r17 = nf._run_one(tmp_path, "flow", 17.0, 80)
+    r18 = nf._run_one(tmp_path, "flow", 18.0, 80)
     assert r15["outcome"] == "stopped", r15
-    assert r17["outcome"] == "flowing" and r17["Fr"] > 0.1, r17
+    assert r18["outcome"] == "flowing" and r18["Fr"] > 0.1, r18
+    assert r18["strain_averaged"] >= nf.CONFIRM_STRAIN - 1e-6
     # the continued run starts from the donor's steady state, not from a deposit
     import json
 
-    summ = json.loads((tmp_path / "flow" / "a17" / "n80" / "summary.json").read_text())
+    summ = json.loads((tmp_path / "flow" / "a18" / "n80" / "summary.json").read_text())
     assert summ["gravity_start"]["from"] == "flow" and summ["gravity_start"]["donor_angle_deg"] == nf.DONOR_ANGLE
