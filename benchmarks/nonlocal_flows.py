@@ -13,8 +13,8 @@ Three ways to start a layer (``--start``), each cached under OUT/<start>/:
   above it (``continued_flow``);
 * ``law``: the layer starts as the steady flow of local mu(I) with the reference law (``run.gravity_start
   = "law"``: every grain gets the law's velocity at its height and its spin,
-  ``Simulation._start_gravity_flow``). For these thin layers the law's flow is two to four times slower
-  than the DEM's, so this is a weak start, not the DEM's flowing state;
+  ``Simulation._start_gravity_flow``). For these thin layers the law's flow is about half as fast as the
+  DEM's (docs/validation.md), so this is a weak start, not the DEM's flowing state;
 * ``prepared``: the layer starts from its deposition (``run.gravity_start = "prepared"``), a loose block
   that falls onto the base and slides: the *deposit-start* bracket, a depth between h_stop and h_start
   (the hysteresis of a layer that starts from rest).
@@ -69,10 +69,11 @@ STARTS = ("flow", "law", "prepared")
 #: the angle at which the donor of a ``flow`` start flows steadily (every layer of N_GRID flows there)
 DONOR_ANGLE = 20.0
 #: the averaging of every run of the scan (the scene's run.strain is 5): a layer just above its stopping
-#: depth flows intermittently and may stop after 5 strain (the 4.2 d flow start at 16 deg: steady by the
-#: transient's test and flowing for 5 strain of averaging, at rest after 10); only a layer that flows to
-#: the end of CONFIRM_STRAIN counts as flowing
-CONFIRM_STRAIN = 30.0
+#: depth flows intermittently and may stop long after its transient (of the runs steady by the
+#: transient's test, 9 came to rest after 5 strain of averaging, at 6-27 strain, and the flowing starts of
+#: 4.1 d at 17 deg and of 4.2 d at 17.5 deg between 30 and 60); only a layer that flows to the end of
+#: CONFIRM_STRAIN counts as flowing
+CONFIRM_STRAIN = 60.0
 OUTCOMES = ("stopped", "flowing", "unresolved")
 #: the end of the averaging whose rms grain speed says whether a layer is at rest at the end (``outcome``)
 END_FRACTION = 0.1
@@ -88,13 +89,17 @@ def outcome(row: dict) -> str:
     decelerating layer still moves, or on the window in which it comes to rest, before the rest test has
     its two windows at rest (``Simulation._has_stopped``); such a layer then stops within its averaging
     (a 7.6 d flow start at 15.5 deg with 5 strain of averaging: u_mean 0.03 sqrt(g h), at rest at its end).
-    A steady layer averaged over less than ``CONFIRM_STRAIN`` is unresolved (``scan`` continues it)."""
+    A steady layer averaged over less than ``CONFIRM_STRAIN`` is unresolved (``scan`` continues it), and so
+    is one that came to rest within its averaging and moves again at its end (``min_speed``, the smallest
+    rms grain speed of the averaging, below ``REST_SPEED``: the stick-slip of a layer at its threshold,
+    e.g. the 3.7 d flow start at 17.5 deg, at rest to 2e-12 sqrt(g h) and then sliding again)."""
     from granrheo.dem.simulation import REST_SPEED
 
     if row["stopped"] or row.get("end_speed", math.inf) < REST_SPEED:
         return "stopped"
     confirmed = row.get("strain_averaged", CONFIRM_STRAIN) >= CONFIRM_STRAIN - 1e-6
-    return "flowing" if row["steady"] and confirmed else "unresolved"
+    intermittent = row.get("min_speed", math.inf) < REST_SPEED
+    return "flowing" if row["steady"] and confirmed and not intermittent else "unresolved"
 
 
 def _run_one(out: Path, start: str, angle: float, n: int) -> dict:
@@ -133,7 +138,7 @@ def _row(folder: Path, start: str, angle: float, n: int, summ: dict, t_start: fl
            "steady": bool(summ["steady"]), "notes": summ.get("notes", ""), "strain_averaged": summ["strain_averaged"],
            "cpu_s": cpu_s, "time": summ["time"] - t_start, "t_start": t_start, "run": str(folder)}
     row.update(layer_measures(folder, summ["scene"]["geometry"]["gravity"]))
-    row["end_speed"] = end_speed(folder, row["h"])
+    row["min_speed"], row["end_speed"] = averaging_speeds(folder, row["h"])
     row = _complete(row)
     (folder / "hstop_row.json").write_text(json.dumps(row, indent=1))
     return row
@@ -200,33 +205,33 @@ def continued_flow(scene, folder: Path, donor: Path):
 
 def _complete(row: dict) -> dict:
     """A cached row with its protocol (rows without one started from the deposition), its averaged
-    strain, the rms speed at the end of its averaging (``end_speed``; both from its run folder where the
-    row lacks them) and its outcome."""
+    strain, the smallest rms speed of its averaging and that at its end (``min_speed``, ``end_speed``; from
+    its run folder where the row lacks them) and its outcome."""
     row.setdefault("start", "prepared")
     row.setdefault("t_start", 0.0)
     folder = Path(row.get("run", ""))
     if "strain_averaged" not in row and (folder / "summary.json").exists():
         row["strain_averaged"] = json.loads((folder / "summary.json").read_text())["strain_averaged"]
-    if "end_speed" not in row and (folder / "timeseries.npz").exists():
-        row["end_speed"] = end_speed(folder, row["h"])
+    if "min_speed" not in row and (folder / "timeseries.npz").exists():
+        row["min_speed"], row["end_speed"] = averaging_speeds(folder, row["h"])
     row["outcome"] = outcome(row)
     return row
 
 
-def end_speed(folder: Path, h: float) -> float:
-    """The largest rms grain speed ``sqrt(2 E_kin / M)`` over the last ``END_FRACTION`` of the averaging
-    samples of a run, over sqrt(g h) (E_kin of the flowing grains, translation and rotation; M their
-    mass; g the scene's)."""
+def averaging_speeds(folder: Path, h: float) -> tuple[float, float]:
+    """``(min_speed, end_speed)``: the smallest rms grain speed ``sqrt(2 E_kin / M)`` over the averaging
+    samples of a run and the largest over their last ``END_FRACTION``, over sqrt(g h) (E_kin of the
+    flowing grains, translation and rotation; M their mass; g the scene's)."""
     with np.load(folder / "timeseries.npz") as z:
         E = z["E_kin"][z["phase"] == 2]
-    E = E[int((1.0 - END_FRACTION) * E.size):]
     with np.load(folder / "profiles.npz") as z:
         M = float(np.sum(z["rho"]) * float(z["bin_width"]))
     summ = json.loads((folder / "summary.json").read_text())
     if E.size == 0:
-        return math.nan
-    g = summ["scene"]["geometry"]["gravity"]
-    return float(math.sqrt(2.0 * max(float(E.max()), 0.0) / (M * summ["L"])) / math.sqrt(g * h))
+        return math.nan, math.nan
+    scale = math.sqrt(M * summ["L"] / 2.0) * math.sqrt(summ["scene"]["geometry"]["gravity"] * h)
+    v = np.sqrt(np.maximum(E, 0.0)) / scale
+    return float(v.min()), float(v[int((1.0 - END_FRACTION) * v.size):].max())
 
 
 def layer_measures(folder: Path, gravity: float) -> dict:

@@ -237,7 +237,8 @@ def _figure(protocols, primary, ngf, nl, mu_s, angles, path: Path, plt) -> None:
         one = protocols[primary].get("one_A", {})
         if one.get("A"):
             ax[0].plot((math.pi / 2) * one["A"] / np.sqrt(np.tan(np.radians(th)) - mu_s), th, "C0:",
-                       label=fr"linearised with the A of the DEM's $h_{{stop}}$ (A = {one['A']:.3g})")
+                       label=fr"linearised, the one A fitted to the DEM's $h_{{stop}}$ (A = {one['A']:.3g}, "
+                             fr"$\chi^2$/dof = {one['chi2_dof']:.0f})")
     ax[0].set_xlabel(r"$h_{stop}$ ($d$)")
     ax[0].set_ylabel(r"$\theta$ (deg)")
     ax[0].set_xscale("log")

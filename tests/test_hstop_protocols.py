@@ -89,10 +89,10 @@ def test_implied_A_inverts_the_linearised_depth_and_one_A_tests_consistency():
 def test_flow_start_stops_below_and_flows_above(tmp_path):
     """A 4.2 d layer (n = 80) flowing steadily at 20 deg, continued at 15 deg, comes to rest; continued at
     18 deg it keeps flowing through CONFIRM_STRAIN. Both are far from their stopping depth (granrheo 0.1.0,
-    2026-12-18, ``python benchmarks/nonlocal_flows.py run --start flow``): at 15 deg the flow starts of
-    every depth up to 39 d stop, at 18 deg a 3.2 d layer still flows; the 4.2 d one at u_mean / sqrt(g h) =
-    0.33, far above the rest threshold (REST_SPEED = 1e-3). A continuation that kept the donor's 20 deg
-    gravity would not stop at 15 deg; so the test fails when the angle is not turned."""
+    2026-12-18, ``python benchmarks/nonlocal_flows.py run --start flow``): at 15 deg the flowing starts of
+    every depth up to 39 d stop, at 18 deg a 3.2 d layer still flows through 60 strain; the 4.2 d one at
+    u_mean / sqrt(g h) = 0.34, far above the rest threshold (REST_SPEED = 1e-3). A continuation that kept
+    the donor's 20 deg gravity would not stop at 15 deg, so the test fails when the angle is not turned."""
     r15 = nf._run_one(tmp_path, "flow", 15.0, 80)
     r18 = nf._run_one(tmp_path, "flow", 18.0, 80)
     assert r15["outcome"] == "stopped", r15
