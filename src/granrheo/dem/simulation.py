@@ -64,6 +64,25 @@ LOCALISED_RATE_FLOOR = 0.05
 #: windows in a row is below REST_SPEED sqrt(g h) (``Simulation._has_stopped`` says why these values)
 REST_SPEED = 1e-3
 REST_WINDOWS = 2
+
+
+def at_rest(E_kin, mass: float, v_scale: float) -> np.ndarray:
+    """Which kinetic energies ``E_kin`` (of a window or a sample) are those of a layer at rest: the rms
+    grain speed ``sqrt(2 E / M)`` below ``REST_SPEED v_scale`` (``v_scale = sqrt(g h)``)."""
+    E = np.maximum(np.asarray(E_kin, dtype=float), 0.0)
+    return np.sqrt(2.0 * E / mass) < REST_SPEED * v_scale
+
+
+def rest_in_averaging(E_kin, phase, mass: float, v_scale: float) -> tuple[int | None, bool]:
+    """(index among the averaging samples of the first one at rest, or None; whether the last is at rest)
+    of a gravity flow's time series (``phase`` 2 = averaging): a layer judged steady can still come to
+    rest later (near h_stop a flow decelerates over tens of strain), or stop and slide again."""
+    E = np.asarray(E_kin, dtype=float)[np.asarray(phase) == 2]
+    if E.size == 0:
+        return None, False
+    rest = at_rest(E, mass, v_scale)
+    first = int(np.argmax(rest)) if rest.any() else None
+    return first, bool(rest[-1])
 #: the bulk rate counting the strain of an incline or chute is floored at REST_RATE_FLOOR sqrt(g / h):
 #: a decelerating flow's windows then last at most 1 / (REST_RATE_FLOOR sqrt(g / h)) (10 sqrt(h / g));
 #: the flowing scenes' bulk rates are 0.2-1 sqrt(g / h), above it
@@ -840,7 +859,8 @@ class Simulation:
                               f"{REST_SPEED:g} sqrt(g h) in {REST_WINDOWS} windows in a row)")
             self._start_averaging(steady=False)
             st.gd_est = self._nominal_rate()  # the averaging of a packing at rest lasts run.strain / sqrt(g/d)
-        elif self._is_steady():
+        elif self._is_steady() and not self._window_at_rest(win):
+            # a decelerating layer can pass the steadiness tests on the window in which it comes to rest
             self._start_averaging()
         elif st.strain_tr >= sc.run.max_transient_strain:
             st.stop_reason = "no steady state within run.max_transient_strain"
@@ -867,14 +887,43 @@ class Simulation:
         sqrt(h / g)`` once the bulk rate has fallen to its floor, several times the time a grain takes to
         fall its own depth), so that a flow passing through a slow instant is not taken for one at rest.
         Incline and chute only: a moving wall drives its layer, which cannot come to rest."""
-        sc, windows = self.scene, self.state.windows
-        if sc.geometry.walls not in ("base", "chute") or sc.geometry.gravity <= 0.0:
-            return False
+        windows = self.state.windows
         if len(windows) < REST_WINDOWS:
             return False
-        M = float(np.sum(self.sys.mass[: self.n]))
-        v_scale = self._rest_scale()[0]
-        return all(math.sqrt(2.0 * max(w["E"], 0.0) / M) < REST_SPEED * v_scale for w in windows[-REST_WINDOWS:])
+        return all(self._window_at_rest(w) for w in windows[-REST_WINDOWS:])
+
+    def _can_stop(self) -> bool:
+        """Incline and chute: gravity flows without a moving wall."""
+        sc = self.scene
+        return sc.geometry.walls in ("base", "chute") and sc.geometry.gravity > 0.0
+
+    def _window_at_rest(self, w: dict) -> bool:
+        """A window (or sample) of an incline or chute whose rms grain speed is that of a layer at rest."""
+        if not self._can_stop():
+            return False
+        return bool(at_rest(w["E"], float(np.sum(self.sys.mass[: self.n])), self._rest_scale()[0]))
+
+    def _check_rest_in_averaging(self):
+        """A steady incline or chute that came to rest during its averaging (``rest_in_averaging``): at
+        rest at its end, it is ``stopped`` (what it averaged is not a steady flow); at rest at some sample
+        and moving again at the end (stick-slip), it is not steady. Either way the summary's note says when."""
+        st, ts = self.state, self.samples.ts
+        if not (self._can_stop() and st.steady and not st.stopped) or not ts.get("E_kin"):
+            return
+        first, at_end = rest_in_averaging(ts["E_kin"], ts["phase"], float(np.sum(self.sys.mass[: self.n])),
+                                          self._rest_scale()[0])
+        if first is None:
+            return
+        t_avg = np.asarray(ts["t"])[np.asarray(ts["phase"]) == 2]
+        when = f"at t = {t_avg[first]:.4g}, {first + 1} of {t_avg.size} averaging samples in"
+        st.steady = False
+        if at_end:
+            st.stopped = True
+            st.stop_reason = (f"stopped: the flow came to rest during the averaging ({when}; rms grain speed "
+                              f"below {REST_SPEED:g} sqrt(g h)): the averages are not those of a steady flow")
+        else:
+            st.stop_reason = (f"not steady: the flow came to rest during the averaging ({when}) and moved again "
+                              "(stick-slip near h_stop)")
 
     def _is_steady(self) -> bool:
         """The transient is over: at least ``run.transient_strain`` and four windows, no wall-velocity
@@ -1037,6 +1086,7 @@ class Simulation:
             for sig, h in handlers.items():
                 signal.signal(sig, h)
         st.wall_time += time.perf_counter() - t0
+        self._check_rest_in_averaging()
         if self.out is not None:
             self.checkpoint()  # first, so that nothing is lost if the summary fails
         result = summary.summarize(self)
