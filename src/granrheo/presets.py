@@ -3,7 +3,12 @@
 ``quick``: a handful of inertial numbers on a small plane-shear cell with short averaging, and small
 gravity flows; the whole pipeline in about a minute on 2 idle cores (README's main command).
 ``paper``: inertial numbers from 1e-3 to 0.3 on the reference cell of MODEL.md (n = 1000, L = 40 d)
-with 10 units of strain averaged after the steady state, and the shipped gravity scenes at full size.
+with 10 units of strain averaged after the steady state, at dt = tau_c/40, and the shipped gravity scenes
+at full size (their shipped dt = tau_c/50). tau_c/40 lies between the shipped default tau_c/50 and tau_c/25,
+between which no bias of nu or mu_eff is resolved (docs/accuracy.md, "Bias of mu_eff and nu in steady
+shear"); at e = 0.1 its contact damping per step, -ln(e) dt/tau_c = 0.058, is 1.7x below the refusal limit
+0.1 and 3x below the blow-ups of sheared packings (0.18). The nine points' agreement with a tau_c/50 run
+is in docs/calibration.md, section 3.
 
 A preset only adds ``--set`` overrides to the shipped scene files of ``dem/``; the resolved scenes are
 recorded in every run folder. Measured wall times are in docs/calibration.md and docs/validation.md.
@@ -46,11 +51,11 @@ PRESETS = {
                     "averaged: about a minute on 2 idle cores"),
     "paper": Preset(
         "paper", "plane_shear.toml",
-        sweep_sets=("run.strain=10", "measure.vtu=false"),
+        sweep_sets=("run.strain=10", "run.dt_over_tau_c=0.025", "measure.vtu=false"),
         I=(0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3),
         flows={"inclined_plane": (), "shear_gravity": (), "vertical_chute": ()},
         description="the reference cell of MODEL.md (n = 1000, L = 40 d), 10 strain averaged after the "
-                    "steady state, I from 1e-3 to 0.3; gravity flows 20-25 d deep"),
+                    "steady state at dt = tau_c/40, I from 1e-3 to 0.3; gravity flows 20-25 d deep"),
 }
 
 
