@@ -21,7 +21,7 @@ last; mono only with ``--only mono``). The families (the name is the ``--only`` 
     replicas       seeds 1-5 of e = 0.1 and 0.9 at target I = 0.05, 0.1, 0.2 (seed 1 is the parametric
                    sweeps' point): the seed-to-seed spread of the restitution comparison
     height         n = 200 and n = 800 at two I (dE/E against the layer height; n = 100, 400 from above)
-    intermittency  the reference material at target I = 0.005, 0.002, 0.001, 0.0005 (one sweep each, cheapest first)
+    intermittency  the reference material at target I = 0.005, 0.002, 0.001, 0.0005, 0.0001 (one sweep each, cheapest first)
 
 Full-run cost on the quick cell: about 58 CPU-minutes of worker CPU with every family (docs/paper.md gives
 each family's cost), of which the target I = 0.002 and 0.001 points take 15 and the mono family 12. ``--no-run``
@@ -82,7 +82,7 @@ def _sweep(family, name, I, sets, **mat):
 REPLICA_I = [0.05, 0.1, 0.2]
 REPLICA_SEEDS = (1, 2, 3, 4, 5)
 #: the targets below the parametric range (the measured I is 0.7-1.0 of the target)
-INTERMITTENCY_I = (0.005, 0.002, 0.001, 0.0005)
+INTERMITTENCY_I = (0.005, 0.002, 0.001, 0.0005, 0.0001)
 #: family -> list of sweeps (folder OUT/<family>/<name>); the parametric family is handled by PS
 SWEEPS = {
     "frictionless": [
@@ -125,7 +125,7 @@ ORDER = (["parametric/" + v["name"] for v in PS.variants(None) if v["name"] != "
          + ["intermittency/I=0.005"]
          + [f"{f}/{sw['name']}" for f in ("walls", "height") for sw in SWEEPS[f]]
          + ["parametric/kappa=100000", "intermittency/I=0.002", "intermittency/I=0.001",
-            "intermittency/I=0.0005"])
+            "intermittency/I=0.0005", "intermittency/I=0.0001"])
 
 
 def _children_cpu() -> float:

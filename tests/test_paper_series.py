@@ -80,6 +80,7 @@ def test_only_selects_the_named_families(paper):
     assert not any(lab.startswith("mono/") for lab in paper.labels_for(None))
     assert paper.labels_for(["mono"]) == ["mono/polydispersity=0", "mono/polydispersity=0_strain=20"]
     assert paper.labels_for(["intermittency"]) == ["intermittency/I=0.005", "intermittency/I=0.002",
-                                                   "intermittency/I=0.001", "intermittency/I=0.0005"]
+                                                   "intermittency/I=0.001", "intermittency/I=0.0005",
+                                                   "intermittency/I=0.0001"]
     assert set(paper.labels_for(["height", "replicas"])) == {"height/n=200", "height/n=800"} | {
         f"replicas/e={e}_seed={k}" for e in ("0.1", "0.9") for k in (1, 2, 3, 4, 5)}
