@@ -403,7 +403,7 @@ def test_which_point_gets_the_idle_core(scene, tmp_path):
 
 
 def test_a_point_resumed_with_threads_goes_on_threaded(scene, tmp_path):
-    """run_point(threads=2) on a finished point extended by two samples (a longer run.strain): the run
+    """run_point(threads=2) on a finished point extended past what it averaged (a longer run.strain): the run
     continues on the two-thread variant of its system (in its checkpoint), says so in its notes, and
     keeps its scene (run.threads = 1)."""
     from granrheo.dem.scene import load_scene
@@ -414,11 +414,14 @@ def test_a_point_resumed_with_threads_goes_on_threaded(scene, tmp_path):
     folder = tmp_path / "p"
     kind, first, how = run_point(sc.to_dict(), str(folder))
     assert kind == "ok" and how == "new" and "threads" not in first["notes"]
-    longer = load_scene(scene, ["drive.I=0.2", "run.strain=0.55", "run.transient_strain=0.5"])
+    # the averaging ends on a whole sample past run.strain, with the strain recounted from the measured
+    # rate: a longer run.strain goes past what the first run averaged
+    strain = round(first["strain_averaged"] + 0.05, 6)
+    longer = load_scene(scene, ["drive.I=0.2", f"run.strain={strain}", "run.transient_strain=0.5"])
     kind, s, how = run_point(longer.to_dict(), str(folder), threads=2)
     assert kind == "ok" and how == "resumed", s
     assert s["n_samples"] > first["n_samples"] and "went on with 2 threads" in s["notes"]
-    assert s["scene"]["run"]["threads"] == 1 and s["scene"]["run"]["strain"] == 0.55
+    assert s["scene"]["run"]["threads"] == 1 and s["scene"]["run"]["strain"] == strain
     assert load_run(folder / "checkpoint.npz")[1].features.threads == 2
 
 

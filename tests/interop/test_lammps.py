@@ -65,14 +65,48 @@ def test_exported_deck_runs_and_measures(deck, serial):
     assert m["source"]["contact_forces"] is True and m["n_samples"] >= 10
 
 
+def test_a_pair_listed_twice_is_counted_once():
+    """MPI ranks may each dump a pair that crosses their boundary, in either order: ``attach_pair_block``
+    keeps one copy per unordered pair, with the force the first grain of the kept copy exerts on the other."""
+    import numpy as np
+
+    from granrheo.interop.frames import Frame, attach_pair_block
+
+    fr = Frame(time=0.0, kind=np.zeros(4, dtype=np.int64), rad=np.full(4, 0.5), pos=np.zeros((4, 2)),
+               vel=np.zeros((4, 2)), omega=np.zeros(4), step=0, extra={"ids": np.array([1, 2, 3, 4])})
+    ids = np.array([[1, 2], [2, 3], [2, 1], [3, 2], [3, 4]])
+    f = np.array([[1.0, 0.0], [0.0, 2.0], [-1.0, 0.0], [0.0, -2.0], [3.0, 3.0]])
+    attach_pair_block(fr, ids, f)
+    key = np.sort(fr.pairs, axis=1)
+    assert sorted(map(tuple, key)) == [(0, 1), (1, 2), (2, 3)]
+    for (a, b), force in zip(fr.pairs, fr.force):   # the copy kept, either order: -force on its first grain
+        k = [q for q, (x, y) in enumerate(ids - 1) if (x, y) == (a, b)][0]
+        assert np.array_equal(force, -f[k])
+
+
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun (openmpi-bin) is not installed")
-def test_two_ranks_list_each_pair_once(deck, serial, tmp_path):
-    """With 2 MPI ranks a pair across the ranks' boundary may be dumped by both: counted once, Z stays that
-    of the one-rank run (the flows differ chaotically, so within 10 %)."""
-    one = serial
-    lammps(deck, "-var", "tavg", "4", "-var", "nevery", "180", np_=2)  # the same transient, 40 frames
+def test_two_ranks_measure_like_one(deck, tmp_path):
+    """The same deck on one and on two MPI ranks over the same 40 frames: every pair of a two-rank frame is
+    counted once, and the two runs measure the same packing: Z within 3 joint standard errors (the flows
+    differ chaotically; measured on this deck: 1.385 ± 0.137 on one rank, 1.401 ± 0.256 on two, granrheo
+    0.1.0, 2026-12-18), and the two-rank run's central P balances its wall within 4 joint errors."""
+    import numpy as np
+
+    from granrheo.interop.frames import attach_pairs, read_atoms_dump, read_local_dump
+
+    window = ("-var", "tavg", "4", "-var", "nevery", "180")   # the same transient, 40 frames
+    lammps(deck, *window)
+    one = measure(deck, tmp_path / "one")
+    lammps(deck, *window, np_=2)
+    frames = read_atoms_dump(deck / "grains.dump")
+    attach_pairs(frames, read_local_dump(deck / "pairs.dump"))
+    with_pairs = [fr for fr in frames if fr.pairs is not None]
+    assert len(with_pairs) >= 40
+    for fr in with_pairs:
+        key = np.sort(fr.pairs, axis=1)
+        assert len(np.unique(key, axis=0)) == len(key) > 0
     two = measure(deck, tmp_path / "two")
-    assert two["Z"] == pytest.approx(one["Z"], rel=0.1)
+    assert two["Z"] == pytest.approx(one["Z"], abs=3 * math.hypot(one["Z_err"], two["Z_err"]))
     assert two["P"] == pytest.approx(two["P_wall"], abs=4 * math.hypot(two["P_err"], two["P_wall_err"]))
 
 
