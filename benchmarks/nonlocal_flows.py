@@ -292,7 +292,7 @@ def scan(out: Path, start: str = STARTS[0], angles=ANGLES) -> list[dict]:
                 if n <= N_MAX and n not in seen:
                     run(n)
         rows.extend(seen.values())
-    # the cached flowing runs the grid did not visit (e.g. of an earlier grid) are continued to CONFIRM_STRAIN
+    # the cached flowing runs the grid did not visit (e.g. of another grid) are continued to CONFIRM_STRAIN
     for r in load_rows(out, start):
         if r["angle_deg"] in angles and r["outcome"] == "unresolved" and r["steady"]:
             rows.append(_run_one(out, start, r["angle_deg"], r["n"]))
