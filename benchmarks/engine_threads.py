@@ -24,16 +24,21 @@ import os
 import subprocess
 import sys
 
+#: argv: regions, work, repeats, parallel (1: ``prange`` regions, 0: the same loop on one thread, timed by
+#: CPU time alone)
 _CHILD = r"""
 import json, statistics, sys, time
 import numpy as np
 from numba import njit, prange, threading_layer
 
-@njit(parallel=True, cache=False)
+R, work, repeats, PAR = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "1"
+rng = prange if PAR else range
+
+@njit(parallel=PAR, cache=False)
 def regions(a, R, work):
     s = 0.0
     for r in range(R):
-        for t in prange(2):
+        for t in rng(2):
             x = a[t]
             for q in range(work):
                 x = x * 0.999999 + 1e-9
@@ -41,7 +46,6 @@ def regions(a, R, work):
         s += a[0]
     return s
 
-R, work, repeats = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
 a = np.ones(2)
 regions(a, 10, work)
 wall, cpu = [], []
@@ -50,49 +54,22 @@ for _ in range(repeats):
     regions(a, R, work)
     wall.append((time.perf_counter() - w) / R * 1e6)
     cpu.append((time.process_time() - c) / R * 1e6)
-print(json.dumps(dict(layer=threading_layer(), wall_us=statistics.median(wall), cpu_us=statistics.median(cpu),
-                      wall_min=min(wall), wall_max=max(wall))))
-"""
-
-_SERIAL = r"""
-import json, statistics, sys, time
-import numpy as np
-from numba import njit
-
-@njit(cache=False)
-def regions(a, R, work):
-    s = 0.0
-    for r in range(R):
-        for t in range(2):
-            x = a[t]
-            for q in range(work):
-                x = x * 0.999999 + 1e-9
-            a[t] = x
-        s += a[0]
-    return s
-
-R, work, repeats = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
-a = np.ones(2)
-regions(a, 10, work)
-cpu = []
-for _ in range(repeats):
-    c = time.process_time()
-    regions(a, R, work)
-    cpu.append((time.process_time() - c) / R * 1e6)
-print(json.dumps(dict(layer="serial", wall_us=statistics.median(cpu), cpu_us=statistics.median(cpu),
-                      wall_min=min(cpu), wall_max=max(cpu))))
+if not PAR:
+    wall = cpu
+print(json.dumps(dict(layer=threading_layer() if PAR else "serial", wall_us=statistics.median(wall),
+                      cpu_us=statistics.median(cpu), wall_min=min(wall), wall_max=max(wall))))
 """
 
 
 def run(layer: str, policy: str, regions: int, work: int, repeats: int) -> dict:
     env = dict(os.environ, NUMBA_NUM_THREADS="2")
     env.pop("OMP_WAIT_POLICY", None)
-    code = _SERIAL if layer == "serial" else _CHILD
     if layer != "serial":
         env["NUMBA_THREADING_LAYER"] = layer
     if policy:
         env["OMP_WAIT_POLICY"] = policy
-    res = subprocess.run([sys.executable, "-c", code, str(regions), str(work), str(repeats)], env=env,
+    res = subprocess.run([sys.executable, "-c", _CHILD, str(regions), str(work), str(repeats),
+                          "0" if layer == "serial" else "1"], env=env,
                          capture_output=True, text=True)
     if res.returncode != 0:
         raise SystemExit(f"{layer}: {res.stderr.strip().splitlines()[-1:]}")

@@ -40,32 +40,26 @@ def sigma(a: float, ea: float, b: float, eb: float) -> float | None:
     return (b - a) / e if e > 0 else None
 
 
+def row(label: str, k: str, a: dict, b: dict):
+    """(label, key, a, a_err, b, b_err, joint sigma) of key ``k`` in two records with ``k`` and ``k_err``;
+    None when either lacks it or both errors are zero."""
+    va, vb, ea, eb = a.get(k), b.get(k), a.get(k + "_err"), b.get(k + "_err")
+    if None in (va, vb, ea, eb):
+        return None
+    s = sigma(va, ea, vb, eb)
+    return None if s is None else (label, k, va, ea, vb, eb, s)
+
+
 def compare(fa: Path, fb: Path, keys=KEYS) -> list[tuple[str, str, float, float, float, float, float]]:
     """Rows (point or law, key, a, a_err, b, b_err, joint sigma)."""
-    rows = []
     pa, pb = points(fa), points(fb)
-    for name in sorted(set(pa) & set(pb), key=lambda s: float(s.split("=")[1])):
-        for k in keys:
-            a, b = pa[name].get(k), pb[name].get(k)
-            ea, eb = pa[name].get(k + "_err"), pb[name].get(k + "_err")
-            if None in (a, b, ea, eb):
-                continue
-            s = sigma(a, ea, b, eb)
-            if s is not None:
-                rows.append((name, k, a, ea, b, eb, s))
     la, lb = (json.loads((sweep_dir(f) / "LAW.json").read_text()) for f in (fa, fb))
-    for block, params in LAW_PARAMS.items():
-        if block not in la or block not in lb:
-            continue
-        for k in params:
-            a, b = la[block].get(k), lb[block].get(k)
-            ea, eb = la[block].get(k + "_err"), lb[block].get(k + "_err")
-            if None in (a, b, ea, eb):
-                continue
-            s = sigma(a, ea, b, eb)
-            if s is not None:
-                rows.append((f"law.{block}", k, a, ea, b, eb, s))
-    return rows
+    pairs = [(name, pa[name], pb[name], keys)
+             for name in sorted(set(pa) & set(pb), key=lambda s: float(s.split("=")[1]))]
+    pairs += [(f"law.{block}", la[block], lb[block], params)
+              for block, params in LAW_PARAMS.items() if block in la and block in lb]
+    rows = (row(label, k, a, b) for label, a, b, ks in pairs for k in ks)
+    return [r for r in rows if r is not None]
 
 
 def main(argv=None) -> int:

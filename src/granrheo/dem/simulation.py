@@ -64,6 +64,10 @@ LOCALISED_RATE_FLOOR = 0.05
 #: windows in a row is below REST_SPEED sqrt(g h) (``Simulation._has_stopped`` says why these values)
 REST_SPEED = 1e-3
 REST_WINDOWS = 2
+#: the bulk rate counting the strain of an incline or chute is floored at REST_RATE_FLOOR sqrt(g / h):
+#: a decelerating flow's windows then last at most 1 / (REST_RATE_FLOOR sqrt(g / h)) (10 sqrt(h / g));
+#: the flowing scenes' bulk rates are 0.2-1 sqrt(g / h), above it
+REST_RATE_FLOOR = 0.1
 
 
 def at_rest(E_kin, mass: float, v_scale: float) -> np.ndarray:
@@ -83,10 +87,6 @@ def rest_in_averaging(E_kin, phase, mass: float, v_scale: float) -> tuple[int | 
     rest = at_rest(E, mass, v_scale)
     first = int(np.argmax(rest)) if rest.any() else None
     return first, bool(rest[-1])
-#: the bulk rate counting the strain of an incline or chute is floored at REST_RATE_FLOOR sqrt(g / h):
-#: a decelerating flow's windows then last at most 1 / (REST_RATE_FLOOR sqrt(g / h)) (10 sqrt(h / g));
-#: the flowing scenes' bulk rates are 0.2-1 sqrt(g / h), above it
-REST_RATE_FLOOR = 0.1
 
 
 #: the kinetic energy of the last four transient windows drifts when the change of their least-squares
@@ -899,9 +899,11 @@ class Simulation:
 
     def _window_at_rest(self, w: dict) -> bool:
         """A window (or sample) of an incline or chute whose rms grain speed is that of a layer at rest."""
-        if not self._can_stop():
-            return False
-        return bool(at_rest(w["E"], float(np.sum(self.sys.mass[: self.n])), self._rest_scale()[0]))
+        return self._can_stop() and bool(at_rest(w["E"], *self._rest_threshold()))
+
+    def _rest_threshold(self) -> tuple[float, float]:
+        """(flowing mass, ``sqrt(g h)``): what ``at_rest`` compares a kinetic energy with."""
+        return float(np.sum(self.sys.mass[: self.n])), self._rest_scale()[0]
 
     def _check_rest_in_averaging(self):
         """A steady incline or chute that came to rest during its averaging (``rest_in_averaging``): at
@@ -910,8 +912,7 @@ class Simulation:
         st, ts = self.state, self.samples.ts
         if not (self._can_stop() and st.steady and not st.stopped) or not ts.get("E_kin"):
             return
-        first, at_end = rest_in_averaging(ts["E_kin"], ts["phase"], float(np.sum(self.sys.mass[: self.n])),
-                                          self._rest_scale()[0])
+        first, at_end = rest_in_averaging(ts["E_kin"], ts["phase"], *self._rest_threshold())
         if first is None:
             return
         t_avg = np.asarray(ts["t"])[np.asarray(ts["phase"]) == 2]
