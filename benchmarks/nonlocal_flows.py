@@ -10,7 +10,7 @@ Three ways to start a layer (``--start``), each cached under OUT/<start>/:
   layer comes to rest): the layer first flows steadily at ``DONOR_ANGLE`` (20 deg, from its deposition;
   cached in OUT/donor/), then gravity is turned to the angle and the flow, positions, velocities, spins
   and contacts kept, decelerates: it comes to rest below h_stop and settles to the slower steady flow
-  above it (``continued_flow``);
+  above it (``Simulation.from_flow``);
 * ``law``: the layer starts as the steady flow of local mu(I) with the reference law (``run.gravity_start
   = "law"``: every grain gets the law's velocity at its height and its spin,
   ``Simulation._start_gravity_flow``). For these thin layers the law's flow is about half as fast as the
@@ -122,7 +122,7 @@ def _run_one(out: Path, start: str, angle: float, n: int) -> dict:
         return _row(folder, start, angle, n, summ, row["t_start"], row["cpu_s"] + time.process_time() - t0)
     donor = donor_run(out, n) if start == "flow" else None  # its CPU time is its own (printed)
     t0 = time.process_time()
-    sim = continued_flow(scene, folder, donor) if donor is not None else Simulation(scene, folder)
+    sim = Simulation.from_flow(scene, folder, donor) if donor is not None else Simulation(scene, folder)
     t_start = sim.sys.time
     summ = sim.run()
     began = summ.get("gravity_start", {"from": "prepared"})
@@ -171,36 +171,6 @@ def donor_run(out: Path, n: int) -> Path:
         raise NoDonor(f"{folder}: the donor of a flow start did not reach a steady flow at "
                            f"{DONOR_ANGLE:g} deg ({summ.get('notes', '')})")
     return folder
-
-
-def continued_flow(scene, folder: Path, donor: Path):
-    """A Simulation of ``scene`` (the same layer at another ``geometry.angle_deg``) that starts its
-    transient from the last state of ``donor`` (a steady flow, ``donor_run``): positions, velocities,
-    spins and contacts kept, gravity turned to the scene's angle. This is ``Simulation.from_neighbour``
-    (which takes plane-shear donors only) for a gravity flow: it sets the same private members
-    (``_attach``, ``sys``, ``state``, ``_set_V``, ``_nominal_rate``, ``_setup_bins``) as that method does."""
-    from granrheo.dem import step as K
-    from granrheo.dem.simulation import RunState, Samples, Simulation, load_run
-    from granrheo.dem.variant import parameters
-
-    _, system, _, dstate = load_run(donor / "checkpoint.npz")
-    sim = Simulation.__new__(Simulation)
-    sim._attach(scene, folder, True, False, system, Samples(), RunState())
-    s, st = sim.sys, sim.state
-    prm = parameters(scene)
-    s.prm[K.P_GX], s.prm[K.P_GY] = prm[K.P_GX], prm[K.P_GY]
-    s.rebuild()
-    steps0 = s.steps  # this run's step count starts at zero (the donor's steps are the donor's cost)
-    s.ic[K.I_STEP] -= steps0
-    s.ic[K.I_SB] -= steps0
-    st.phase = "transient"
-    st.t_prepare_end = s.time
-    st.start = {"from": str(donor), "angle_deg": DONOR_ANGLE}
-    st.gravity_start = {"from": "flow", "donor": str(donor), "donor_angle_deg": DONOR_ANGLE}
-    sim._set_V(0.0)
-    st.gd_est = sim._nominal_rate()
-    sim._setup_bins()
-    return sim
 
 
 def _complete(row: dict) -> dict:

@@ -103,3 +103,14 @@ def test_flow_start_stops_below_and_flows_above(tmp_path):
 
     summ = json.loads((tmp_path / "flow" / "a18" / "n80" / "summary.json").read_text())
     assert summ["gravity_start"]["from"] == "flow" and summ["gravity_start"]["donor_angle_deg"] == nf.DONOR_ANGLE
+    # Simulation.from_flow refuses a donor that is not the same flow at another angle, naming the key
+    import pytest
+
+    from granrheo.config import ConfigError
+    from granrheo.dem.scene import load_scene
+    from granrheo.dem.simulation import Simulation
+
+    other = load_scene(nf.SCENE, nf._sets(110) + ["geometry.angle_deg=18"])
+    with pytest.raises(ConfigError, match="geometry"):
+        Simulation.from_flow(other, None, tmp_path / "donor" / "a20" / "n80")
+

@@ -494,24 +494,68 @@ class Simulation:
             raise ConfigError(f"{donor}: a neighbour start needs plane shear without gravity driven at drive.I")
         if dstate.phase not in ("average", "done") or not dstate.steady:
             raise ConfigError(f"{donor}: its run has not reached a steady state (phase {dstate.phase})")
+        factor = float(scene.drive.I / saved.drive.I)
+        n = system.n
+        for arr in (system.vel, system.vp, system.omega, system.wp):
+            arr[:n] *= factor
+        self = cls._continued(scene, out_dir, quiet, progress, system)
+        self.state.start = {"from": str(donor), "I": float(saved.drive.I), "velocity_factor": factor}
+        self._set_V(self._target_V())
+        self.state.gd_est = self._nominal_rate()
+        self._setup_bins()
+        return self
+
+    @classmethod
+    def from_flow(cls, scene: Scene, out_dir: str | Path | None, donor: str | Path, quiet: bool = True,
+                  progress: bool | None = None) -> "Simulation":
+        """A run of an incline or chute that starts from the last state of ``donor/checkpoint.npz``, a
+        steady flow of the same scene at another ``geometry.angle_deg``: positions, velocities, spins and
+        contacts kept, gravity turned to the scene's angle (the protocol of Pouliquen's h_stop: a flow
+        that is left to decelerate or to settle at the new angle). ``summary.json`` records ``start =
+        {"from": donor folder, "angle_deg": the donor's}`` and ``gravity_start = {"from": "flow", ...}``;
+        ``steps`` and ``wall_time_s`` count this run only. A ConfigError names the first difference when
+        the donor is not such a run."""
+        from .variant import parameters
+
+        donor = Path(donor)
+        saved, system, _, dstate = load_run(donor / "checkpoint.npz")
+        a, b = comparable(saved.to_dict()), comparable(scene.to_dict())
+        for t in (a, b):
+            t.pop("name", None)
+            t["geometry"].pop("angle_deg", None)
+            t.pop("run", None)
+        if a != b:
+            diff = (first_difference(a, b) or ("(top)",))[0]
+            raise ConfigError(f"{donor}: not the same flow at another angle (its scene differs at {diff})")
+        if scene.geometry.walls not in ("base", "chute") or scene.geometry.gravity <= 0.0:
+            raise ConfigError(f"{donor}: a flow start needs an incline or a chute (geometry.walls = base or chute)")
+        if dstate.phase not in ("average", "done") or not dstate.steady or dstate.stopped:
+            raise ConfigError(f"{donor}: its run is not a steady flow (phase {dstate.phase})")
+        prm = parameters(scene)
+        system.prm[K.P_GX], system.prm[K.P_GY] = prm[K.P_GX], prm[K.P_GY]
+        self = cls._continued(scene, out_dir, quiet, progress, system)
+        angle = float(saved.geometry.angle_deg)
+        self.state.start = {"from": str(donor), "angle_deg": angle}
+        self.state.gravity_start = {"from": "flow", "donor": str(donor), "donor_angle_deg": angle}
+        self._set_V(0.0)
+        self.state.gd_est = self._nominal_rate()
+        self._setup_bins()
+        return self
+
+    @classmethod
+    def _continued(cls, scene, out_dir, quiet, progress, system) -> "Simulation":
+        """A run of ``scene`` whose transient starts from a donor's ``system`` (its velocities and
+        parameters already set by the caller): its neighbour list rebuilt, its step count from zero (the
+        donor's steps are the donor's cost), no preparation."""
         self = cls.__new__(cls)
         self._attach(scene, out_dir, quiet, progress, system, Samples(), RunState())
-        s, st, n = self.sys, self.state, system.n
-        factor = float(scene.drive.I / saved.drive.I)
-        for arr in (s.vel, s.vp):
-            arr[:n] *= factor
-        for arr in (s.omega, s.wp):
-            arr[:n] *= factor
-        s.rebuild()   # the neighbour list's affine velocity profile, of the rescaled velocities
-        steps0 = s.steps   # this run's step count starts at zero (the donor's steps are the donor's cost)
+        s, st = self.sys, self.state
+        s.rebuild()   # the neighbour list's affine velocity profile, of the donor's (rescaled) velocities
+        steps0 = s.steps
         s.ic[K.I_STEP] -= steps0
         s.ic[K.I_SB] -= steps0
         st.phase = "transient"
         st.t_prepare_end = s.time
-        st.start = {"from": str(donor), "I": float(saved.drive.I), "velocity_factor": factor}
-        self._set_V(self._target_V())
-        st.gd_est = self._nominal_rate()
-        self._setup_bins()
         return self
 
     # ------------------------------------------------------------ properties
